@@ -1,0 +1,40 @@
+"""quad_att_env: the Ding & Li (2020) quadrotor attitude loop as a fast, verified benchmark.
+
+Public API::
+
+    task = quad_att_env.make_task("paper-step")        # or "paper-cosine", with overrides
+    costs = task.evaluate(gains)                        # gains (B, 12) -> costs (B,)
+    result = task.simulate(quad_att_env.paper_gains("nftsmc-leso"))
+    env = gymnasium.make("QuadAttitude-v0")             # after `import quad_att_env`
+"""
+from .gusts import GUST_LAWS, GustSpec
+from .params import CONTROLLERS, PAPER_PARAMS, QuadParams, gain_layout, paper_gains
+from .references import REFERENCES
+from .sim import EpisodeResult, SimConfig, Simulator
+from .tasks import Space, Task, available_tasks, make_task
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CONTROLLERS", "GUST_LAWS", "REFERENCES", "PAPER_PARAMS", "EpisodeResult", "GustSpec",
+    "QuadParams", "SimConfig", "Simulator", "Space", "Task", "available_tasks", "gain_layout",
+    "make_task", "paper_gains",
+]
+
+
+def _register() -> None:
+    from gymnasium.envs.registration import register, registry
+
+    if "QuadAttitude-v0" in registry:
+        return
+    # Time limit = horizon / control period of the defaults (10 s / 10 ms); the env also
+    # truncates itself at its own horizon, whatever its arguments.
+    register(
+        id="QuadAttitude-v0",
+        entry_point="quad_att_env.env:QuadAttitudeEnv",
+        vector_entry_point="quad_att_env.env:QuadAttitudeVectorEnv",
+        max_episode_steps=1000,
+    )
+
+
+_register()

@@ -1,0 +1,135 @@
+"""Crosswind gust law, eq. (3)-(7), and the wind-speed models that drive it.
+
+A gust realization depends only on (law, its parameters, seed, horizon): never on the
+controller, its gains, or the integration step (the wind is drawn on its own time grid and then
+sampled at the kernel's stage times). Every candidate of a tuning run is judged on the same wind.
+
+Laws (``GustSpec.law``)
+-----------------------
+``zoh`` (default, READING #3)  zero-order-hold Gaussian sequences held ``hold`` = 0.1 s:
+    V_w,i ~ N(2.5, 1^2) m/s independent per rotor, V_p ~ N(V_hover, 0.5^2) m/s clipped at
+    >= 0.1 V_hover, V_hover = sqrt(m g / (8 rho A)) = 12.71 m/s.
+``filtered``  the same means and standard deviations, but each speed is a Gauss-Markov
+    (Ornstein-Uhlenbeck) process with correlation time ``tau`` = 0.5 s, drawn exactly on a
+    ``filter_dt`` = 0.01 s grid and linearly interpolated (so d is continuous).
+``sine``  deterministic: V_w,i = 2.5 + sqrt(2) sin(2 pi 0.5 t + i pi / 2) (same rms as zoh),
+    V_p = V_hover. The seed is ignored.
+``none``  no gust.
+
+The amplitude factor of Cases 2 and 3 scales the torque d of eq. (7), not the wind (READING #4).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import PAPER_PARAMS, QuadParams
+
+GUST_LAWS = ("zoh", "filtered", "sine", "none")
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class GustSpec:
+    law: str = "zoh"
+    amplitude: float = 1.0  # -, scale factor on the gust torque (READING #4)
+    vw_mean: float = 2.5  # m/s
+    vw_std: float = 1.0  # m/s
+    vp_std: float = 0.5  # m/s
+    vp_min_frac: float = 0.1  # V_p clipped at vp_min_frac * V_hover
+    hold: float = 0.1  # s, zoh hold time
+    tau: float = 0.5  # s, filtered correlation time
+    filter_dt: float = 0.01  # s, filtered law's own grid
+    sine_freq: float = 0.5  # Hz
+
+    def __post_init__(self) -> None:
+        if self.law not in GUST_LAWS:
+            raise ValueError(f"unknown gust law {self.law!r}; allowed: {list(GUST_LAWS)}")
+        if not (math.isfinite(self.amplitude) and self.amplitude >= 0):
+            raise ValueError(f"gust amplitude must be finite and >= 0, got {self.amplitude!r}")
+        for name in ("vw_std", "vp_std", "vp_min_frac"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"gust {name} must be finite and >= 0, got {v!r}")
+        for name in ("hold", "tau", "filter_dt", "sine_freq"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"gust {name} must be finite and > 0, got {v!r}")
+
+
+def gust_torque(vw: np.ndarray, vp: np.ndarray, params: QuadParams = PAPER_PARAMS) -> np.ndarray:
+    """Torques (roll, pitch, yaw) in N m from rotor crosswind speeds vw (..., 4) and V_p (...).
+
+    eq. (5) with f_m,i = 2 rho A V_p^2 (READING #2), in the cancellation-free form
+    f_w,i = 2 rho A V_w^2 / (sqrt(1 + V_w^2/V_p^2) + 1); eq. (6) m_drag = rho A V_w^2 / 2;
+    eq. (7) roll (f_w4 - f_w2) l, pitch (f_w3 - f_w1) l, yaw sum of m_drag (READING #5).
+    """
+    vw = np.asarray(vw, dtype=float)
+    vp = np.asarray(vp, dtype=float)[..., None]
+    w2 = vw * vw
+    fw = 2.0 * params.rho * params.A * w2 / (np.sqrt(1.0 + w2 / (vp * vp)) + 1.0)
+    drag = params.rho * params.A * w2 / 2.0
+    out = np.empty(vw.shape[:-1] + (3,))
+    out[..., 0] = (fw[..., 3] - fw[..., 1]) * params.l
+    out[..., 1] = (fw[..., 2] - fw[..., 0]) * params.l
+    out[..., 2] = drag.sum(axis=-1)
+    return out
+
+
+def _draw_speeds(spec: GustSpec, rng: np.random.Generator, n: int, params: QuadParams):
+    """n samples of (V_w[4], V_p) on the law's own grid, drawn in time order."""
+    z = rng.standard_normal((n, 5))
+    vh = params.v_hover
+    if spec.law == "filtered":
+        a = math.exp(-spec.filter_dt / spec.tau)
+        s = math.sqrt(1.0 - a * a)
+        for i in range(1, n):  # exact OU discretization, stationary start
+            z[i] = a * z[i - 1] + s * z[i]
+    vw = spec.vw_mean + spec.vw_std * z[:, :4]
+    vp = np.maximum(vh + spec.vp_std * z[:, 4], spec.vp_min_frac * vh)
+    return vw, vp
+
+
+def stage_times(n_steps: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times of the kernel's three points per step: start, midpoint, end."""
+    k = np.arange(n_steps, dtype=float)
+    return k * dt, (k + 0.5) * dt, (k + 1.0) * dt
+
+
+def gust_table(spec: GustSpec, seed: int, n_steps: int, dt: float,
+               params: QuadParams = PAPER_PARAMS) -> np.ndarray:
+    """Gust torque (N, 3 points, 3 channels) in N m for one seed, ready for the kernel."""
+    out = np.zeros((n_steps, 3, 3))
+    if spec.law == "none" or spec.amplitude == 0.0:
+        return out
+    horizon = n_steps * dt
+    t0, tm, t1 = stage_times(n_steps, dt)
+    if spec.law == "sine":
+        for j, t in enumerate((t0, tm, t1)):
+            ph = 2.0 * math.pi * spec.sine_freq * t[:, None] + np.arange(4) * math.pi / 2.0
+            vw = spec.vw_mean + math.sqrt(2.0) * spec.vw_std * np.sin(ph)
+            out[:, j] = gust_torque(vw, np.full(n_steps, params.v_hover), params)
+        return spec.amplitude * out
+    rng = np.random.default_rng(seed)
+    if spec.law == "zoh":
+        nseg = int(math.ceil(horizon / spec.hold - _EPS)) + 1
+        vw, vp = _draw_speeds(spec, rng, nseg, params)
+        seg = gust_torque(vw, vp, params)
+        # right limit at the step start, value at the midpoint, left limit at the step end
+        i0 = np.floor(t0 / spec.hold + _EPS).astype(int)
+        im = np.floor(tm / spec.hold + _EPS).astype(int)
+        i1 = np.ceil(t1 / spec.hold - _EPS).astype(int) - 1
+        for j, idx in enumerate((i0, im, i1)):
+            out[:, j] = seg[np.clip(idx, 0, nseg - 1)]
+        return spec.amplitude * out
+    # filtered: continuous, linear interpolation of the torque on the law's own grid
+    ng = int(math.ceil(horizon / spec.filter_dt - _EPS)) + 1
+    vw, vp = _draw_speeds(spec, rng, ng, params)
+    tor = gust_torque(vw, vp, params)
+    grid = np.arange(ng) * spec.filter_dt
+    for j, t in enumerate((t0, tm, t1)):
+        for c in range(3):
+            out[:, j, c] = np.interp(t, grid, tor[:, c])
+    return spec.amplitude * out

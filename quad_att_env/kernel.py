@@ -1,0 +1,372 @@
+"""The one compiled closed-loop kernel: plant eq. (2) + observer + control law + online metrics.
+
+Every path of the project (``Task.evaluate``, ``Task.simulate``, the Gymnasium env, the paper
+reproductions) calls :func:`advance` / :func:`advance_serial` / :func:`run_traced` below; the only
+other copy of these equations is the readable plain-Python reference in :mod:`quad_att_env.pyref`,
+which the tests hold this kernel against.
+
+Layouts (all float64 unless noted)
+----------------------------------
+``x``      (B, NX)   state: angles phi, theta, psi [rad]; rates [rad/s]; observer z[c, 0..2]
+                     at ``6 + 3 c + i``.
+``uh``     (B, 3)    held torque [N m] (sampled law or external torque modes).
+``acc``    (B, NACC) online metrics: per channel ``c`` at ``c * NA`` the integrals
+                     (ITSE, ISE, IE, IAE, int f, int fhat, int f^2, int fhat^2, int f fhat), then
+                     max|e|, max|u|, total variation of u; then u_prev[3], t_div.
+``k``      (B,) int64 step index reached; ``status`` (B,) int64: RUNNING, DONE, DIVERGED.
+``gains``  (B, 3, 4) per-channel gain slots (see ``params.GainLayout.to_kernel``).
+``ref``    (N, 3, 3, 3) reference [step, point, channel, (r, r_dot, r_ddot)], points being the
+           step start (right limit), the midpoint, and the step end (left limit), so jumps on
+           the step grid are resolved exactly ("jump-aware").
+``gust``   (S, N, 3, 3) gust torque [N m] [scenario, step, point, channel], same points.
+``gidx``   (B,) int64 scenario row of ``gust`` for each episode.
+``cfg``/``icfg`` scalar configuration, indices ``C_*`` / ``I_*`` below.
+
+The true lumped disturbance of eq. (8) is ``f = angle_ddot - b_nom u`` (coupling + gust +
+inertia mismatch), evaluated at each stage.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+NX = 15
+NA = 12  # per-channel accumulator stride
+A_ITSE, A_ISE, A_IE, A_IAE, A_SF, A_SFH, A_SFF, A_SFHFH, A_SFFH, A_ME, A_MAXU, A_TVU = range(NA)
+A_UPREV = 3 * NA
+A_TDIV = A_UPREV + 3
+NACC = A_TDIV + 1
+NQ = 9  # integrands per channel
+NREC = 25  # trace columns: t, r[3], angle[3], rate[3], z[9], f[3], u[3]
+
+RUNNING, DONE, DIVERGED = 0, 1, 2
+
+# cfg indices
+C_DT, C_B0, C_I0, C_LIM0, C_GAMMA, C_P, C_ALPHA1, C_ALPHA2, C_DELTA, C_ANGLE_MAX, C_RATE_MAX = (
+    0, 1, 4, 7, 10, 11, 12, 13, 14, 15, 16)
+NCFG = 17
+# icfg indices
+I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD = range(8)
+NICFG = 8
+
+CTRL_NFTSMC, CTRL_SMC, CTRL_LADRC = 0, 1, 2
+OBS_LESO, OBS_ESO = 0, 1
+INTEG_RK4, INTEG_EULER = 0, 1
+MODE_CONTINUOUS, MODE_SAMPLED, MODE_TORQUE = 0, 1, 2
+SIG_TANH, SIG_SIGN = 0, 1
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@njit(inline="always", **_JIT)
+def _sig(v, a, fast_sqrt, sig_mode):
+    """sig(v)^a = |v|^a tanh(v) (eq. 25, Remark 6) or |v|^a sign(v) (READING #11 option)."""
+    av = abs(v)
+    mag = math.sqrt(av) if fast_sqrt else av ** a
+    if sig_mode == SIG_TANH:
+        return mag * math.tanh(v)
+    if v > 0.0:
+        return mag
+    if v < 0.0:
+        return -mag
+    return 0.0
+
+
+@njit(inline="always", **_JIT)
+def _law(ctrl, z1, z2, z3, r, rd, rdd, g1, g2, g3, inv_bg, inv_b, gamma, p, sig_mode, fast):
+    """Control torque of one channel from the observer state and the reference.
+
+    (g1, g2, g3) are the channel's gains after w_o; inv_b = 1/b; inv_bg = 1/(beta gamma).
+    """
+    if ctrl == CTRL_NFTSMC:
+        # eq. (25)-(29), READING #10 (e = x_r - x1hat, e_dot = x_r_dot - x2hat), #12, #13
+        beta = g1
+        e = r - z1
+        ed = rd - z2
+        if fast:  # gamma = 1.5, p = 0.5: sqrt instead of pow
+            aed = abs(ed)
+            sq = math.sqrt(aed)
+            if sig_mode == SIG_TANH:
+                th = math.tanh(ed)
+            else:
+                th = 1.0 if ed > 0.0 else (-1.0 if ed < 0.0 else 0.0)
+            sig_g = aed * sq * th  # sig(e_dot)^gamma
+            sig_2g = sq * th  # sig(e_dot)^(2 - gamma)
+            s = e + beta * sig_g  # eq. (25)
+            sig_p = _sig(s, 0.5, True, sig_mode)
+        else:
+            sig_g = _sig(ed, gamma, False, sig_mode)
+            sig_2g = _sig(ed, 2.0 - gamma, False, sig_mode)
+            s = e + beta * sig_g  # eq. (25)
+            sig_p = _sig(s, p, False, sig_mode)
+        u_e = sig_2g * inv_bg + rdd - z3  # eq. (26), READING #12: -x3hat
+        u_r = g2 * s + g3 * sig_p  # eq. (28)
+        return (u_e + u_r) * inv_b  # eq. (29)
+    if ctrl == CTRL_SMC:
+        # eq. (55) with READING #15: e = x1hat - x_r, S = e_dot + c e
+        c = g1
+        e = z1 - r
+        ed = z2 - rd
+        S = ed + c * e
+        return (-g2 * S - c * ed + rdd - z3) * inv_b
+    # LADRC eq. (56), READING #16: standard u = (w_c^2 (x_r - x1hat) - 2 w_c x2hat - x3hat)/b
+    wc = g1
+    return (wc * wc * (r - z1) - 2.0 * wc * z2 - z3) * inv_b
+
+
+@njit(inline="always", **_JIT)
+def _fal(e, alpha, delta):
+    """fal of eq. (54)."""
+    if abs(e) <= delta:
+        return e / delta ** (1.0 - alpha)
+    s = 1.0 if e > 0.0 else -1.0
+    return abs(e) ** alpha * s
+
+
+@njit(inline="always", **_JIT)
+def _gains(g, gamma):
+    """Per-channel gain tuple: (w_o, 3 w_o, 3 w_o^2, w_o^3, g1, g2, g3, 1/(g1 gamma)) x 3."""
+    out = (g[0, 0], 3.0 * g[0, 0], 3.0 * g[0, 0] ** 2, g[0, 0] ** 3, g[0, 1], g[0, 2], g[0, 3],
+           1.0 / (g[0, 1] * gamma) if g[0, 1] != 0.0 else 0.0,
+           g[1, 0], 3.0 * g[1, 0], 3.0 * g[1, 0] ** 2, g[1, 0] ** 3, g[1, 1], g[1, 2], g[1, 3],
+           1.0 / (g[1, 1] * gamma) if g[1, 1] != 0.0 else 0.0,
+           g[2, 0], 3.0 * g[2, 0], 3.0 * g[2, 0] ** 2, g[2, 0] ** 3, g[2, 1], g[2, 2], g[2, 3],
+           1.0 / (g[2, 1] * gamma) if g[2, 1] != 0.0 else 0.0)
+    return out
+
+
+@njit(inline="always", **_JIT)
+def _deriv(x, t, ref, kk, pt, gust, gi, G, P, F, uh, dx, q, uo, fo):
+    """Closed-loop derivative at time t (step kk, point pt); fills dx, integrands q, u, f.
+
+    G: gain tuple of :func:`_gains`; P: (b[3], 1/b[3], 1/I[3], I[3], lim[3], gamma, p, alpha1,
+    alpha2, delta); F: (controller, mode, sig, fast, observer).
+    """
+    ctrl, mode, sig_mode, fast, obs = F
+    for c in range(3):
+        if mode == MODE_CONTINUOUS:
+            u = _law(ctrl, x[6 + 3 * c], x[7 + 3 * c], x[8 + 3 * c], ref[kk, pt, c, 0],
+                     ref[kk, pt, c, 1], ref[kk, pt, c, 2], G[8 * c + 4], G[8 * c + 5],
+                     G[8 * c + 6], G[8 * c + 7], P[3 + c], P[15], P[16], sig_mode, fast == 1)
+        else:
+            u = uh[c]
+        lim = P[12 + c]  # READING #7: optional actuator limit
+        if u > lim:
+            u = lim
+        elif u < -lim:
+            u = -lim
+        uo[c] = u
+    ixx = P[9]
+    iyy = P[10]
+    izz = P[11]
+    # eq. (2) with d_i = gust torque / I of eq. (7)
+    a0 = (uo[0] + x[4] * x[5] * (iyy - izz) + gust[gi, kk, pt, 0]) * P[6]
+    a1 = (uo[1] + x[3] * x[5] * (izz - ixx) + gust[gi, kk, pt, 1]) * P[7]
+    a2 = (uo[2] + x[3] * x[4] * (ixx - iyy) + gust[gi, kk, pt, 2]) * P[8]
+    for c in range(3):
+        acc = a0 if c == 0 else (a1 if c == 1 else a2)
+        dx[c] = x[3 + c]
+        dx[3 + c] = acc
+        b = P[c]
+        f = acc - b * uo[c]  # true lumped disturbance, eq. (8)
+        fo[c] = f
+        z1 = x[6 + 3 * c]
+        z2 = x[7 + 3 * c]
+        z3 = x[8 + 3 * c]
+        if obs == OBS_LESO:
+            # eq. (13)-(15): L = (3 w_o, 3 w_o^2, w_o^3), y = angle (READING #8, #9)
+            ey = x[c] - z1
+            dx[6 + 3 * c] = z2 + G[8 * c + 1] * ey
+            dx[7 + 3 * c] = z3 + b * uo[c] + G[8 * c + 2] * ey
+            dx[8 + 3 * c] = G[8 * c + 3] * ey
+        else:
+            # eq. (53)-(54), READING #17: beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b
+            e = z1 - x[c]
+            dx[6 + 3 * c] = z2 - G[8 * c + 1] * e
+            dx[7 + 3 * c] = z3 - G[8 * c + 2] * _fal(e, P[17], P[19]) + b * uo[c]
+            dx[8 + 3 * c] = -G[8 * c + 3] * _fal(e, P[18], P[19])
+        # integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (READING #22)
+        e = ref[kk, pt, c, 0] - x[c]
+        fh = z3
+        o = NQ * c
+        q[o] = t * e * e
+        q[o + 1] = e * e
+        q[o + 2] = e
+        q[o + 3] = abs(e)
+        q[o + 4] = f
+        q[o + 5] = fh
+        q[o + 6] = f * f
+        q[o + 7] = fh * fh
+        q[o + 8] = f * fh
+
+
+@njit(inline="always", **_JIT)
+def _sample(acc, k, uo, e0, e1, e2):
+    """Per-sample metrics at a grid point: max|e|, max|u|, total variation of u."""
+    for c in range(3):
+        o = NA * c
+        e = e0 if c == 0 else (e1 if c == 1 else e2)
+        if abs(e) > acc[o + A_ME]:
+            acc[o + A_ME] = abs(e)
+        if abs(uo[c]) > acc[o + A_MAXU]:
+            acc[o + A_MAXU] = abs(uo[c])
+        if k > 0:
+            acc[o + A_TVU] += abs(uo[c] - acc[A_UPREV + c])
+        acc[A_UPREV + c] = uo[c]
+
+
+@njit(inline="always", **_JIT)
+def _record(rec, k, t, ref, kk, pt, x, fo, uo):
+    rec[k, 0] = t
+    for c in range(3):
+        rec[k, 1 + c] = ref[kk, pt, c, 0]
+        rec[k, 4 + c] = x[c]
+        rec[k, 7 + c] = x[3 + c]
+        rec[k, 19 + c] = fo[c]
+        rec[k, 22 + c] = uo[c]
+    for i in range(9):
+        rec[k, 10 + i] = x[6 + i]
+
+
+@njit(inline="always", **_JIT)
+def _held_law(x, ref, kk, pt, G, P, F, uh):
+    """Sample the control law into the held torque (digital controller)."""
+    for c in range(3):
+        uh[c] = _law(F[0], x[6 + 3 * c], x[7 + 3 * c], x[8 + 3 * c], ref[kk, pt, c, 0],
+                     ref[kk, pt, c, 1], ref[kk, pt, c, 2], G[8 * c + 4], G[8 * c + 5],
+                     G[8 * c + 6], G[8 * c + 7], P[3 + c], P[15], P[16], F[2], F[3] == 1)
+
+
+@njit(**_JIT)
+def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, recording, work):
+    """Advance one episode by up to nsteps steps; returns (status, step index reached)."""
+    n = icfg[I_N]
+    dt = cfg[C_DT]
+    hold = icfg[I_HOLD]
+    rk4 = icfg[I_INTEG] == INTEG_RK4
+    mode = icfg[I_MODE]
+    # scalar configuration as tuples: constants in registers inside the hot loop
+    G = _gains(g, cfg[C_GAMMA])
+    b0, b1, b2 = cfg[C_B0], cfg[C_B0 + 1], cfg[C_B0 + 2]
+    i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
+    P = (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
+         cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P], cfg[C_ALPHA1],
+         cfg[C_ALPHA2], cfg[C_DELTA])
+    F = (icfg[I_CTRL], mode, icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    xs = work[4]
+    q1 = work[5]
+    q2 = work[6]
+    q3 = work[7]
+    q4 = work[8]
+    uo = work[9]
+    fo = work[10]
+    amax = cfg[C_ANGLE_MAX]
+    rmax = cfg[C_RATE_MAX]
+    h2 = 0.5 * dt
+    w = dt / 6.0
+    k = kst
+    kend = min(n, kst + nsteps)
+    while k < kend:
+        t = k * dt
+        if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
+            _held_law(x, ref, k, 0, G, P, F, uh)
+        _deriv(x, t, ref, k, 0, gust, gi, G, P, F, uh, k1, q1, uo, fo)
+        _sample(acc, k, uo, ref[k, 0, 0, 0] - x[0], ref[k, 0, 1, 0] - x[1], ref[k, 0, 2, 0] - x[2])
+        if recording:
+            _record(rec, k, t, ref, k, 0, x, fo, uo)
+        if rk4:
+            for i in range(NX):
+                xs[i] = x[i] + h2 * k1[i]
+            _deriv(xs, t + h2, ref, k, 1, gust, gi, G, P, F, uh, k2, q2, uo, fo)
+            for i in range(NX):
+                xs[i] = x[i] + h2 * k2[i]
+            _deriv(xs, t + h2, ref, k, 1, gust, gi, G, P, F, uh, k3, q3, uo, fo)
+            for i in range(NX):
+                xs[i] = x[i] + dt * k3[i]
+            _deriv(xs, t + dt, ref, k, 2, gust, gi, G, P, F, uh, k4, q4, uo, fo)
+            for i in range(NX):
+                x[i] += w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            for c in range(3):
+                for j in range(NQ):
+                    acc[NA * c + j] += w * (q1[NQ * c + j] + 2.0 * q2[NQ * c + j]
+                                            + 2.0 * q3[NQ * c + j] + q4[NQ * c + j])
+        else:
+            for i in range(NX):
+                x[i] += dt * k1[i]
+            for c in range(3):
+                for j in range(NQ):
+                    acc[NA * c + j] += dt * q1[NQ * c + j]
+        k += 1
+        # divergence: non-finite or exploding states end the run (NaN fails every comparison)
+        ok = True
+        for c in range(3):
+            if not (abs(x[c]) <= amax and abs(x[3 + c]) <= rmax):
+                ok = False
+        for i in range(6, NX):
+            if not (abs(x[i]) < 1e200):
+                ok = False
+        if not ok:
+            acc[A_TDIV] = k * dt
+            return DIVERGED, k
+    if k >= n:
+        # final grid point t_N: one more evaluation for max|e|, max|u|, TV(u) and the trace
+        if mode == MODE_SAMPLED and n % hold == 0:
+            _held_law(x, ref, n - 1, 2, G, P, F, uh)
+        _deriv(x, n * dt, ref, n - 1, 2, gust, gi, G, P, F, uh, k1, q1, uo, fo)
+        _sample(acc, n, uo, ref[n - 1, 2, 0, 0] - x[0], ref[n - 1, 2, 1, 0] - x[1],
+                ref[n - 1, 2, 2, 0] - x[2])
+        if recording:
+            _record(rec, n, n * dt, ref, n - 1, 2, x, fo, uo)
+        acc[A_TDIV] = n * dt
+        return DONE, k
+    return RUNNING, k
+
+
+@njit(**_JIT)
+def _work():
+    return np.zeros((11, NX + 3 * NQ))
+
+
+@njit(**_JIT)
+def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1):
+    rec = np.zeros((1, NREC))
+    work = _work()
+    for b in range(b0, b1):
+        if status[b] != RUNNING:
+            continue
+        st, kb = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref, gust, gidx[b],
+                              cfg, icfg, rec, False, work)
+        status[b] = st
+        k[b] = kb
+
+
+@njit(parallel=True, **_JIT)
+def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nchunks):
+    """Advance a batch of episodes by nsteps steps each, in parallel over ``nchunks`` chunks."""
+    nb = x.shape[0]
+    for ch in prange(nchunks):
+        b0 = (ch * nb) // nchunks
+        b1 = ((ch + 1) * nb) // nchunks
+        _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1)
+
+
+@njit(**_JIT)
+def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
+    """Same as :func:`advance` on the calling thread (lowest call overhead: the env's path)."""
+    _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0, x.shape[0])
+
+
+@njit(**_JIT)
+def run_traced(x, uh, acc, k, status, gains, ref, gust, gidx, cfg, icfg, rec):
+    """Run one episode (row 0) to the end, recording the trace at every grid point into rec."""
+    work = _work()
+    st, kb = _advance_one(x[0], uh[0], acc[0], k[0], gains[0], icfg[I_N], ref, gust, gidx[0],
+                          cfg, icfg, rec, True, work)
+    status[0] = st
+    k[0] = kb

@@ -1,0 +1,217 @@
+"""Readable plain-Python reference of the closed loop: the tests hold the kernel against it.
+
+Written from the paper and READING.md, independently of :mod:`quad_att_env.kernel` (no shared
+code except the input tables for the reference signal and the gust, which are data). Slow on
+purpose: plain floats, one function per equation.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .metrics import ANGLE_MAX, PENALTY, RATE_MAX
+from .references import reference_table
+from .sim import SimConfig, Simulator
+
+
+def sig(v: float, a: float, mode: str) -> float:
+    """sig(v)^a, eq. (25): |v|^a tanh(v) (Remark 6), or |v|^a sign(v) (READING #11)."""
+    shape = math.tanh(v) if mode == "tanh" else (v > 0) - (v < 0)
+    return abs(v) ** a * shape
+
+
+def nftsmc(z, r, rd, rdd, gains, b, gamma, p, mode):
+    """eq. (25)-(29) as read in READING #10, #12, #13."""
+    _, beta, k1, k2 = gains
+    e = r - z[0]
+    e_dot = rd - z[1]
+    s = e + beta * sig(e_dot, gamma, mode)
+    u_eq = (sig(e_dot, 2.0 - gamma, mode) / (beta * gamma) + rdd - z[2]) / b
+    u_r = (k1 * s + k2 * sig(s, p, mode)) / b
+    return u_eq + u_r
+
+
+def smc(z, r, rd, rdd, gains, b):
+    """eq. (55) with READING #15."""
+    _, c, k = gains[:3]
+    e = z[0] - r
+    e_dot = z[1] - rd
+    S = e_dot + c * e
+    return (-k * S - c * e_dot + rdd - z[2]) / b
+
+
+def ladrc(z, r, gains, b):
+    """eq. (56), standard reading (READING #16)."""
+    wc = gains[1]
+    return (wc ** 2 * (r - z[0]) - 2.0 * wc * z[1] - z[2]) / b
+
+
+def leso(z, y, u, b, wo):
+    """eq. (13)-(15): L = (3 w_o, 3 w_o^2, w_o^3)."""
+    l1, l2, l3 = 3 * wo, 3 * wo ** 2, wo ** 3
+    err = y - z[0]
+    return [z[1] + l1 * err, z[2] + b * u + l2 * err, l3 * err]
+
+
+def fal(e, alpha, delta):
+    """eq. (54)."""
+    if abs(e) <= delta:
+        return e / delta ** (1 - alpha)
+    return abs(e) ** alpha * math.copysign(1.0, e)
+
+
+def eso(z, y, u, b, wo, a1, a2, delta):
+    """eq. (53) with beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b (READING #17)."""
+    e = z[0] - y
+    return [z[1] - 3 * wo * e,
+            z[2] - 3 * wo ** 2 * fal(e, a1, delta) + b * u,
+            -(wo ** 3) * fal(e, a2, delta)]
+
+
+def plant(angles, rates, torque, gust, inertia):
+    """eq. (2) with the gust torques of eq. (7): returns the angular accelerations."""
+    Ixx, Iyy, Izz = inertia
+    p, q, r = rates
+    return [
+        torque[0] / Ixx + q * r * (Iyy - Izz) / Ixx + gust[0] / Ixx,
+        torque[1] / Iyy + p * r * (Izz - Ixx) / Iyy + gust[1] / Iyy,
+        torque[2] / Izz + p * q * (Ixx - Iyy) / Izz + gust[2] / Izz,
+    ]
+
+
+class Reference:
+    """The closed loop of one configuration, stepped in plain Python."""
+
+    def __init__(self, config: SimConfig, gains, seed: int = 0):
+        self.c = config
+        sim = Simulator(config)  # only for its validated input tables
+        self.ref = reference_table(config.reference, config.n_steps, config.dt).tolist()
+        self.gust = sim.gust_for(seed).tolist()
+        self.b = [float(v) for v in config.params.b]
+        scale = np.broadcast_to(np.asarray(config.inertia_scale, dtype=float), (3,))
+        self.inertia = [float(v) for v in config.params.inertia * scale]
+        self.limit = [float(v) for v in config.torque_limits()]
+        g = [float(v) for v in np.asarray(gains, dtype=float)]
+        n = sim.layout.per_channel
+        self.gains = [g[n * c: n * (c + 1)] for c in range(3)]
+
+    def control(self, c, z, ref):
+        cfg = self.c
+        r, rd, rdd = ref
+        if cfg.controller == "nftsmc-leso":
+            return nftsmc(z, r, rd, rdd, self.gains[c], self.b[c], cfg.gamma, cfg.p, cfg.sig)
+        if cfg.controller == "smc-leso":
+            return smc(z, r, rd, rdd, self.gains[c], self.b[c])
+        return ladrc(z, r, self.gains[c], self.b[c])
+
+    def derivative(self, state, t, k, point, held):
+        """d/dt of (angles, rates, z[3][3]) and the metric integrands at one stage."""
+        angles, rates, z = state
+        refs = self.ref[k][point]
+        torque = []
+        for c in range(3):
+            u = self.control(c, z[c], refs[c]) if held is None else held[c]
+            torque.append(min(max(u, -self.limit[c]), self.limit[c]))
+        acc = plant(angles, rates, torque, self.gust[k][point], self.inertia)
+        dz, integrands, f_true = [], [], []
+        for c in range(3):
+            wo = self.gains[c][0]
+            if self.c.observer == "leso":
+                dz.append(leso(z[c], angles[c], torque[c], self.b[c], wo))
+            else:
+                dz.append(eso(z[c], angles[c], torque[c], self.b[c], wo, self.c.eso_alpha1,
+                              self.c.eso_alpha2, self.c.eso_delta))
+            f = acc[c] - self.b[c] * torque[c]
+            e = refs[c][0] - angles[c]
+            fh = z[c][2]
+            integrands.append([t * e * e, e * e, e, abs(e), f, fh, f * f, fh * fh, f * fh])
+            f_true.append(f)
+        return (list(rates), acc, dz), integrands, torque, f_true
+
+    def run(self):
+        """Simulate the whole horizon; returns a dict of metrics, cost and traces."""
+        cfg = self.c
+        dt, n = cfg.dt, cfg.n_steps
+        hold = cfg.hold_steps
+        state = ([0.0] * 3, [0.0] * 3, [[0.0] * 3 for _ in range(3)])
+        integ = [[0.0] * 9 for _ in range(3)]
+        me, maxu, tv = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        u_prev = None
+        held = None
+        trace = []
+
+        def add(s, d, h):
+            return ([a + h * b for a, b in zip(s[0], d[0])],
+                    [a + h * b for a, b in zip(s[1], d[1])],
+                    [[a + h * b for a, b in zip(zc, dc)] for zc, dc in zip(s[2], d[2])])
+
+        def sample(k_ref, point, s, torque):
+            nonlocal u_prev
+            for c in range(3):
+                e = self.ref[k_ref][point][c][0] - s[0][c]
+                me[c] = max(me[c], abs(e))
+                maxu[c] = max(maxu[c], abs(torque[c]))
+                if u_prev is not None:
+                    tv[c] += abs(torque[c] - u_prev[c])
+            u_prev = list(torque)
+
+        for k in range(n):
+            t = k * dt
+            if cfg.control == "sampled" and k % hold == 0:
+                held = [self.control(c, state[2][c], self.ref[k][0][c]) for c in range(3)]
+            d1, q1, u1, f1 = self.derivative(state, t, k, 0, held)
+            sample(k, 0, state, u1)
+            trace.append((t, state, u1, f1))
+            if cfg.integrator == "rk4":
+                d2, q2, _, _ = self.derivative(add(state, d1, dt / 2), t + dt / 2, k, 1, held)
+                d3, q3, _, _ = self.derivative(add(state, d2, dt / 2), t + dt / 2, k, 1, held)
+                d4, q4, _, _ = self.derivative(add(state, d3, dt), t + dt, k, 2, held)
+                mix = _combine(d1, d2, d3, d4)
+                state = add(state, mix, dt)
+                for c in range(3):
+                    for j in range(9):
+                        integ[c][j] += dt / 6 * (q1[c][j] + 2 * q2[c][j] + 2 * q3[c][j]
+                                                 + q4[c][j])
+            else:
+                state = add(state, d1, dt)
+                for c in range(3):
+                    for j in range(9):
+                        integ[c][j] += dt * q1[c][j]
+            finite = all(math.isfinite(v) for v in state[0] + state[1] + sum(state[2], []))
+            if (not finite or any(abs(a) > ANGLE_MAX for a in state[0])
+                    or any(abs(w) > RATE_MAX for w in state[1])):
+                t_div = (k + 1) * dt
+                return {"diverged": True, "t_div": t_div,
+                        "cost": PENALTY * (2 - t_div / cfg.horizon)}
+        if cfg.control == "sampled" and n % hold == 0:
+            held = [self.control(c, state[2][c], self.ref[n - 1][2][c]) for c in range(3)]
+        _, _, uN, fN = self.derivative(state, n * dt, n - 1, 2, held)
+        sample(n - 1, 2, state, uN)
+        trace.append((n * dt, state, uN, fN))
+        T = cfg.horizon
+        out = {"diverged": False, "t_div": None, "channels": []}
+        for c in range(3):
+            itse, ise, ie, iae, sf, sfh, sff, sfhfh, sffh = integ[c]
+            mf, mh = sf / T, sfh / T
+            den = math.sqrt(max(sff / T - mf * mf, 0) * max(sfhfh / T - mh * mh, 0))
+            out["channels"].append({
+                "itse": itse, "rmse": math.sqrt(ise / T), "me": me[c], "mean_e": ie / T,
+                "mae": iae / T, "robustness": 100 * (sffh / T - mf * mh) / den if den else math.nan,
+                "max_abs_u": maxu[c], "tv_u": tv[c],
+            })
+        out["trace"] = trace
+        return out
+
+
+def _combine(d1, d2, d3, d4):
+    """RK4 weights (1, 2, 2, 1) / 6 applied to the three parts of a derivative."""
+    def mix(a, b, c, d):
+        return [(w + 2 * x + 2 * y + z) / 6 for w, x, y, z in zip(a, b, c, d)]
+    return (mix(d1[0], d2[0], d3[0], d4[0]), mix(d1[1], d2[1], d3[1], d4[1]),
+            [mix(a, b, c, d) for a, b, c, d in zip(d1[2], d2[2], d3[2], d4[2])])
+
+
+def simulate(config: SimConfig, gains, seed: int = 0) -> dict:
+    """Run the plain-Python reference for one episode."""
+    return Reference(config, gains, seed).run()

@@ -1,0 +1,340 @@
+"""Validated simulation configuration and the Python face of the compiled kernel.
+
+:class:`Simulator` turns a :class:`SimConfig` into the kernel's arrays once (reference table,
+scalar configuration, gust tables cached per seed) and exposes the three calls every other
+module uses: :meth:`Simulator.evaluate` (a batch of gain vectors, in parallel),
+:meth:`Simulator.simulate` (one episode with traces) and the resumable
+:meth:`Simulator.reset_batch` / :meth:`Simulator.advance` (the Gymnasium env's path).
+All input is checked here, before any simulation runs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numba
+import numpy as np
+
+from . import kernel as K
+from . import metrics as M
+from .gusts import GUST_LAWS, GustSpec, gust_table
+from .params import CHANNELS, CONTROLLER_CODE, PAPER_PARAMS, QuadParams, gain_layout
+from .references import make_reference, reference_table
+
+OBSERVERS = ("leso", "eso")
+INTEGRATORS = ("rk4", "euler")
+CONTROL_MODES = ("continuous", "sampled")
+SIG_MODES = ("tanh", "sign")
+
+
+def _choice(name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise ValueError(f"unknown {name} {value!r}; allowed: {list(allowed)}")
+
+
+def _vec3(name: str, value, *, allow_inf: bool = False) -> np.ndarray:
+    v = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy() \
+        if np.ndim(value) == 0 else np.asarray(value, dtype=float)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must be a number or 3 numbers (roll, pitch, yaw), got {value!r}")
+    ok = (v > 0) & (np.isfinite(v) | allow_inf)
+    if not ok.all():
+        raise ValueError(f"{name} must be > 0{'' if allow_inf else ' and finite'}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything that defines one closed loop except the gains and the gust seed.
+
+    controller     'nftsmc-leso' (eq. 25-29), 'smc-leso' (eq. 55) or 'ladrc' (eq. 56)
+    observer       'leso' (eq. 12-15) or 'eso' (eq. 53-54)
+    reference      'paper-step', 'paper-cosine', 3 step angles [rad], or a callable
+    gust           :class:`GustSpec` or a law name ('zoh', 'filtered', 'sine', 'none')
+    amplitude      gust torque scale (READING #4); overrides ``gust.amplitude`` when given
+    horizon, dt    [s]; dt must divide the horizon; RK4 (default) or Euler
+    control        'continuous' (law evaluated at every stage, the Simulink reading) or
+                   'sampled' (evaluated every ``control_period`` s and held)
+    torque_limit   None (as printed), 'paper' (Table-1-derived, READING #7) or N m (1 or 3)
+    inertia_scale  plant inertia = scale x Table 1; observers/laws keep the nominal b = 1/I
+    sig            'tanh' (eq. 25) or 'sign' (READING #11 option); gamma, p: Remark 8
+    """
+
+    controller: str = "nftsmc-leso"
+    observer: str = "leso"
+    reference: Any = "paper-step"
+    gust: Any = "zoh"
+    amplitude: float | None = None
+    horizon: float = 10.0
+    dt: float = 1e-3
+    integrator: str = "rk4"
+    control: str = "continuous"
+    control_period: float = 0.01
+    torque_limit: Any = None
+    inertia_scale: Any = 1.0
+    sig: str = "tanh"
+    gamma: float = 1.5
+    p: float = 0.5
+    eso_alpha1: float = 0.5
+    eso_alpha2: float = 0.25
+    eso_delta: float = 0.01
+    params: QuadParams = field(default=PAPER_PARAMS)
+
+    def __post_init__(self) -> None:
+        gain_layout(self.controller)
+        _choice("observer", self.observer, OBSERVERS)
+        _choice("integrator", self.integrator, INTEGRATORS)
+        _choice("control mode", self.control, CONTROL_MODES)
+        _choice("sig", self.sig, SIG_MODES)
+        make_reference(self.reference)
+        if isinstance(self.gust, str):
+            _choice("gust law", self.gust, GUST_LAWS)
+        elif not isinstance(self.gust, GustSpec):
+            raise ValueError(f"gust must be a law name {list(GUST_LAWS)} or a GustSpec, "
+                             f"got {self.gust!r}")
+        if self.amplitude is not None and not (
+                isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude)
+                and self.amplitude >= 0):
+            raise ValueError(f"gust amplitude must be a finite number >= 0, got {self.amplitude!r}")
+        for name in ("horizon", "dt", "control_period"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0 s, got {v!r}")
+        if self.horizon > M.HORIZON_MAX:
+            raise ValueError(f"horizon must be <= {M.HORIZON_MAX} s, got {self.horizon!r}")
+        n = round(self.horizon / self.dt)
+        if n < 1 or abs(n * self.dt - self.horizon) > 1e-9 * self.horizon:
+            raise ValueError(f"dt = {self.dt!r} s must divide the horizon {self.horizon!r} s "
+                             f"into a whole number of steps")
+        m = round(self.control_period / self.dt)
+        if m < 1 or abs(m * self.dt - self.control_period) > 1e-9 * self.control_period:
+            raise ValueError(f"control_period = {self.control_period!r} s must be a whole "
+                             f"multiple of dt = {self.dt!r} s")
+        if not (1.0 < self.gamma < 2.0):
+            raise ValueError(f"gamma must lie in (1, 2) (eq. 25), got {self.gamma!r}")
+        if not (0.0 < self.p < 1.0):
+            raise ValueError(f"p must lie in (0, 1) (eq. 27), got {self.p!r}")
+        if not (0 < self.eso_delta < 1) or not (0 < self.eso_alpha1 <= 1) \
+                or not (0 < self.eso_alpha2 <= 1):
+            raise ValueError("ESO needs 0 < delta < 1 and 0 < alpha <= 1 (eq. 54), got "
+                             f"delta={self.eso_delta!r}, alpha1={self.eso_alpha1!r}, "
+                             f"alpha2={self.eso_alpha2!r}")
+        self.torque_limits()
+        _vec3("inertia_scale", self.inertia_scale)
+
+    # --- derived -----------------------------------------------------------------------------
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def hold_steps(self) -> int:
+        return int(round(self.control_period / self.dt))
+
+    @property
+    def gust_spec(self) -> GustSpec:
+        spec = GustSpec(law=self.gust) if isinstance(self.gust, str) else self.gust
+        if self.amplitude is not None:
+            spec = replace(spec, amplitude=float(self.amplitude))
+        return spec
+
+    def torque_limits(self) -> np.ndarray:
+        """Torque limits (3,) in N m; inf where unlimited."""
+        tl = self.torque_limit
+        if tl is None:
+            return np.full(3, np.inf)
+        if isinstance(tl, str):
+            if tl != "paper":
+                raise ValueError(f"torque_limit must be None, 'paper' or > 0 N m, got {tl!r}")
+            return self.params.paper_torque_limit
+        return _vec3("torque_limit", tl, allow_inf=True)
+
+    def with_(self, **changes) -> "SimConfig":
+        names = {f.name for f in fields(self)}
+        bad = sorted(set(changes) - names)
+        if bad:
+            raise TypeError(f"unknown simulation option(s) {bad}; allowed: {sorted(names)}")
+        return replace(self, **changes)
+
+
+@dataclass
+class BatchState:
+    """Resumable state of B episodes (arrays laid out as in :mod:`quad_att_env.kernel`)."""
+
+    x: np.ndarray
+    uh: np.ndarray
+    acc: np.ndarray
+    k: np.ndarray
+    status: np.ndarray
+    gains: np.ndarray
+    gidx: np.ndarray
+    gust: np.ndarray
+
+    @property
+    def itse(self) -> np.ndarray:
+        """ITSE accrued so far, (B, 3)."""
+        return self.acc[:, [K.NA * c + K.A_ITSE for c in range(3)]]
+
+
+@dataclass
+class EpisodeResult:
+    """One episode: traces on the step grid, per-channel metrics, cost and divergence."""
+
+    traces: dict[str, np.ndarray]
+    metrics: dict[str, dict[str, float]]
+    cost: float
+    diverged: bool
+    t_div: float | None
+
+    def to_json(self) -> dict:
+        def clean(v):
+            return None if not np.isfinite(v) else float(v)
+        keys = ("itse", "rmse", "me", "mean_e", "mae", "robustness", "max_abs_u", "tv_u")
+        return {"metrics": {ch: {k: clean(self.metrics[ch][k]) for k in keys}
+                            for ch in CHANNELS},
+                "cost": float(self.cost), "diverged": bool(self.diverged),
+                "t_div": self.t_div}
+
+
+class Simulator:
+    """Compiled closed loop for one :class:`SimConfig`."""
+
+    def __init__(self, config: SimConfig | None = None, **overrides):
+        config = (config or SimConfig()).with_(**overrides) if overrides else (config or SimConfig())
+        self.config = config
+        self.layout = gain_layout(config.controller)
+        n, dt = config.n_steps, config.dt
+        self.ref = reference_table(config.reference, n, dt)
+        self._spec = config.gust_spec
+        self._gust_cache: dict[int, np.ndarray] = {}
+        cfg = np.zeros(K.NCFG)
+        cfg[K.C_DT] = dt
+        cfg[K.C_B0:K.C_B0 + 3] = config.params.b
+        cfg[K.C_I0:K.C_I0 + 3] = config.params.inertia * _vec3("inertia_scale", config.inertia_scale)
+        cfg[K.C_LIM0:K.C_LIM0 + 3] = config.torque_limits()
+        cfg[K.C_GAMMA] = config.gamma
+        cfg[K.C_P] = config.p
+        cfg[K.C_ALPHA1] = config.eso_alpha1
+        cfg[K.C_ALPHA2] = config.eso_alpha2
+        cfg[K.C_DELTA] = config.eso_delta
+        cfg[K.C_ANGLE_MAX] = M.ANGLE_MAX
+        cfg[K.C_RATE_MAX] = M.RATE_MAX
+        self.cfg = cfg
+        self.icfg = self._icfg(K.MODE_CONTINUOUS if config.control == "continuous"
+                               else K.MODE_SAMPLED)
+        self.icfg_torque = self._icfg(K.MODE_TORQUE)
+
+    def _icfg(self, mode: int) -> np.ndarray:
+        c = self.config
+        ic = np.zeros(K.NICFG, dtype=np.int64)
+        ic[K.I_N] = c.n_steps
+        ic[K.I_CTRL] = CONTROLLER_CODE[c.controller]
+        ic[K.I_OBS] = OBSERVERS.index(c.observer)
+        ic[K.I_INTEG] = INTEGRATORS.index(c.integrator)
+        ic[K.I_MODE] = mode
+        ic[K.I_SIG] = SIG_MODES.index(c.sig)
+        ic[K.I_FAST] = int(c.gamma == 1.5 and c.p == 0.5)
+        ic[K.I_HOLD] = c.hold_steps
+        return ic
+
+    # --- gusts -------------------------------------------------------------------------------
+    def gust_for(self, seed: int) -> np.ndarray:
+        """Gust table (N, 3, 3) for one seed; depends only on the gust law, seed and horizon."""
+        seed = _check_seed(seed)
+        tab = self._gust_cache.get(seed)
+        if tab is None:
+            tab = gust_table(self._spec, seed, self.config.n_steps, self.config.dt,
+                             self.config.params)
+            if len(self._gust_cache) > 64:
+                self._gust_cache.clear()
+            self._gust_cache[seed] = tab
+        return tab
+
+    def gust_bank(self, seeds) -> np.ndarray:
+        return np.stack([self.gust_for(s) for s in seeds])
+
+    # --- resumable batch ---------------------------------------------------------------------
+    def reset_batch(self, gains, seeds, *, check_bounds: bool = True) -> BatchState:
+        """Initial state of len(seeds) episodes (zero attitude, rates and observer state)."""
+        seeds = list(seeds)
+        g = self.layout.validate(gains, check_bounds=check_bounds)
+        if g.shape[0] == 1 and len(seeds) > 1:
+            g = np.repeat(g, len(seeds), axis=0)
+        if g.shape[0] != len(seeds):
+            raise ValueError(f"{g.shape[0]} gain rows for {len(seeds)} seeds")
+        uniq = sorted(set(seeds))
+        gust = self.gust_bank(uniq)
+        b = len(seeds)
+        return BatchState(x=np.zeros((b, K.NX)), uh=np.zeros((b, 3)), acc=np.zeros((b, K.NACC)),
+                          k=np.zeros(b, dtype=np.int64), status=np.zeros(b, dtype=np.int64),
+                          gains=self.layout.to_kernel(g),
+                          gidx=np.array([uniq.index(s) for s in seeds], dtype=np.int64),
+                          gust=gust)
+
+    def advance(self, st: BatchState, nsteps: int, *, gains=None, torque=None,
+                parallel: bool | None = None) -> BatchState:
+        """Advance every running episode by ``nsteps`` steps, with new gains or torques.
+
+        ``gains`` (B, d) replaces the gain vectors (bounds are the caller's business: the env
+        maps its action box onto them). ``torque`` (B, 3) in N m switches these steps to
+        external torque, held over the call (the env's torque mode; limits still apply).
+        """
+        if gains is not None:
+            st.gains[:] = self.layout.to_kernel(self.layout.validate(gains, check_bounds=False))
+        icfg = self.icfg
+        if torque is not None:
+            tq = np.asarray(torque, dtype=float).reshape(st.x.shape[0], 3)
+            if not np.all(np.isfinite(tq)):
+                raise ValueError(f"torques must be finite, got {tq!r}")
+            st.uh[:] = tq
+            icfg = self.icfg_torque
+        self._run(st, int(nsteps), icfg, parallel)
+        return st
+
+    def _run(self, st: BatchState, nsteps: int, icfg, parallel) -> None:
+        b = st.x.shape[0]
+        nthreads = numba.get_num_threads()
+        if parallel is None:
+            parallel = b > 1 and nthreads > 1
+        if parallel:
+            K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref, st.gust,
+                      st.gidx, self.cfg, icfg, min(b, nthreads))
+        else:
+            K.advance_serial(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
+                             st.gust, st.gidx, self.cfg, icfg)
+
+    # --- whole episodes ----------------------------------------------------------------------
+    def run_batch(self, gains, seeds, parallel: bool | None = None) -> BatchState:
+        st = self.reset_batch(gains, seeds)
+        self._run(st, self.config.n_steps, self.icfg, parallel)
+        return st
+
+    def simulate(self, gains, seed: int = 0, weights=(1.0, 1.0, 1.0)) -> EpisodeResult:
+        """One episode with traces at every grid point t_0 .. t_N."""
+        st = self.reset_batch(gains, [seed])
+        if st.x.shape[0] != 1:
+            raise ValueError("simulate takes one gain vector")
+        n = self.config.n_steps
+        rec = np.full((n + 1, K.NREC), np.nan)
+        K.run_traced(st.x, st.uh, st.acc, st.k, st.status, st.gains, self.ref, st.gust, st.gidx,
+                     self.cfg, self.icfg, rec)
+        kk = int(st.k[0])
+        diverged = bool(st.status[0] == K.DIVERGED)
+        rec = rec[: kk + 1] if not diverged else rec[:kk]
+        traces = {
+            "t": rec[:, 0], "reference": rec[:, 1:4], "angle": rec[:, 4:7],
+            "rate": rec[:, 7:10], "observer": rec[:, 10:19].reshape(-1, 3, 3),
+            "disturbance": rec[:, 19:22], "torque": rec[:, 22:25],
+        }
+        mets = M.from_accumulators(st.acc)
+        metrics = {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS}
+        c = float(M.cost(st.acc, st.status, weights, self.config.horizon)[0])
+        return EpisodeResult(traces, metrics, c, diverged,
+                             float(st.acc[0, K.A_TDIV]) if diverged else None)
+
+
+def _check_seed(seed) -> int:
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"gust seed must be an integer >= 0, got {seed!r}")
+    return int(seed)

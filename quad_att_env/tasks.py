@@ -1,0 +1,147 @@
+"""Named tuning problems: a closed loop, a gust bank and a cost, over a documented gain box.
+
+``make_task("paper-step")``    Case 1: steps [1, -1, 0.5] rad from t = 0, zoh gust amplitude 1,
+                               10 s, cost = ITSE summed over roll, pitch and yaw (unnormalised,
+                               READING #23).
+``make_task("paper-cosine")``  Case 3: roll follows eq. (52), pitch and yaw hold 0, gust x10 on
+                               every channel, 10 s, cost = roll ITSE (READING #20).
+
+Overrides (keyword arguments): any :class:`~quad_att_env.sim.SimConfig` field (controller,
+observer, reference, gust, amplitude, horizon, dt, integrator, control, control_period,
+torque_limit, inertia_scale, sig, gamma, p, ...), plus ``seed`` (one gust seed), ``seeds`` (a
+bank: the cost is averaged over it) and ``weights`` (per-channel ITSE weights).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernel as K
+from . import metrics as M
+from .params import GainLayout, paper_gains
+from .sim import EpisodeResult, SimConfig, Simulator, _check_seed
+
+TASKS = {
+    "paper-step": dict(config=dict(reference="paper-step", amplitude=1.0),
+                       weights=(1.0, 1.0, 1.0)),
+    "paper-cosine": dict(config=dict(reference="paper-cosine", amplitude=10.0),
+                         weights=(1.0, 0.0, 0.0)),
+}
+
+
+@dataclass(frozen=True)
+class Space:
+    """The box searched over: names, units, bounds and which coordinates are log-scaled.
+
+    ``from_unit`` maps the unit cube onto the box (geometric where ``log``), ``to_unit`` back;
+    ``from_symmetric`` maps [-1, 1] (the env's action box) the same way.
+    """
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    log: np.ndarray
+
+    @classmethod
+    def from_layout(cls, layout: GainLayout) -> "Space":
+        return cls(layout.names, layout.units, np.array(layout.lower), np.array(layout.upper),
+                   np.array(layout.log, dtype=bool))
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    def from_unit(self, u) -> np.ndarray:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        lin = self.lower + u * (self.upper - self.lower)
+        geo = self.lower * (self.upper / self.lower) ** u
+        return np.clip(np.where(self.log, geo, lin), self.lower, self.upper)
+
+    def to_unit(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        lin = (x - self.lower) / (self.upper - self.lower)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            geo = np.log(x / self.lower) / np.log(self.upper / self.lower)
+        return np.where(self.log, geo, lin)
+
+    def from_symmetric(self, a) -> np.ndarray:
+        return self.from_unit((np.asarray(a, dtype=float) + 1.0) / 2.0)
+
+    def to_symmetric(self, x) -> np.ndarray:
+        return 2.0 * self.to_unit(x) - 1.0
+
+
+class Task:
+    """A tuning problem. ``evaluate(gains (B, d)) -> costs (B,)``, finite for every input.
+
+    The cost of a gain vector is the weighted ITSE averaged over the gust bank ``seeds``. If any
+    scenario diverges the cost is ``PENALTY * (2 - mean(t_end / T))`` (t_end = T for scenarios
+    that did not diverge): in [1e9, 2e9], below every run that did not diverge (see
+    :mod:`quad_att_env.metrics`).
+    """
+
+    def __init__(self, name: str, config: SimConfig, seeds: tuple[int, ...], weights):
+        self.name = name
+        self.config = config
+        self.seeds = tuple(_check_seed(s) for s in seeds)
+        if not self.seeds:
+            raise ValueError("a task needs at least one gust seed")
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (3,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError(f"weights must be 3 finite numbers >= 0, not all 0, got {weights!r}")
+        self.weights = w
+        self.simulator = Simulator(config)
+        self.space = Space.from_layout(self.simulator.layout)
+        self.penalty = M.PENALTY
+
+    def __repr__(self) -> str:
+        return (f"Task({self.name!r}, controller={self.config.controller!r}, "
+                f"seeds={self.seeds}, dim={self.space.dim})")
+
+    @property
+    def horizon(self) -> float:
+        return self.config.horizon
+
+    def paper_gains(self) -> np.ndarray:
+        return paper_gains(self.config.controller)
+
+    def evaluate(self, gains, seeds=None, parallel: bool | None = None) -> np.ndarray:
+        """Costs (B,) of gain vectors (B, d) (or one (d,)), averaged over the gust bank."""
+        g = self.simulator.layout.validate(gains)
+        seeds = self.seeds if seeds is None else tuple(_check_seed(s) for s in seeds)
+        b, s = g.shape[0], len(seeds)
+        st = self.simulator.run_batch(np.repeat(g, s, axis=0), list(seeds) * b, parallel)
+        c = M.cost(st.acc, st.status, self.weights, self.horizon).reshape(b, s)
+        div = (st.status == K.DIVERGED).reshape(b, s)
+        t_end = st.acc[:, K.A_TDIV].reshape(b, s)
+        pen = M.PENALTY * (2.0 - t_end.mean(axis=1) / self.horizon)
+        return np.where(div.any(axis=1), pen, c.mean(axis=1))
+
+    def simulate(self, gains, seed: int | None = None) -> EpisodeResult:
+        """One episode with traces (default: the first seed of the bank)."""
+        return self.simulator.simulate(gains, self.seeds[0] if seed is None else seed,
+                                       weights=self.weights)
+
+
+def make_task(name: str = "paper-step", **overrides) -> Task:
+    """Build a named task; see the module docstring for the overrides."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; allowed: {sorted(TASKS)}")
+    spec = TASKS[name]
+    seeds = overrides.pop("seeds", None)
+    seed = overrides.pop("seed", None)
+    if seeds is not None and seed is not None:
+        raise TypeError("give either seed or seeds, not both")
+    if seeds is None:
+        seeds = (0,) if seed is None else (seed,)
+    elif np.ndim(seeds) == 0:
+        raise ValueError(f"seeds must be a sequence of integers, got {seeds!r}")
+    weights = overrides.pop("weights", spec["weights"])
+    cfg = SimConfig().with_(**{**spec["config"], **overrides})
+    return Task(name, cfg, tuple(seeds), weights)
+
+
+def available_tasks() -> list[str]:
+    return sorted(TASKS)

@@ -1,0 +1,74 @@
+"""The compiled kernel equals the readable plain-Python reference (quad_att_env.pyref).
+
+Tolerances: the angles agree to ~1e-15 for every smooth law. The observer's x3_hat integrates
+w_o^3 (y - x1_hat), a difference of nearly equal numbers, so its last-bit rounding differences
+grow to ~1e-11 of its peak; torques follow at ~1e-13. Two configurations amplify rounding by
+construction and get looser, stated tolerances: the ESO (fal's slope delta^(alpha-1) = 31.6 on
+top of w_o^3 ~ 1e8) and sig = sign (a discontinuous law: a last-bit difference in e_dot near 0
+flips the sign one stage earlier or later).
+"""
+import numpy as np
+import pytest
+
+from quad_att_env import SimConfig, Simulator, paper_gains, pyref
+from quad_att_env.params import CHANNELS
+
+SMOOTH = dict(angle=1e-13, z=1e-10, u=1e-11, metric=1e-12, fragile=1e-10)
+CASES = {
+    "nftsmc-default": (dict(), SMOOTH),
+    "smc-leso": (dict(controller="smc-leso"), SMOOTH),
+    "ladrc-cosine-x10": (dict(controller="ladrc", reference="paper-cosine", amplitude=10.0),
+                         SMOOTH),
+    "euler": (dict(integrator="euler", dt=1e-4), SMOOTH),
+    "sampled-limited": (dict(control="sampled", torque_limit="paper"), SMOOTH),
+    "filtered-mismatch": (dict(gust="filtered", inertia_scale=(1.2, 0.8, 1.1)), SMOOTH),
+    "general-pow": (dict(gamma=1.7, p=0.6, gust="none", reference=(0.3, -0.2, 0.1)), SMOOTH),
+    "eso": (dict(observer="eso", dt=1e-4, horizon=0.3),
+            dict(angle=1e-12, z=1e-8, u=1e-9, metric=1e-10, fragile=1e-8)),
+    "sign-sine": (dict(sig="sign", gust="sine"),
+                  dict(angle=1e-8, z=1e-6, u=1e-4, metric=1e-7, fragile=1e-5)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_kernel_equals_plain_python(name):
+    kw, tol = CASES[name]
+    kw = dict(kw)
+    kw.setdefault("horizon", 0.5)
+    cfg = SimConfig(**kw)
+    gains = paper_gains(cfg.controller)
+    ref = pyref.simulate(cfg, gains, seed=3)
+    ker = Simulator(cfg).simulate(gains, seed=3)
+    assert not ref["diverged"] and not ker.diverged
+    angles = np.array([s[0] for _, s, _, _ in ref["trace"]])
+    z = np.array([s[2] for _, s, _, _ in ref["trace"]])
+    u = np.array([uu for _, _, uu, _ in ref["trace"]])
+    assert ker.traces["angle"].shape == angles.shape == (cfg.n_steps + 1, 3)
+    np.testing.assert_allclose(ker.traces["angle"], angles, rtol=0, atol=tol["angle"])
+    zscale = np.abs(z).max(axis=(0, 1))  # peak of each observer state over all channels
+    np.testing.assert_array_less(np.abs(ker.traces["observer"] - z).max(axis=0) / zscale,
+                                 tol["z"])
+    uscale = np.maximum(np.abs(u).max(axis=0), 1e-3)
+    np.testing.assert_array_less(np.abs(ker.traces["torque"] - u).max(axis=0) / uscale, tol["u"])
+    for c, ch in enumerate(CHANNELS):
+        for m in ("itse", "rmse", "me", "mean_e", "mae", "max_abs_u"):
+            assert ker.metrics[ch][m] == pytest.approx(ref["channels"][c][m], rel=tol["metric"],
+                                                       abs=1e-15), m
+        # robustness and TV(u) are differences of large sums: cancellation costs digits
+        assert ker.metrics[ch]["tv_u"] == pytest.approx(ref["channels"][c]["tv_u"],
+                                                        rel=tol["fragile"])
+        # eq. (51) is undefined when the true disturbance is constant (yaw with no gust: f = 0
+        # up to rounding, which the kernel computes as exactly 0 and reports as NaN)
+        if np.std(ker.traces["disturbance"][:, c]) > 1e-9:
+            assert ker.metrics[ch]["robustness"] == pytest.approx(
+                ref["channels"][c]["robustness"], rel=tol["fragile"])
+
+
+def test_reference_detects_divergence_like_kernel():
+    cfg = SimConfig(horizon=0.05)
+    g = np.array(Simulator(cfg).layout.upper)
+    ref = pyref.simulate(cfg, g, seed=0)
+    ker = Simulator(cfg).simulate(g, seed=0)
+    assert ref["diverged"] and ker.diverged
+    assert ref["t_div"] == pytest.approx(ker.t_div)
+    assert ref["cost"] == pytest.approx(ker.cost)

@@ -1,0 +1,64 @@
+"""Every bad input is refused with a ValueError naming the value, before any simulation."""
+import numpy as np
+import pytest
+
+from quad_att_env import make_task, paper_gains
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(controller="pid"), "unknown controller 'pid'"),
+    (dict(reference="ramp"), "unknown reference 'ramp'"),
+    (dict(gust="storm"), "unknown gust law 'storm'"),
+    (dict(observer="kalman"), "unknown observer"),
+    (dict(integrator="rk45"), "unknown integrator"),
+    (dict(dt=3e-3), "must divide the horizon"),
+    (dict(dt=-1e-3), "dt must be"),
+    (dict(amplitude=-1.0), "amplitude"),
+    (dict(amplitude=float("nan")), "amplitude"),
+    (dict(torque_limit=-2.0), "torque_limit"),
+    (dict(torque_limit="max"), "torque_limit"),
+    (dict(inertia_scale=0.0), "inertia_scale"),
+    (dict(horizon=1000.0), "horizon"),
+    (dict(control_period=0.0105), "multiple of dt"),
+    (dict(gamma=2.5), "gamma"),
+    (dict(reference=(1.0, 2.0)), "3 finite angles"),
+    (dict(reference=(50.0, 0.0, 0.0)), "within"),
+])
+def test_bad_config_is_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        make_task("paper-step", **kw).evaluate(paper_gains())
+
+
+def test_unknown_option_is_a_type_error():
+    with pytest.raises(TypeError, match="unknown simulation option"):
+        make_task("paper-step", gusts="zoh")
+    with pytest.raises(ValueError, match="unknown task"):
+        make_task("paper-ramp")
+
+
+@pytest.mark.parametrize("gains, match", [
+    (np.ones(11), "expects 12 gains"),
+    (np.ones((2, 3, 4)), "expects 12 gains"),
+    (np.r_[np.nan, paper_gains()[1:]], "must be finite"),
+    (np.r_[5000.0, paper_gains()[1:]], r"w_o_phi \(row 0\) = 5000.0 is outside"),
+    (np.r_[paper_gains()[:1], -0.1, paper_gains()[2:]], "beta_phi"),
+])
+def test_bad_gains_are_refused(gains, match):
+    task = make_task("paper-step")
+    with pytest.raises(ValueError, match=match):
+        task.evaluate(gains)
+
+
+def test_bad_seed_is_refused():
+    with pytest.raises(ValueError, match="seed"):
+        make_task("paper-step", seed=-1)
+    with pytest.raises(ValueError, match="seed"):
+        make_task("paper-step", seed=1.5)
+
+
+def test_paper_presets_are_inside_the_documented_bounds():
+    for ctrl in ("nftsmc-leso", "smc-leso", "ladrc"):
+        task = make_task("paper-step", controller=ctrl)
+        g = paper_gains(ctrl)
+        assert np.all((task.space.lower <= g) & (g <= task.space.upper))
+        np.testing.assert_allclose(task.space.from_unit(task.space.to_unit(g)), g, rtol=1e-12)
