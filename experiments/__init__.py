@@ -1,0 +1,1 @@
+"""experiments: ties `optimizers` to `quad_att_env` tasks (tuning runs, benchmarks, the CLI)."""

@@ -1,0 +1,98 @@
+"""`quadatt bench`: every speed figure of the project, as ratios against baselines measured in
+the same command (machines here are shared and noisy: medians and ratios, never one time).
+
+Sections: ``kernel`` (single episode, batches of 20 and 1000, the plain-Python reference,
+scipy's solve_ivp, an equivalent C -O3 loop), ``env`` (single env vs CartPole-v1, vector env vs
+the batch kernel), ``optimizers`` (ask + tell overhead per evaluation vs one simulated episode).
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+SECTIONS = ("kernel", "env", "optimizers")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def print_rows(rows, file=sys.stdout) -> None:
+    cols = ("section", "name", "value", "unit", "baseline", "ratio", "target", "ok")
+    table = [[_fmt(r.get(c)) for c in cols] for r in rows]
+    widths = [max(len(c), *(len(t[i]) for t in table)) if table else len(c)
+              for i, c in enumerate(cols)]
+    print("  ".join(c.ljust(w) for c, w in zip(cols, widths)), file=file)
+    for t in table:
+        print("  ".join(v.ljust(w) for v, w in zip(t, widths)), file=file)
+
+
+def optimizer_rows(episode_seconds: float | None, repeats: int, quick: bool) -> list[dict]:
+    from optimizers.bench import overhead_rows
+
+    names = ["afoa", "foa", "iga", "random", "sobol", "de", "cmaes", "one-plus-one-es"]
+    rows = []
+    for r in overhead_rows(dim=12, budget=2000, names=names, repeats=repeats):
+        us = float(r["us_per_eval"])
+        row = {"name": f"optimizer overhead {r['name']} (ask+tell, d=12, budget 2000)",
+               "value": us, "unit": "us/eval", "target": "<= 100 us/eval"
+               if r["name"] in ("afoa", "foa", "iga", "random", "sobol", "de") else None}
+        if episode_seconds:
+            row["baseline"] = "one 10 s episode"
+            row["ratio"] = us * 1e-6 / episode_seconds  # share of an episode's cost
+        if row["target"]:
+            row["ok"] = us <= 100.0
+        rows.append(row)
+    return rows
+
+
+def run_bench(sections=SECTIONS, repeats: int = 5, quick: bool = False) -> list[dict]:
+    rows: list[dict] = []
+    episode = None
+    if "kernel" in sections:
+        from quad_att_env.bench import kernel_rows
+
+        for r in kernel_rows(repeats=repeats, quick=quick):
+            rows.append({"section": "kernel", **r})
+            if episode is None and "single" in r["name"] and r.get("unit") in ("s", "s/episode"):
+                episode = float(r["value"])
+    if "env" in sections:
+        from quad_att_env.bench_env import env_rows
+
+        rows += [{"section": "env", **r} for r in env_rows(repeats=repeats)]
+    if "optimizers" in sections:
+        rows += [{"section": "optimizers", **r}
+                 for r in optimizer_rows(episode, repeats=max(3, repeats // 2), quick=quick)]
+    return rows
+
+
+def add_parser(sub):
+    p = sub.add_parser("bench", help="benchmarks, as ratios against same-run baselines")
+    p.add_argument("--only", default=",".join(SECTIONS),
+                   help=f"comma-separated sections out of {list(SECTIONS)}")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--quick", action="store_true", help="fewer/shorter baselines")
+    p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    sections = tuple(s.strip() for s in args.only.split(",") if s.strip())
+    bad = [s for s in sections if s not in SECTIONS]
+    if bad or args.repeats < 1:
+        print(f"quadatt bench: error: sections must be among {list(SECTIONS)} and repeats >= 1, "
+              f"got {args.only!r}, {args.repeats}", file=sys.stderr)
+        return 2
+    rows = run_bench(sections, repeats=args.repeats, quick=args.quick)
+    print_rows(rows)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1, default=str)
+    return 0

@@ -1,0 +1,27 @@
+"""The `quadatt` command: simulate, tune, bench."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from quad_att_env import cli as sim_cli
+
+    from . import bench, tune
+
+    p = argparse.ArgumentParser(prog="quadatt", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    sim_cli.add_parser(sub)
+    tune.add_parser(sub)
+    bench.add_parser(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

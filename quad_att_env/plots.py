@@ -1,0 +1,62 @@
+"""Figures in the style of the paper's Fig. 4-7 (matplotlib, imported lazily)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .params import CHANNELS
+
+
+def _plt():
+    try:
+        import matplotlib
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - matplotlib is a core dependency
+        raise ImportError("plotting needs matplotlib: pip install matplotlib") from exc
+    return plt
+
+
+def episode_figure(result, title: str = ""):
+    """Attitude vs reference, torques, and true vs estimated lumped disturbance per channel."""
+    plt = _plt()
+    tr = result.traces
+    t = tr["t"]
+    fig, axes = plt.subplots(3, 3, figsize=(13, 8), sharex=True)
+    for c, ch in enumerate(CHANNELS):
+        ax = axes[0, c]
+        ax.plot(t, tr["reference"][:, c], "k--", lw=1, label="reference")
+        ax.plot(t, tr["angle"][:, c], lw=1.2, label="angle")
+        ax.set_title(f"{ch} (Fig. 5)")
+        ax.set_ylabel("rad")
+        ax = axes[1, c]
+        ax.plot(t, tr["torque"][:, c], lw=1)
+        ax.set_ylabel("torque [N m] (Fig. 7)")
+        ax = axes[2, c]
+        ax.plot(t, tr["disturbance"][:, c], lw=1, label="true f")
+        ax.plot(t, tr["observer"][:, c, 2], lw=1, ls=":", label="LESO x3_hat")
+        ax.set_ylabel("rad/s^2 (Fig. 4)")
+        ax.set_xlabel("t [s]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[2, 0].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def save_episode_figure(result, path: str, title: str = "") -> None:
+    fig = episode_figure(result, title)
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+
+
+def render_rgb(result, width: int = 640, height: int = 480) -> np.ndarray:
+    """The episode figure as an (H, W, 3) uint8 array."""
+    plt = _plt()
+    fig = episode_figure(result)
+    fig.set_size_inches(width / 100, height / 100)
+    fig.set_dpi(100)
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return img
