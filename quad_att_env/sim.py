@@ -208,6 +208,8 @@ class Simulator:
         self.ref = reference_table(config.reference, n, dt)
         self._spec = config.gust_spec
         self._gust_cache: dict[int, np.ndarray] = {}
+        self._bank_key: tuple | None = None
+        self._bank = None
         cfg = np.zeros(K.NCFG)
         cfg[K.C_DT] = dt
         cfg[K.C_B0:K.C_B0 + 3] = config.params.b
@@ -252,7 +254,12 @@ class Simulator:
         return tab
 
     def gust_bank(self, seeds) -> np.ndarray:
-        return np.stack([self.gust_for(s) for s in seeds])
+        """Stacked gust tables (S, N, 3, 3); the last bank is kept (tasks reuse theirs)."""
+        key = tuple(seeds)
+        if self._bank_key != key:
+            self._bank = np.stack([self.gust_for(s) for s in key])
+            self._bank_key = key
+        return self._bank
 
     # --- resumable batch ---------------------------------------------------------------------
     def reset_batch(self, gains, seeds, *, check_bounds: bool = True) -> BatchState:
@@ -264,12 +271,13 @@ class Simulator:
         if g.shape[0] != len(seeds):
             raise ValueError(f"{g.shape[0]} gain rows for {len(seeds)} seeds")
         uniq = sorted(set(seeds))
+        pos = {s: i for i, s in enumerate(uniq)}
         gust = self.gust_bank(uniq)
         b = len(seeds)
         return BatchState(x=np.zeros((b, K.NX)), uh=np.zeros((b, 3)), acc=np.zeros((b, K.NACC)),
                           k=np.zeros(b, dtype=np.int64), status=np.zeros(b, dtype=np.int64),
                           gains=self.layout.to_kernel(g),
-                          gidx=np.array([uniq.index(s) for s in seeds], dtype=np.int64),
+                          gidx=np.array([pos[s] for s in seeds], dtype=np.int64),
                           gust=gust)
 
     def advance(self, st: BatchState, nsteps: int, *, gains=None, torque=None,
