@@ -1,0 +1,45 @@
+"""Generic ask/tell black-box search over a box (searched as the unit cube).
+
+Knows nothing of quadrotors: never imports ``quad_att_env`` or ``experiments``.
+
+>>> import optimizers
+>>> opt = optimizers.make("cmaes", dim=3, budget=50, seed=1)
+>>> res = optimizers.minimize(lambda X: ((X - 0.3) ** 2).sum(axis=1), opt)
+>>> res.n_evals
+50
+"""
+
+from __future__ import annotations
+
+from .base import Box, CallbackInfo, Optimizer, Result, minimize, replay
+from .baselines import (DifferentialEvolution, NelderMead, OnePlusOneES, RandomSearch,
+                        SobolSearch)
+from .cmaes import CMAES
+from .foa import DirectFOA, SmellFOA
+from .ga import IGA
+from .registry import available, make, register
+from .rl import SB3Bandit
+
+__all__ = ["available", "make", "register", "minimize", "Box", "Optimizer", "replay",
+           "Result", "CallbackInfo"]
+
+# ---- the registered, configured optimizers -------------------------------------------------
+register("foa", SmellFOA, step="fixed",
+         description="Pan's FOA (2012), eq. (44)-(47), S = 1/Dist encoding, fixed step R = 1")
+register("foa-direct", DirectFOA, step="fixed",
+         description="FOA, direct encoding, radius shrinking geometrically 0.25 -> 1e-3")
+register("afoa", SmellFOA, step="adaptive",
+         description="AFOA (Ding & Li 2020), eq. (48)-(49), S = 1/Dist encoding")
+register("afoa-direct", DirectFOA, step="adaptive",
+         description="AFOA step law eq. (48) on the direct encoding (h_unit = 0.02)")
+register("iga", IGA, description="real-coded GA, SBX + polynomial mutation, bounded "
+                                 "Srinivas-Patnaik adaptive probabilities, elitism")
+register("random", RandomSearch, description="uniform random search")
+register("sobol", SobolSearch, description="scrambled Sobol' sequence")
+register("cmaes", CMAES, description="pycma CMA-ES in the unit cube with restarts")
+register("de", DifferentialEvolution, description="DE/rand/1/bin, bounce-back")
+register("one-plus-one-es", OnePlusOneES, description="(1+1)-ES, 1/5th rule, restarts")
+register("nelder-mead", NelderMead, description="Nelder-Mead (adaptive coefficients), restarts")
+register("ppo", SB3Bandit, algo="ppo", description="SB3 PPO on a one-step bandit")
+register("sac", SB3Bandit, algo="sac", description="SB3 SAC on a one-step bandit")
+register("td3", SB3Bandit, algo="td3", description="SB3 TD3 on a one-step bandit")

@@ -1,0 +1,102 @@
+"""CMA-ES through pycma (``cma.CMAEvolutionStrategy``) in the unit cube, no global seeding.
+
+* bounds ``[0, 1]`` (pycma's ``BoundTransform``), ``x0`` uniform in the cube from ``self.rng``
+  (or given), ``sigma0 = 0.3``, default population ``4 + 3 ln d``;
+* pycma's normal draws are injected via the ``randn`` option (a picklable callable over
+  ``self.rng``) and ``seed`` is NaN, so pycma never calls ``np.random.seed`` (its seed 0 would
+  mean "from time") -- a test checks ``np.random.get_state()`` is unchanged by a run;
+* restarts (same population size, new ``x0`` from ``self.rng``) when pycma's own termination
+  criteria fire (``tolx``, ``tolfun``, ...) -- the budget is the only stop reason;
+* the budget is exact: the last batch is cut to the remaining evaluations and not told to
+  pycma (which needs a full population).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Optimizer, check_range
+
+__all__ = ["CMAParams", "CMAES"]
+
+
+class _Randn:
+    """``randn(*shape)`` over a numpy Generator, picklable (a pycma ``randn`` option)."""
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+
+    def __call__(self, *shape):
+        return self.rng.standard_normal(shape)
+
+
+@dataclass(frozen=True)
+class CMAParams:
+    sigma0: float = 0.3          # initial step, unit-cube units
+    popsize: int = 0             # 0 -> pycma default 4 + floor(3 ln d)
+    x0: tuple | None = None      # start point in the cube; None -> uniform from the rng
+
+    def __post_init__(self):
+        check_range("sigma0", self.sigma0, 0, 1, lo_open=True)
+        if isinstance(self.popsize, bool) or not isinstance(self.popsize, (int, np.integer)) \
+                or self.popsize < 0 or self.popsize == 1:
+            raise ValueError(f"popsize must be 0 (default) or an int >= 2, got {self.popsize!r}")
+        if self.x0 is not None:
+            x0 = np.asarray(self.x0, dtype=float)
+            if x0.ndim != 1 or np.any(~np.isfinite(x0)) or np.any((x0 < 0) | (x0 > 1)):
+                raise ValueError(f"x0 must be a 1-D point in [0, 1]^d, got {self.x0!r}")
+
+
+class CMAES(Optimizer):
+    """pycma CMA-ES in ``[0, 1]^d`` with restarts; see the module docstring."""
+
+    def __init__(self, dim, budget, seed=None, **params):
+        p = CMAParams(**params)
+        super().__init__(dim, budget, seed)
+        if p.x0 is not None and len(p.x0) != self.dim:
+            raise ValueError(f"x0 must have {self.dim} entries, got {len(p.x0)}")
+        self.params = p
+        self.popsize = p.popsize or 4 + int(3 * np.log(self.dim))
+        self.restarts = 0
+        self.es = None
+        self._sol = None
+
+    @property
+    def batch_size(self):
+        return self.popsize
+
+    def _new_es(self):
+        import cma  # noqa: PLC0415 - heavy import only when used
+
+        x0 = np.asarray(self.params.x0, dtype=float) if (self.params.x0 is not None
+                                                         and self.restarts == 0) \
+            else self.rng.random(self.dim)
+        opts = {
+            "bounds": [0.0, 1.0],
+            "popsize": self.popsize,
+            "randn": _Randn(self.rng),
+            "seed": np.nan,            # never touch numpy's global generator
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+            "maxfevals": np.inf,
+            "tolflatfitness": 10**9,   # a flat batch is no reason to stop: the budget is
+        }
+        self.es = cma.CMAEvolutionStrategy(x0, self.params.sigma0, opts)
+
+    def _ask(self):
+        if self.es is None:
+            self._new_es()
+        self._sol = self.es.ask()
+        return np.array(self._sol)
+
+    def _tell(self, U, costs):
+        # ---- update the distribution (pycma keeps the genotypes of its own asks) -----------
+        self.es.tell(self._sol, costs.tolist())
+        self._sol = None
+        # ---- restart on pycma's own termination -----------------------------------------
+        if self.es.stop():
+            self.restarts += 1
+            self.es = None

@@ -1,0 +1,178 @@
+"""Improved genetic algorithm (IGA): real-coded, adaptive crossover/mutation probabilities.
+
+Operators (all vectorised over the population, bounds = the unit cube):
+
+* binary tournament selection (the lower cost wins; ties to the first drawn);
+* bounded SBX (Deb & Agrawal 1995), ``eta_c = 15``, each variable of a crossing pair crossed
+  with probability 0.5, children swapped with probability 0.5 (Deb's reference code);
+* bounded polynomial mutation (Deb & Goyal 1996), ``eta_m = 20``;
+* elitism: the ``n_elite`` best of the old population replace the worst children.
+
+Adaptive probabilities: Srinivas & Patnaik (1994) in the *bounded linear* form (minimising the
+cost ``c``; ``c_min``, ``c_mean`` of the current population), which never gives ``p = 0`` to the
+best individual (the flaw of the original, where the best is never crossed or mutated):
+
+    p_c = pc_max - (pc_max - pc_min) (c_mean - c') / (c_mean - c_min)   if c' <= c_mean
+    p_c = pc_max                                                         otherwise
+    p_m = pm_max - (pm_max - pm_min) (c_mean - c)  / (c_mean - c_min)   if c  <= c_mean
+    p_m = pm_max                                                         otherwise
+
+``c'`` is the lower cost of the two parents (per pair crossover probability); ``c`` is the cost of
+the parent in the child's slot (the child is not evaluated yet). ``p_m`` is a per-variable rate,
+given as expected mutated variables per child: rate = ``p_m / d``. Defaults ``pc`` in
+``[0.6, 0.9]``, ``pm`` in ``[0.5, 2] / d``. If ``c_mean == c_min`` (flat population) the ``_max``
+values are used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Optimizer, check_range
+
+__all__ = ["IGAParams", "IGA", "sbx", "polynomial_mutation", "adaptive_probability"]
+
+
+@dataclass(frozen=True)
+class IGAParams:
+    pop_size: int = 40       # individuals per generation (even)
+    eta_c: float = 15.0      # SBX distribution index
+    eta_m: float = 20.0      # polynomial mutation distribution index
+    pc_min: float = 0.6      # bounded adaptive crossover probability range
+    pc_max: float = 0.9
+    pm_min: float = 0.5      # bounded adaptive mutation range, expected mutated variables/child
+    pm_max: float = 2.0
+    n_elite: int = 2         # elites kept from the old population
+    tournament: int = 2      # tournament size
+
+    def __post_init__(self):
+        for k, lo in (("pop_size", 2), ("n_elite", 0), ("tournament", 1)):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{k} must be an int >= {lo}, got {v!r}")
+        if self.pop_size % 2:
+            raise ValueError(f"pop_size must be even (pairs of parents), got {self.pop_size!r}")
+        if self.n_elite >= self.pop_size:
+            raise ValueError(f"n_elite must be < pop_size={self.pop_size}, got {self.n_elite!r}")
+        check_range("eta_c", self.eta_c, 0, None)
+        check_range("eta_m", self.eta_m, 0, None)
+        check_range("pc_min", self.pc_min, 0, 1)
+        check_range("pc_max", self.pc_max, self.pc_min, 1)
+        check_range("pm_min", self.pm_min, 0, None)
+        check_range("pm_max", self.pm_max, self.pm_min, None)
+
+
+def adaptive_probability(c, c_min: float, c_mean: float, p_min: float, p_max: float):
+    """Bounded linear Srinivas-Patnaik probability for costs ``c`` (minimisation)."""
+    c = np.asarray(c, dtype=float)
+    span = c_mean - c_min
+    if not span > 0.0:
+        return np.full(c.shape, p_max)
+    p = p_max - (p_max - p_min) * (c_mean - c) / span
+    return np.where(c <= c_mean, p, p_max)
+
+
+def sbx(rng: np.random.Generator, y1: np.ndarray, y2: np.ndarray, eta: float,
+        p_var: float = 0.5, lo: float = 0.0, hi: float = 1.0):
+    """Bounded SBX on parent arrays ``(m, d)``; returns two children arrays."""
+    a = np.minimum(y1, y2)
+    b = np.maximum(y1, y2)
+    diff = b - a
+    m, d = a.shape
+    u = rng.random((m, d))
+    do = (rng.random((m, d)) < p_var) & (diff > 1e-14)
+    safe = np.where(diff > 1e-14, diff, 1.0)
+    e1 = 1.0 / (eta + 1.0)
+
+    def beta_q(beta):
+        alpha = 2.0 - beta ** -(eta + 1.0)
+        ua = u * alpha
+        return np.where(u <= 1.0 / alpha, ua ** e1,
+                        (1.0 / np.maximum(2.0 - ua, 1e-300)) ** e1)
+
+    bq1 = beta_q(1.0 + 2.0 * (a - lo) / safe)
+    bq2 = beta_q(1.0 + 2.0 * (hi - b) / safe)
+    c1 = np.clip(0.5 * ((a + b) - bq1 * diff), lo, hi)
+    c2 = np.clip(0.5 * ((a + b) + bq2 * diff), lo, hi)
+    swap = rng.random((m, d)) < 0.5
+    c1, c2 = np.where(swap, c2, c1), np.where(swap, c1, c2)
+    return np.where(do, c1, y1), np.where(do, c2, y2)
+
+
+def polynomial_mutation(rng: np.random.Generator, y: np.ndarray, rate: np.ndarray, eta: float,
+                        lo: float = 0.0, hi: float = 1.0) -> np.ndarray:
+    """Bounded polynomial mutation of ``y (n, d)`` with per-row variable rate ``rate (n,)``."""
+    n, d = y.shape
+    mut = rng.random((n, d)) < rate[:, None]
+    u = rng.random((n, d))
+    d1 = (y - lo) / (hi - lo)
+    d2 = (hi - y) / (hi - lo)
+    p = eta + 1.0
+    lower = (2.0 * u + (1.0 - 2.0 * u) * (1.0 - d1) ** p) ** (1.0 / p) - 1.0
+    upper = 1.0 - (2.0 * (1.0 - u) + 2.0 * (u - 0.5) * (1.0 - d2) ** p) ** (1.0 / p)
+    dq = np.where(u < 0.5, lower, upper)
+    return np.clip(np.where(mut, y + dq * (hi - lo), y), lo, hi)
+
+
+class IGA(Optimizer):
+    """Improved GA (see module docstring). Batch: the initial population, then one generation
+    of ``pop_size`` children per ask."""
+
+    def __init__(self, dim, budget, seed=None, **params):
+        p = IGAParams(**params)
+        super().__init__(dim, budget, seed)
+        self.params = p
+        self.pop: np.ndarray | None = None     # (N, d) current population
+        self.pop_cost: np.ndarray | None = None
+        self._children: np.ndarray | None = None
+        self.generation = 0
+
+    @property
+    def batch_size(self) -> int:
+        return self.params.pop_size
+
+    def _ask(self) -> np.ndarray:
+        p = self.params
+        n, d = p.pop_size, self.dim
+        if self.pop is None:
+            self._children = self.rng.random((n, d))
+            return self._children
+        c = self.pop_cost
+        c_min, c_mean = float(c.min()), float(c.mean())
+        # ---- tournament selection -----------------------------------------------------
+        entrants = self.rng.integers(0, n, size=(n, p.tournament))
+        winners = entrants[np.arange(n), np.argmin(c[entrants], axis=1)]
+        par = self.pop[winners]
+        pc_ = c[winners]
+        a, b = par[0::2], par[1::2]
+        # ---- adaptive crossover, bounded SBX ------------------------------------------
+        p_c = adaptive_probability(np.minimum(pc_[0::2], pc_[1::2]), c_min, c_mean,
+                                   p.pc_min, p.pc_max)
+        k1, k2 = sbx(self.rng, a, b, p.eta_c)
+        cross = (self.rng.random(n // 2) < p_c)[:, None]
+        children = np.empty_like(par)
+        children[0::2] = np.where(cross, k1, a)
+        children[1::2] = np.where(cross, k2, b)
+        # ---- adaptive polynomial mutation ---------------------------------------------
+        rate = adaptive_probability(pc_, c_min, c_mean, p.pm_min, p.pm_max) / d
+        self._children = polynomial_mutation(self.rng, children, rate, p.eta_m)
+        return self._children
+
+    def _tell(self, U, costs) -> None:
+        p = self.params
+        # ---- first generation: the population is the evaluated sample -----------------
+        if self.pop is None:
+            self.pop, self.pop_cost = self._children.copy(), costs
+            self.generation = 1
+            return
+        # ---- elitism: old elites replace the worst children ---------------------------
+        new, new_c = self._children.copy(), costs
+        if p.n_elite:
+            elite = np.argsort(self.pop_cost, kind="stable")[: p.n_elite]
+            worst = np.argsort(new_c, kind="stable")[::-1][: p.n_elite]
+            new[worst] = self.pop[elite]
+            new_c[worst] = self.pop_cost[elite]
+        self.pop, self.pop_cost = new, new_c
+        self.generation += 1

@@ -1,0 +1,299 @@
+"""RL baselines (stable-baselines3 PPO, SAC, TD3) framed as one-step bandits, ask/tell.
+
+The bandit env: observation a constant ``[0.0]``; action in ``[-1, 1]^d`` is the point,
+mapped to the cube by ``u = (clip(a, -1, 1) + 1) / 2``; reward ``-cost``; every episode is
+one step (``terminated=True``).
+
+Inverted control. SB3 runs its own loop, so ``model.learn`` runs in a worker thread and the
+env's ``step`` hands the action to ``ask()`` through a queue and blocks until ``tell()``
+supplies the reward. ``tell`` then waits until the worker has produced the next action, so the
+worker only ever runs while the caller is blocked inside ``ask``/``tell`` (this makes runs
+deterministic and lets us swap global random state, below). ``ask()`` returns one row
+(``k = 1``).
+
+Threads: the last ``tell`` of the budget, ``close()``, leaving a ``with`` block or garbage
+collection send a private stop message; ``step`` raises a private exception that ``learn()``
+propagates and the worker catches; the worker is joined. No thread outlives the optimizer
+(tested with ``threading.active_count()``); the worker is a normal (non-daemon) thread, and
+live workers are also stopped at interpreter shutdown.
+
+Global random state. SB3 seeds and draws from Python's ``random``, numpy's global generator
+(e.g. replay-buffer sampling, action noise) and torch's global generator. We give SB3 its own
+copies: around every stretch of worker execution the caller's ``random``/``numpy``/``torch``
+global states are saved, the optimizer's are installed, and afterwards the caller's are
+restored (and torch's intra-op thread count is set to 1 meanwhile). So the caller's global
+generators are unchanged by a run, and same seed -> same asks whatever the caller draws. The
+SB3 seed is drawn from ``self.rng``.
+
+Save/restore: these optimizers cannot be pickled (a live thread); use
+``optimizers.replay(factory, log)`` (same seed, logged costs fed back, asks checked equal).
+
+Hyper-parameters are scaled for budgets of hundreds to a few thousand evaluations: PPO
+``n_steps=32`` (SB3's default 2048 exceeds a 2000 budget), ``batch_size=16``, ``n_epochs=4``,
+``log_std_init=-1`` (std 0.37 in action units, so the first rollouts are not piled on the
+faces of the cube); SAC/TD3 ``learning_starts=min(100, budget // 10)``, ``batch_size=32``,
+one gradient step per evaluation; all nets ``(32, 32)``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import queue
+import threading
+import weakref
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Optimizer, check_range
+
+__all__ = ["RLParams", "SB3Bandit", "make_bandit_env"]
+
+_EXTRA_MSG = ("stable-baselines3 is needed for the RL optimizers: "
+              "pip install 'quad-att-env[rl]'")
+
+
+class _StopLearning(BaseException):
+    """Raised inside the bandit env's step to end ``model.learn`` (private)."""
+
+
+_STOP = object()   # main -> worker: stop learning
+_DONE = object()   # worker -> main: learn() has returned or raised
+
+_LIVE: "weakref.WeakSet[SB3Bandit]" = weakref.WeakSet()
+
+
+def _stop_all_live():
+    for opt in list(_LIVE):
+        opt.close()
+
+
+if hasattr(threading, "_register_atexit"):   # runs before non-daemon threads are joined
+    threading._register_atexit(_stop_all_live)
+
+
+def make_bandit_env(dim: int, step_fn):
+    """One-step bandit env; ``step_fn(action) -> reward`` (blocks in the RL optimizers)."""
+    import gymnasium as gym  # noqa: PLC0415
+    from gymnasium import spaces  # noqa: PLC0415
+
+    class BanditEnv(gym.Env):
+        """Constant observation [0.0]; action in [-1, 1]^d is the point; reward = -cost;
+        one step per episode."""
+
+        metadata = {"render_modes": []}
+
+        def __init__(self):
+            self.observation_space = spaces.Box(0.0, 1.0, (1,), np.float32)
+            self.action_space = spaces.Box(-1.0, 1.0, (dim,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            reward = step_fn(np.asarray(action, dtype=float))
+            return np.zeros(1, np.float32), float(reward), True, False, {}
+
+    return BanditEnv()
+
+
+@dataclass(frozen=True)
+class RLParams:
+    algo: str = "ppo"             # "ppo" | "sac" | "td3"
+    hidden: tuple = (32, 32)      # MLP hidden sizes (policy and value/critic)
+    learning_rate: float = 1e-3
+    n_steps: int = 32             # PPO rollout length
+    batch_size: int = 0           # 0 -> PPO 16, SAC/TD3 32
+    n_epochs: int = 4             # PPO epochs per rollout
+    log_std_init: float = -1.0    # PPO initial log std (action units)
+    learning_starts: int = -1     # SAC/TD3; -1 -> min(100, budget // 10)
+    action_noise: float = 0.1     # TD3 Gaussian exploration noise std (action units)
+
+    def __post_init__(self):
+        if self.algo not in ("ppo", "sac", "td3"):
+            raise ValueError(f"algo must be 'ppo', 'sac' or 'td3', got {self.algo!r}")
+        if not (isinstance(self.hidden, tuple) and self.hidden
+                and all(isinstance(h, int) and h >= 1 for h in self.hidden)):
+            raise ValueError(f"hidden must be a non-empty tuple of ints >= 1, got {self.hidden!r}")
+        check_range("learning_rate", self.learning_rate, 0, None, lo_open=True)
+        for k, lo in (("n_steps", 2), ("batch_size", 0), ("n_epochs", 1),
+                      ("learning_starts", -1)):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{k} must be an int >= {lo}, got {v!r}")
+        check_range("log_std_init", self.log_std_init, -20, 2)
+        check_range("action_noise", self.action_noise, 0, None)
+
+
+class SB3Bandit(Optimizer):
+    """A stable-baselines3 agent on the one-step bandit; see the module docstring."""
+
+    picklable = False
+
+    def __init__(self, dim, budget, seed=None, **params):
+        p = RLParams(**params)
+        super().__init__(dim, budget, seed)
+        if importlib.util.find_spec("stable_baselines3") is None:
+            raise ImportError(_EXTRA_MSG)
+        self.params = p
+        self.sb3_seed = int(self.rng.integers(1, 2**31 - 1))
+        self._ask_q: queue.Queue = queue.Queue()
+        self._tell_q: queue.Queue = queue.Queue()
+        self._thread: threading.Thread | None = None
+        self._next: np.ndarray | None = None
+        self._error: BaseException | None = None
+        self._globals_state = None
+        self.model = None
+
+    @property
+    def batch_size(self):
+        return 1
+
+    def __getstate__(self):
+        raise TypeError(f"{type(self).__name__} cannot be pickled (it drives a live SB3 thread); "
+                        "save the evaluation log and use optimizers.replay(factory, log)")
+
+    # -------------------------------------------------------------------- global state swap
+    @contextmanager
+    def _own_globals(self):
+        import random  # noqa: PLC0415
+
+        import torch  # noqa: PLC0415
+
+        saved = (random.getstate(), np.random.get_state(), torch.get_rng_state(),
+                 torch.get_num_threads())
+        if self._globals_state is None:
+            random.seed(self.sb3_seed)
+            np.random.seed(self.sb3_seed)
+            torch.manual_seed(self.sb3_seed)
+        else:
+            random.setstate(self._globals_state[0])
+            np.random.set_state(self._globals_state[1])
+            torch.set_rng_state(self._globals_state[2])
+        torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            self._globals_state = (random.getstate(), np.random.get_state(),
+                                   torch.get_rng_state())
+            random.setstate(saved[0])
+            np.random.set_state(saved[1])
+            torch.set_rng_state(saved[2])
+            torch.set_num_threads(saved[3])
+
+    # -------------------------------------------------------------------- worker
+    def _build_model(self):
+        import stable_baselines3 as sb3  # noqa: PLC0415
+
+        p = self.params
+        ask_q, tell_q = self._ask_q, self._tell_q
+
+        def step_fn(action):               # runs in the worker thread
+            ask_q.put(action)
+            msg = tell_q.get()
+            if msg is _STOP:
+                raise _StopLearning
+            return msg
+
+        env = make_bandit_env(self.dim, step_fn)
+        net = list(p.hidden)
+        common = dict(learning_rate=p.learning_rate, seed=self.sb3_seed, device="cpu",
+                      verbose=0)
+        if p.algo == "ppo":
+            n_steps = min(p.n_steps, max(2, self.budget))
+            bs = min(p.batch_size or 16, n_steps)
+            if n_steps % bs:
+                bs = n_steps            # SB3 warns when the rollout is not a multiple of bs
+            model = sb3.PPO("MlpPolicy", env, n_steps=n_steps, batch_size=bs,
+                            n_epochs=p.n_epochs, gamma=0.0, gae_lambda=1.0,
+                            policy_kwargs=dict(net_arch=dict(pi=net, vf=net),
+                                               log_std_init=p.log_std_init), **common)
+            total = self.budget + n_steps + 1
+        else:
+            starts = p.learning_starts if p.learning_starts >= 0 else min(100, self.budget // 10)
+            kw = dict(buffer_size=self.budget + 1, learning_starts=starts,
+                      batch_size=p.batch_size or 32, train_freq=1, gradient_steps=1, gamma=0.0,
+                      policy_kwargs=dict(net_arch=net), **common)
+            if p.algo == "sac":
+                model = sb3.SAC("MlpPolicy", env, **kw)
+            else:
+                from stable_baselines3.common.noise import NormalActionNoise  # noqa: PLC0415
+
+                noise = NormalActionNoise(np.zeros(self.dim), np.full(self.dim, p.action_noise))
+                model = sb3.TD3("MlpPolicy", env, action_noise=noise, **kw)
+            total = self.budget + 1
+        return model, total
+
+    def _start(self):
+        self.model, total = self._build_model()
+        model, ask_q = self.model, self._ask_q
+        box = {}
+
+        def run():
+            try:
+                model.learn(total_timesteps=total)
+            except _StopLearning:
+                pass
+            except BaseException as e:  # noqa: BLE001 - reported to the caller in ask/tell
+                box["error"] = e
+            finally:
+                ask_q.put(_DONE)
+
+        self._worker_result = box
+        self._thread = threading.Thread(target=run, name=f"sb3-{self.params.algo}")
+        _LIVE.add(self)
+        self._thread.start()
+
+    def _wait_action(self) -> np.ndarray:
+        msg = self._ask_q.get()
+        if msg is _DONE:
+            self._thread.join()
+            self._thread = None
+            err = self._worker_result.get("error")
+            raise RuntimeError(f"SB3 {self.params.algo} learn() ended before the budget "
+                               f"({self.n_evals}/{self.budget} evaluations)") from err
+        return msg
+
+    # -------------------------------------------------------------------- ask / tell
+    def _ask(self):
+        if self._next is None:
+            with self._own_globals():
+                if self._thread is None:
+                    self._start()
+                self._next = self._wait_action()
+        a, self._next = self._next, None
+        return ((np.clip(a, -1.0, 1.0) + 1.0) / 2.0).reshape(1, self.dim)
+
+    def _tell(self, U, costs):
+        # ---- last evaluation: stop the worker instead of sending the reward --------------
+        if self.n_evals >= self.budget:
+            self.close()
+            return
+        # ---- reward = -cost, then let the worker run to its next action ------------------
+        with self._own_globals():
+            self._tell_q.put(-float(costs[0]))
+            self._next = self._wait_action()
+
+    def close(self) -> None:
+        """Stop and join the SB3 worker thread (idempotent)."""
+        t = self._thread
+        if t is not None:
+            with self._own_globals():
+                self._tell_q.put(_STOP)
+                while True:
+                    if self._ask_q.get() is _DONE:
+                        break
+                t.join()
+            self._thread = None
+            _LIVE.discard(self)
+        if not self._stop_reason:
+            self._stop_reason = "budget" if self.n_evals >= self.budget else "closed"
+
+    def __del__(self):
+        try:
+            if getattr(self, "_thread", None) is not None:
+                self.close()
+        except Exception:  # noqa: BLE001 - never raise from __del__
+            pass

@@ -1,0 +1,44 @@
+"""Helpers for the optimizers tests: analytic functions, budgets, a run recorder.
+
+Imported by the test_opt_* files (a unique module name rather than a conftest).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DIM = 12
+RL_NAMES = {"ppo", "sac", "td3"}
+SHIFT = np.linspace(0.2, 0.8, DIM)   # optimum of the shifted sphere, spread over the cube
+
+
+def sphere(X):
+    return np.sum((np.asarray(X) - 0.5) ** 2, axis=1)
+
+
+def shifted_sphere(X):
+    return np.sum((np.asarray(X) - SHIFT) ** 2, axis=1)
+
+
+def rosenbrock(X):
+    Z = 4.0 * np.asarray(X) - 2.0          # cube -> [-2, 2]^d, optimum at u = 0.75
+    return np.sum(100.0 * (Z[:, 1:] - Z[:, :-1] ** 2) ** 2 + (1.0 - Z[:, :-1]) ** 2, axis=1)
+
+
+FUNCTIONS = {"sphere": sphere, "shifted_sphere": shifted_sphere, "rosenbrock": rosenbrock}
+
+
+def budget_for(name: str) -> int:
+    """Not a multiple of any natural batch; small for the (slow) RL agents."""
+    return 67 if name in RL_NAMES else 301
+
+
+def run(opt, f, n_evals_max=None):
+    """Drive ``opt`` with ``f`` (unit cube); return the list of asked batches (copies)."""
+    asks = []
+    while not opt.stop() and (n_evals_max is None or opt.n_evals < n_evals_max):
+        U = opt.ask()
+        asks.append(np.array(U))
+        opt.tell(U, f(U))
+    return asks
+
