@@ -33,7 +33,7 @@ def print_rows(rows, file=sys.stdout) -> None:
         print("  ".join(v.ljust(w) for v, w in zip(t, widths)), file=file)
 
 
-def optimizer_rows(episode_seconds: float | None, repeats: int, quick: bool) -> list[dict]:
+def optimizer_rows(episode_seconds: float | None, repeats: int) -> list[dict]:
     from optimizers.bench import overhead_rows
 
     names = ["afoa", "foa", "iga", "random", "sobol", "de", "cmaes", "one-plus-one-es"]
@@ -41,11 +41,11 @@ def optimizer_rows(episode_seconds: float | None, repeats: int, quick: bool) -> 
     for r in overhead_rows(dim=12, budget=2000, names=names, repeats=repeats):
         us = float(r["us_per_eval"])
         row = {"name": f"optimizer overhead {r['name']} (ask+tell, d=12, budget 2000)",
-               "value": us, "unit": "us/eval", "target": "<= 100 us/eval"
+               "value": us, "unit": "us/eval", "target": 100.0
                if r["name"] in ("afoa", "foa", "iga", "random", "sobol", "de") else None}
         if episode_seconds:
-            row["baseline"] = "one 10 s episode"
-            row["ratio"] = us * 1e-6 / episode_seconds  # share of an episode's cost
+            row["baseline"] = f"1 episode = {episode_seconds * 1e6:.4g} us"
+            row["ratio"] = us * 1e-6 / episode_seconds  # share of one episode's cost
         if row["target"]:
             row["ok"] = us <= 100.0
         rows.append(row)
@@ -58,17 +58,17 @@ def run_bench(sections=SECTIONS, repeats: int = 5, quick: bool = False) -> list[
     if "kernel" in sections:
         from quad_att_env.bench import kernel_rows
 
-        for r in kernel_rows(repeats=repeats, quick=quick):
+        for r in kernel_rows(repeats=repeats, quick=quick, verbose=False):
             rows.append({"section": "kernel", **r})
-            if episode is None and "single" in r["name"] and r.get("unit") in ("s", "s/episode"):
-                episode = float(r["value"])
+            if episode is None and r["name"].startswith("kernel: 1 episode"):
+                episode = float(r["value"]) * 1e-3  # ms/episode -> s
     if "env" in sections:
         from quad_att_env.bench_env import env_rows
 
         rows += [{"section": "env", **r} for r in env_rows(repeats=repeats)]
     if "optimizers" in sections:
         rows += [{"section": "optimizers", **r}
-                 for r in optimizer_rows(episode, repeats=max(3, repeats // 2), quick=quick)]
+                 for r in optimizer_rows(episode, repeats=max(3, repeats // 2))]
     return rows
 
 

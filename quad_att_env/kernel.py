@@ -348,7 +348,12 @@ def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, i
 
 @njit(parallel=True, **_JIT)
 def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nchunks):
-    """Advance a batch of episodes by nsteps steps each, in parallel over ``nchunks`` chunks."""
+    """Advance a batch of episodes by nsteps steps each, in parallel over ``nchunks`` chunks.
+
+    Call it with ``numba.set_parallel_chunksize(1)`` (as ``Simulator`` does) and chunks are
+    handed out one at a time, so a thread whose core is busy with another process takes fewer
+    of them; results never depend on the schedule.
+    """
     nb = x.shape[0]
     for ch in prange(nchunks):
         b0 = (ch * nb) // nchunks

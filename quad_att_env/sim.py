@@ -306,8 +306,14 @@ class Simulator:
         if parallel is None:
             parallel = b > 1 and nthreads > 1
         if parallel:
-            K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref, st.gust,
-                      st.gidx, self.cfg, icfg, min(b, nthreads))
+            # a few chunks per thread, handed out dynamically, so that a core shared with
+            # another process takes fewer of them
+            old = numba.set_parallel_chunksize(1)
+            try:
+                K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
+                          st.gust, st.gidx, self.cfg, icfg, min(b, 4 * nthreads))
+            finally:
+                numba.set_parallel_chunksize(old)
         else:
             K.advance_serial(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
                              st.gust, st.gidx, self.cfg, icfg)
