@@ -89,3 +89,18 @@ def test_console_script_entry_point_runs():
     r = subprocess.run([sys.executable, "-m", "experiments.cli", "simulate", "--horizon", "0.5"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "cost" in r.stdout
+
+
+def test_bench_command_prints_ratio_rows(capsys, tmp_path):
+    out_json = tmp_path / "rows.json"
+    assert main(["bench", "--only", "optimizers", "--repeats", "1", "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    assert "optimizer overhead afoa" in text and "ratio" in text.splitlines()[0]
+    rows = json.loads(out_json.read_text())
+    assert {r["name"].split()[2] for r in rows} >= {"afoa", "foa", "iga", "random", "sobol", "de"}
+    assert all(r["value"] > 0 for r in rows)
+
+
+def test_bench_refuses_unknown_section(capsys):
+    assert main(["bench", "--only", "gpu"]) == 2
+    assert "sections must be among" in capsys.readouterr().err
