@@ -23,7 +23,8 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def print_rows(rows, file=sys.stdout) -> None:
+def print_rows(rows, file=None) -> None:
+    file = file or sys.stdout
     cols = ("section", "name", "value", "unit", "baseline", "ratio", "target", "ok")
     table = [[_fmt(r.get(c)) for c in cols] for r in rows]
     widths = [max(len(c), *(len(t[i]) for t in table)) if table else len(c)

@@ -1,0 +1,108 @@
+"""Throughput of the Gymnasium envs against their baselines (rows for the benchmark tables).
+
+``env_rows(repeats=5)`` returns two rows, medians over ``repeats``:
+
+* ``env_steps_per_s``: single-env steps per second, ``gym.make("QuadAttitude-v0")`` defaults
+  (wrappers included), random valid actions generated beforehand, resets included as they occur;
+  baseline: Gymnasium's ``CartPole-v1`` measured the same way in the same call. Target: ratio
+  >= 0.5.
+* ``vector_env_s_per_env_step``: seconds per env step of ``QuadAttitudeVectorEnv`` with
+  ``num_envs`` envs (one reset plus one full episode each, constant per-env gains near Table 2);
+  baseline: ``task.simulator.run_batch`` of the same episodes (same gains, same gust seeds),
+  divided by ``num_envs * steps_per_episode``. Target: ratio <= 1.3.
+
+Each repeat times the env and its baseline back to back; ``ratio`` is the median of these paired
+ratios (robust to load from other processes on shared cores), ``value`` and ``baseline`` the
+medians of each series. Both sides include their gust-table generation (1.7 ms per seed).
+"""
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from . import kernel as K
+
+
+def _median(xs):
+    return float(np.median(np.asarray(xs, dtype=float)))
+
+
+def _steps_per_s(env, actions) -> float:
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return len(actions) / (time.perf_counter() - t0)
+
+
+def single_env_row(repeats: int = 5, steps: int = 20000, seed: int = 0) -> dict:
+    import quad_att_env  # noqa: F401  (registration)
+
+    quad = gym.make("QuadAttitude-v0")
+    cart = gym.make("CartPole-v1")
+    rng = np.random.default_rng(seed)
+    qa = rng.uniform(-1.0, 1.0, (steps,) + quad.action_space.shape).astype(np.float32)
+    ca = rng.integers(0, 2, steps)
+    _steps_per_s(quad, qa[:200])  # warm-up (numba dispatch, gust cache)
+    _steps_per_s(cart, ca[:200])
+    q, c = [], []
+    for _ in range(repeats):
+        q.append(_steps_per_s(quad, qa))
+        c.append(_steps_per_s(cart, ca))
+    quad.close()
+    cart.close()
+    return {"name": "env_steps_per_s", "value": _median(q), "unit": "steps/s",
+            "baseline": _median(c), "ratio": _median(np.divide(q, c)),
+            "target": ">= 0.5 (x CartPole-v1)"}
+
+
+def vector_env_row(repeats: int = 5, num_envs: int = 1024, seed: int = 0,
+                   horizon: float | None = None) -> dict:
+    from .env import QuadAttitudeVectorEnv
+
+    kw = {} if horizon is None else {"horizon": horizon}
+    venv = QuadAttitudeVectorEnv(num_envs=num_envs, **kw)
+    task = venv.task
+    sim = task.simulator
+    rng = np.random.default_rng(seed)
+    centre = task.space.to_symmetric(task.paper_gains())
+    a = np.clip(centre + rng.uniform(-0.1, 0.1, (num_envs, centre.size)), -1.0, 1.0)
+    a = a.astype(np.float32)
+    gains = task.space.from_symmetric(a.astype(np.float64))
+    steps = venv.max_episode_steps
+    n_kernel = sim.config.n_steps
+    # warm-up: compile and touch every path once
+    venv.reset(seed=seed)
+    venv.step(a)
+    sim.run_batch(gains[:2], [1, 2])
+    tv, tb = [], []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        _, infos = venv.reset(seed=seed + r * num_envs)
+        for _ in range(steps):
+            venv.step(a)
+        tv.append((time.perf_counter() - t0) / (num_envs * steps))
+        seeds = [int(s) for s in infos["gust_seed"]]
+        t0 = time.perf_counter()
+        st = sim.run_batch(gains, seeds)
+        tb.append((time.perf_counter() - t0) / (num_envs * steps))
+        assert st.k.max() == n_kernel or np.any(st.status == K.DIVERGED)
+    venv.close()
+    return {"name": "vector_env_s_per_env_step", "value": _median(tv), "unit": "s/env step",
+            "baseline": _median(tb), "ratio": _median(np.divide(tv, tb)),
+            "target": f"<= 1.3 (x run_batch, {num_envs} envs)"}
+
+
+def env_rows(repeats: int = 5, *, steps: int = 20000, num_envs: int = 1024,
+             horizon: float | None = None) -> list[dict]:
+    """Both benchmark rows (see the module docstring); ``horizon`` shortens the vector run."""
+    return [single_env_row(repeats, steps), vector_env_row(repeats, num_envs, horizon=horizon)]
+
+
+if __name__ == "__main__":  # pragma: no cover
+    for row in env_rows():
+        print(row)

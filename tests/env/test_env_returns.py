@@ -1,0 +1,131 @@
+"""Rewards: the return of an episode is minus its task cost, penalty included."""
+import numpy as np
+import pytest
+
+from quad_att_env import kernel as K
+from quad_att_env import make_task, metrics as M
+from quad_att_env.env import QuadAttitudeEnv
+
+
+def episode(env, policy, seed=0, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    ret, n, infos = 0.0, 0, [info]
+    while True:
+        obs, r, term, trunc, info = env.step(policy(obs))
+        assert np.isfinite(r) and np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+        ret += r
+        n += 1
+        infos.append(info)
+        if term or trunc:
+            return ret, n, term, trunc, infos
+
+
+@pytest.mark.parametrize("name", ["paper-step", "paper-cosine"])
+def test_constant_gains_return_is_minus_task_cost(name):
+    env = QuadAttitudeEnv(name)
+    task = env.task
+    a = task.space.to_symmetric(task.paper_gains()).astype(np.float32)
+    ret, n, term, trunc, infos = episode(env, lambda o: a, seed=4)
+    assert (n, term, trunc) == (1000, False, True)
+    gust_seed = infos[0]["gust_seed"]
+    gains = task.space.from_symmetric(a.astype(np.float64))
+    cost = task.evaluate(gains, seeds=(gust_seed,))[0]
+    assert ret == pytest.approx(-cost, rel=1e-9)
+    # and exactly the online metric the last info reports (up to the summation of increments)
+    last = infos[-1]
+    online = sum(w * last["metrics"][ch]["itse"] for w, ch in zip(task.weights,
+                                                                   ("roll", "pitch", "yaw")))
+    assert ret == pytest.approx(-online, rel=1e-12)
+    assert last["episode_cost"] == pytest.approx(cost, rel=1e-12)
+    assert not last["diverged"] and last["t_end"] == pytest.approx(10.0)
+
+
+def test_return_against_trapezoid_itse_of_the_traces():
+    """from_traces integrates t e^2 by the 2nd-order trapezoid on the 1 ms grid: rtol 1e-3."""
+    env = QuadAttitudeEnv("paper-step")
+    task = env.task
+    gains = task.paper_gains()
+    a = task.space.to_symmetric(gains).astype(np.float32)
+    ret, *_, infos = episode(env, lambda o: a, seed=0, options={"gust_seed": 5})
+    res = task.simulate(task.space.from_symmetric(a.astype(np.float64)), seed=5)
+    trap = M.from_traces(res.traces)
+    itse_trap = sum(w * trap[ch]["itse"] for w, ch in zip(task.weights, ("roll", "pitch", "yaw")))
+    assert ret == pytest.approx(-itse_trap, rel=1e-3)
+    assert ret == pytest.approx(-res.cost, rel=1e-12)  # the online metric of the same episode
+    for ch in ("roll", "pitch", "yaw"):
+        # the env maps actions with from_symmetric's formula in compiled code (libm pow), which
+        # can differ from numpy's SIMD pow by one ulp: agreement to rounding, not bit for bit
+        assert infos[-1]["metrics"][ch]["itse"] == pytest.approx(res.metrics[ch]["itse"],
+                                                                  rel=1e-12)
+
+
+def test_control_period_does_not_change_a_fixed_tuning():
+    env = QuadAttitudeEnv("paper-step", control_period=0.05)
+    task = env.task
+    a = np.full(12, 0.3, np.float32)
+    ret, n, *_ = episode(env, lambda o: a, seed=1, options={"gust_seed": 8})
+    assert n == 200
+    assert ret == pytest.approx(-task.evaluate(task.space.from_symmetric(a.astype(float)),
+                                               seeds=(8,))[0], rel=1e-9)
+
+
+def test_rewards_are_itse_increments():
+    env = QuadAttitudeEnv("paper-step", horizon=1.0)
+    env.reset(seed=0)
+    prev = 0.0
+    for _ in range(30):
+        _, r, _, _, info = env.step(np.zeros(12, np.float32))
+        cost = float(env.task.weights @ info["itse"])
+        assert r == pytest.approx(-(cost - prev), rel=1e-12, abs=1e-300)
+        assert info["cost"] == cost and r <= 0.0
+        prev = cost
+
+
+def _diverging_corner(task):
+    """A corner of the gain box that diverges (here, on paper-step, within 2 ms)."""
+    rng = np.random.default_rng(0)
+    A = rng.choice([-1.0, 1.0], size=(64, 12))
+    st = task.simulator.run_batch(task.space.from_symmetric(A), [0] * 64)
+    div = st.status == K.DIVERGED
+    assert div.any()
+    return A[int(np.argmax(div))].astype(np.float32)
+
+
+def test_diverging_constant_gains_terminate_with_the_penalty_return():
+    env = QuadAttitudeEnv("paper-step")
+    task = env.task
+    a = _diverging_corner(task)
+    ret, n, term, trunc, infos = episode(env, lambda o: a, options={"gust_seed": 0})
+    assert term and not trunc and n == 1
+    t_div = infos[-1]["t_end"]
+    assert infos[-1]["diverged"] and 0 < t_div <= 0.01
+    pen = M.PENALTY * (2.0 - t_div / task.horizon)
+    assert ret == -pen
+    assert ret == pytest.approx(-task.evaluate(task.space.from_symmetric(a.astype(float)),
+                                               seeds=(0,))[0], rel=1e-12)
+    assert infos[-1]["episode_cost"] == pen
+
+
+def test_torque_full_push_diverges_with_the_penalty_return():
+    env = QuadAttitudeEnv("paper-step", action_mode="torque")
+    ret, n, term, trunc, infos = episode(env, lambda o: np.ones(3, np.float32))
+    assert term and not trunc
+    t_div = infos[-1]["t_end"]
+    # 1.88 N m on 0.094 kg m^2 -> ~20 rad/s^2: 100 rad after ~3.2 s
+    assert 2.0 < t_div < 5.0 and n == int(np.ceil(t_div / 0.01))
+    assert ret == pytest.approx(-M.PENALTY * (2.0 - t_div / 10.0), rel=1e-15)
+    # the terminating reward pays the penalty minus the cost already paid
+    assert infos[-2]["cost"] > 0
+    assert infos[-1]["episode_cost"] == M.PENALTY * (2.0 - t_div / 10.0)
+    assert infos[-1]["metrics"]["roll"]["max_abs_u"] == pytest.approx(
+        env.task.config.torque_limits()[0])
+
+
+def test_torque_mode_zero_torque_is_finite_and_observer_runs():
+    env = QuadAttitudeEnv("paper-cosine", action_mode="torque", horizon=1.0)
+    ret, n, term, trunc, infos = episode(env, lambda o: np.zeros(3, np.float32), seed=2)
+    assert trunc and not term and n == 100 and ret < 0
+    m = infos[-1]["metrics"]
+    assert m["roll"]["max_abs_u"] == 0.0
+    # the LESO tracks the gust torque it cannot see: its estimate correlates with the truth
+    assert m["roll"]["robustness"] > 90

@@ -1,0 +1,66 @@
+"""Agents: a short SB3 PPO run per action mode, an external policy loop, benchmark rows."""
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
+
+
+@pytest.mark.parametrize("mode", ["gains", "torque"])
+def test_sb3_ppo_trains(mode):
+    from stable_baselines3 import PPO
+
+    env = gym.make("QuadAttitude-v0", action_mode=mode)  # defaults: 1000-step episodes
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=2, seed=0, device="cpu",
+                verbose=0)
+    model.learn(total_timesteps=2048)
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+    obs, r, *_ = env.step(action)
+    assert np.isfinite(r)
+
+
+def test_sb3_ppo_with_sb3_vec_env():
+    """SB3 batches Gymnasium single envs in its own VecEnv (it does not take gymnasium.vector)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("QuadAttitude-v0", n_envs=2, seed=0,
+                        env_kwargs=dict(horizon=0.5))
+    model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0,
+                device="cpu")
+    model.learn(total_timesteps=512)
+
+
+def test_external_agent_loop():
+    env = gym.make("QuadAttitude-v0", task="paper-cosine", horizon=2.0)
+    task = env.unwrapped.task
+    tuned = task.space.to_symmetric(task.paper_gains()).astype(np.float32)
+
+    def policy(obs):  # gain scheduling: the paper's tuning, softer observer after 1 s
+        a = tuned.copy()
+        if obs[12] > 0.5:
+            a[0::4] -= 0.1
+        return a
+
+    obs, info = env.reset(seed=0)
+    ret, done = 0.0, False
+    while not done:
+        obs, r, term, trunc, info = env.step(policy(obs))
+        ret += r
+        done = term or trunc
+    assert trunc and not term
+    assert ret == pytest.approx(-info["episode_cost"], rel=1e-12)
+
+
+def test_bench_rows_shape():
+    from quad_att_env.bench_env import env_rows
+
+    rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2)
+    assert [r["name"] for r in rows] == ["env_steps_per_s", "vector_env_s_per_env_step"]
+    for r in rows:
+        assert set(r) == {"name", "value", "unit", "baseline", "ratio", "target"}
+        assert r["value"] > 0 and r["baseline"] > 0
+        assert r["ratio"] > 0  # one repeat: the paired ratio is value / baseline
+        assert r["ratio"] == pytest.approx(r["value"] / r["baseline"])

@@ -1,0 +1,149 @@
+"""The native vector env equals N single envs step for step, across autoresets."""
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from quad_att_env.env import QuadAttitudeEnv, QuadAttitudeVectorEnv
+
+
+def test_make_vec_uses_the_native_vector_env():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        venv = gym.make_vec("QuadAttitude-v0", num_envs=4,
+                            vectorization_mode="vector_entry_point")
+    assert [str(w.message) for w in caught] == []
+    assert isinstance(venv.unwrapped, QuadAttitudeVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert venv.num_envs == 4 and venv.max_episode_steps == 1000
+    assert venv.observation_space.shape == (4, 13) and venv.action_space.shape == (4, 12)
+    obs, infos = venv.reset(seed=0)
+    assert obs.shape == (4, 13) and obs.dtype == np.float32
+    obs, rew, term, trunc, infos = venv.step(venv.action_space.sample())
+    assert rew.shape == (4,) and term.dtype == bool and infos["itse"].shape == (4, 3)
+    assert venv.observation_space.contains(obs)
+
+
+def single_envs_like_vector(n, seed, actions, **kw):
+    """N single envs with NEXT_STEP autoreset applied by hand (seed + i for env i)."""
+    envs = [QuadAttitudeEnv(**kw) for _ in range(n)]
+    obs = [e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]
+    ended = [False] * n
+    out = []
+    for a in actions:
+        row = []
+        for i, e in enumerate(envs):
+            if ended[i]:
+                o, r, te, tr = e.reset()[0], 0.0, False, False
+            else:
+                o, r, te, tr, _ = e.step(a[i])
+            ended[i] = te or tr
+            row.append((o, r, te, tr))
+        out.append(row)
+    return np.array(obs), out
+
+
+@pytest.mark.parametrize("mode", ["gains", "torque"])
+def test_vector_equals_single_envs_across_autoreset(mode):
+    n, seed, steps = 4, 10, 75
+    kw = dict(action_mode=mode, horizon=0.3)  # 30 steps per episode: two autoresets
+    rng = np.random.default_rng(1)
+    shape = (12,) if mode == "gains" else (3,)
+    actions = rng.uniform(-1, 1, (steps, n) + shape).astype(np.float32)
+    if mode == "gains":
+        actions[:, 0] = 1.0  # env 0 diverges at once, every episode: terminations + autoresets
+    else:
+        actions[:, 1:] *= 0.1
+        actions[:, 0] = 1.0  # full torque: diverges after ~3 s, i.e. truncated at 0.3 s
+    obs0, ref = single_envs_like_vector(n, seed, actions, **kw)
+    venv = QuadAttitudeVectorEnv(num_envs=n, **kw)
+    obs, _ = venv.reset(seed=seed)
+    np.testing.assert_array_equal(obs, obs0)
+    n_term = n_trunc = 0
+    for t, a in enumerate(actions):
+        obs, rew, term, trunc, infos = venv.step(a)
+        o, r, te, tr = (np.array(x) for x in zip(*ref[t]))
+        np.testing.assert_array_equal(obs, o, err_msg=f"step {t}")
+        np.testing.assert_array_equal(rew, r, err_msg=f"step {t}")
+        np.testing.assert_array_equal(term, te, err_msg=f"step {t}")
+        np.testing.assert_array_equal(trunc, tr, err_msg=f"step {t}")
+        n_term += term.sum()
+        n_trunc += trunc.sum()
+    assert n_trunc >= 2 * (n - 1) if mode == "gains" else n_trunc >= 2 * n
+    if mode == "gains":
+        assert n_term >= 10
+
+
+def test_vector_constant_gains_return_equals_task_cost():
+    n = 3
+    venv = QuadAttitudeVectorEnv(num_envs=n, task="paper-cosine", horizon=2.0)
+    task = venv.task
+    rng = np.random.default_rng(0)
+    centre = task.space.to_symmetric(task.paper_gains())
+    a = np.clip(centre + rng.uniform(-0.2, 0.2, (n, 12)), -1, 1).astype(np.float32)
+    _, infos = venv.reset(seed=5)
+    seeds = infos["gust_seed"]
+    ret = np.zeros(n)
+    for _ in range(venv.max_episode_steps):
+        _, r, term, trunc, infos = venv.step(a)
+        ret += r
+    assert np.all(trunc) and not np.any(term)
+    assert np.all(infos["_metrics"]) and np.all(infos["_episode_cost"])
+    cost = [task.evaluate(task.space.from_symmetric(a[i].astype(float)), seeds=(int(seeds[i]),))[0]
+            for i in range(n)]
+    np.testing.assert_allclose(ret, -np.array(cost), rtol=1e-9)
+    np.testing.assert_allclose(infos["episode_cost"], cost, rtol=1e-12)
+    np.testing.assert_allclose(infos["metrics"]["roll"]["itse"], cost, rtol=1e-12)
+    # the next step resets every env: rewards 0, new gust seeds drawn, flags cleared
+    obs, r, term, trunc, infos = venv.step(a)
+    assert np.all(r == 0) and not term.any() and not trunc.any()
+    assert np.all(infos["_gust_seed"]) and np.all(obs[:, 12] == 0)
+    assert np.all(infos["t"] == 0) and np.all(infos["itse"] == 0) and "_metrics" not in infos
+
+
+def test_vector_seeding():
+    v1 = QuadAttitudeVectorEnv(num_envs=3, horizon=0.2)
+    v2 = QuadAttitudeVectorEnv(num_envs=3, horizon=0.2)
+    _, i1 = v1.reset(seed=7)
+    _, i2 = v2.reset(seed=[7, 8, 9])
+    np.testing.assert_array_equal(i1["gust_seed"], i2["gust_seed"])
+    assert len(set(i1["gust_seed"].tolist())) == 3
+    _, i3 = v1.reset(seed=8)
+    assert i3["gust_seed"][0] == i1["gust_seed"][1]
+    _, i4 = v1.reset(options={"scenario": 0})
+    assert np.all(i4["gust_seed"] == v1.task.seeds[0])
+    _, i5 = v1.reset(options={"gust_seed": [1, 2, 3]})
+    np.testing.assert_array_equal(i5["gust_seed"], [1, 2, 3])
+    with pytest.raises(ValueError):
+        v1.reset(seed=[1, 2])
+    with pytest.raises(ValueError):
+        v1.reset(options={"gust_seed": [1, 2]})
+
+
+def test_vector_truncates_at_max_episode_steps():
+    venv = QuadAttitudeVectorEnv(num_envs=2, max_episode_steps=5)
+    venv.reset(seed=0)
+    for i in range(5):
+        _, _, term, trunc, infos = venv.step(np.zeros((2, 12), np.float32))
+    assert np.all(trunc) and not np.any(term) and np.all(infos["_metrics"])
+    obs, r, *_ = venv.step(np.zeros((2, 12), np.float32))
+    assert np.all(obs[:, 12] == 0) and np.all(r == 0)
+
+
+def test_vector_bad_actions():
+    venv = QuadAttitudeVectorEnv(num_envs=2)
+    with pytest.raises(RuntimeError):
+        venv.step(np.zeros((2, 12)))
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((3, 12)))
+    a = np.zeros((2, 12))
+    a[1, 4] = np.nan
+    with pytest.raises(ValueError, match=r"action\[1, 4\] \(env 1\) = nan.*\[-1, 1\]"):
+        venv.step(a)
+    with pytest.raises(ValueError, match="num_envs"):
+        QuadAttitudeVectorEnv(num_envs=0)
+    with pytest.raises(TypeError):
+        QuadAttitudeVectorEnv(num_envs=2, wind=1)
