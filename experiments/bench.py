@@ -13,27 +13,6 @@ import sys
 SECTIONS = ("kernel", "env", "optimizers")
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "NO"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
-def print_rows(rows, file=None) -> None:
-    file = file or sys.stdout
-    cols = ("section", "name", "value", "unit", "baseline", "ratio", "target", "ok")
-    table = [[_fmt(r.get(c)) for c in cols] for r in rows]
-    widths = [max(len(c), *(len(t[i]) for t in table)) if table else len(c)
-              for i, c in enumerate(cols)]
-    print("  ".join(c.ljust(w) for c, w in zip(cols, widths)), file=file)
-    for t in table:
-        print("  ".join(v.ljust(w) for v, w in zip(t, widths)), file=file)
-
-
 def optimizer_rows(episode_seconds: float | None, repeats: int) -> list[dict]:
     from optimizers.bench import overhead_rows
 
@@ -92,6 +71,8 @@ def run(args) -> int:
               f"got {args.only!r}, {args.repeats}", file=sys.stderr)
         return 2
     rows = run_bench(sections, repeats=args.repeats, quick=args.quick)
+    from quad_att_env.bench import print_rows
+
     print_rows(rows)
     if args.json:
         with open(args.json, "w") as fh:

@@ -455,13 +455,17 @@ def _fmt(v) -> str:
 
 
 def print_rows(rows: list[dict], file=None) -> None:
-    """Aligned text table of :func:`kernel_rows`' rows."""
+    """Aligned text table of benchmark rows (with a section column if the rows have one)."""
     file = file or sys.stdout
     cols = ("name", "value", "unit", "baseline", "ratio", "target", "ok")
+    if any("section" in r for r in rows):
+        cols = ("section",) + cols
     table = [cols] + [tuple(_fmt(r.get(c)) for c in cols) for r in rows]
     width = [max(len(line[i]) for line in table) for i in range(len(cols))]
     for j, line in enumerate(table):
-        cells = [line[0].ljust(width[0])] + [line[i].rjust(width[i]) for i in range(1, len(cols))]
+        left = 2 if cols[0] == "section" else 1  # text columns, left-aligned
+        cells = [line[i].ljust(width[i]) for i in range(left)] + \
+            [line[i].rjust(width[i]) for i in range(left, len(cols))]
         print("  ".join(cells), file=file)
         if j == 0:
             print("  ".join("-" * w for w in width), file=file)

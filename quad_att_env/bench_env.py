@@ -55,9 +55,10 @@ def single_env_row(repeats: int = 5, steps: int = 20000, seed: int = 0) -> dict:
         c.append(_steps_per_s(cart, ca))
     quad.close()
     cart.close()
-    return {"name": "env_steps_per_s", "value": _median(q), "unit": "steps/s",
-            "baseline": _median(c), "ratio": _median(np.divide(q, c)),
-            "target": ">= 0.5 (x CartPole-v1)"}
+    ratio = _median(np.divide(q, c))
+    return {"name": "single env steps/s vs CartPole-v1 (gym.make defaults)", "value": _median(q),
+            "unit": "steps/s", "baseline": _median(c), "ratio": ratio, "target": 0.5,
+            "ok": ratio >= 0.5}
 
 
 def vector_env_row(repeats: int = 5, num_envs: int = 1024, seed: int = 0,
@@ -92,9 +93,11 @@ def vector_env_row(repeats: int = 5, num_envs: int = 1024, seed: int = 0,
         tb.append((time.perf_counter() - t0) / (num_envs * steps))
         assert st.k.max() == n_kernel or np.any(st.status == K.DIVERGED)
     venv.close()
-    return {"name": "vector_env_s_per_env_step", "value": _median(tv), "unit": "s/env step",
-            "baseline": _median(tb), "ratio": _median(np.divide(tv, tb)),
-            "target": f"<= 1.3 (x run_batch, {num_envs} envs)"}
+    ratio = _median(np.divide(tv, tb))
+    return {"name": f"vector env, {num_envs} envs: cost per env step vs batch kernel "
+                    "(ratio = env / kernel, target <= 1.3)",
+            "value": _median(tv), "unit": "s/env step", "baseline": _median(tb), "ratio": ratio,
+            "target": 1.3, "ok": ratio <= 1.3}
 
 
 def env_rows(repeats: int = 5, *, steps: int = 20000, num_envs: int = 1024,

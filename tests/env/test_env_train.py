@@ -58,9 +58,12 @@ def test_bench_rows_shape():
     from quad_att_env.bench_env import env_rows
 
     rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2)
-    assert [r["name"] for r in rows] == ["env_steps_per_s", "vector_env_s_per_env_step"]
+    assert [r["unit"] for r in rows] == ["steps/s", "s/env step"]
+    assert "CartPole-v1" in rows[0]["name"] and "4 envs" in rows[1]["name"]
     for r in rows:
-        assert set(r) == {"name", "value", "unit", "baseline", "ratio", "target"}
+        assert set(r) == {"name", "value", "unit", "baseline", "ratio", "target", "ok"}
+        assert r["ok"] == (r["ratio"] >= r["target"] if r["unit"] == "steps/s"
+                           else r["ratio"] <= r["target"])
         assert r["value"] > 0 and r["baseline"] > 0
         assert r["ratio"] > 0  # one repeat: the paired ratio is value / baseline
         assert r["ratio"] == pytest.approx(r["value"] / r["baseline"])
