@@ -293,6 +293,70 @@ def _step_single(a, rows, torque_mode, amap, x, uh, acc, k, status, gains, nstep
 assert (K.NA, K.A_ITSE, K.A_ME, K.A_TDIV, K.DIVERGED) == (12, 0, 9, 39, 2)  # _observe's indices
 
 
+# The single env's state and constants live in one float and one int array, so that one env
+# step is one compiled call of 6 arguments: numba's per-argument dispatch costs ~60 ns, which
+# matters at ~8 us per step. _pack() below lays them out; _step_packed() takes views of them.
+_F_PARTS = ("amap", "cfg", "r0", "lohi", "par", "x", "uh", "acc", "gains", "out")
+_I_PARTS = ("rows", "k", "status", "gidx", "icfg")
+_I_META = 2 * len(_F_PARTS) + 2 * len(_I_PARTS)  # (offset, size) pairs, then scalars
+
+
+@njit(cache=True, nogil=True)
+def _step_packed(a, F, I, ref, gust, obs):
+    """:func:`_step_single` on the views of :func:`_pack`'s arrays (``a`` is (1, d))."""
+    o = I[: _I_META]
+    m = I[_I_META:]  # torque_mode, hold, amap width, n + 1
+    d = m[2]
+    amap = F[o[0]: o[0] + o[1]].reshape(4, d)
+    cfg = F[o[2]: o[2] + o[3]]
+    r0 = F[o[4]: o[4] + o[5]].reshape(m[3], 3, 2)
+    lohi = F[o[6]: o[6] + o[7]].reshape(2, OBS_DIM)
+    par = F[o[8]: o[8] + o[9]]
+    x = F[o[10]: o[10] + o[11]].reshape(1, K.NX)
+    uh = F[o[12]: o[12] + o[13]].reshape(1, 3)
+    acc = F[o[14]: o[14] + o[15]].reshape(1, K.NACC)
+    gains = F[o[16]: o[16] + o[17]].reshape(1, 3, 4)
+    out = F[o[18]: o[18] + o[19]].reshape(1, 8)
+    rows = I[o[20]: o[20] + o[21]]
+    k = I[o[22]: o[22] + o[23]]
+    status = I[o[24]: o[24] + o[25]]
+    gidx = I[o[26]: o[26] + o[27]]
+    icfg = I[o[28]: o[28] + o[29]]
+    return _step_single(a, rows, m[0] == 1, amap, x, uh, acc, k, status, gains, m[1], ref, gust,
+                        gidx, cfg, icfg, r0, lohi, par, obs, out)
+
+
+def _pack(s: "_Setup"):
+    """(F, I, views): one float and one int array holding a single env's state and constants."""
+    f_init = {"amap": s.amap, "cfg": s.sim.cfg, "r0": s.r0, "lohi": s.lohi, "par": s.par,
+              "x": np.zeros((1, K.NX)), "uh": np.zeros((1, 3)), "acc": np.zeros((1, K.NACC)),
+              "gains": s.g0_kernel[None].copy(), "out": np.zeros((1, 8))}
+    i_init = {"rows": np.zeros(1, np.int64), "k": np.zeros(1, np.int64),
+              "status": np.zeros(1, np.int64), "gidx": np.zeros(1, np.int64), "icfg": s.icfg}
+    F = np.empty(sum(f_init[p].size for p in _F_PARTS))
+    meta = []
+    views = {}
+    off = 0
+    for p in _F_PARTS:
+        arr = np.asarray(f_init[p], dtype=np.float64)
+        views[p] = F[off: off + arr.size].reshape(arr.shape)
+        views[p][...] = arr
+        meta += [off, arr.size]
+        off += arr.size
+    n_int = sum(i_init[p].size for p in _I_PARTS)
+    I = np.empty(_I_META + 4 + n_int, dtype=np.int64)
+    off = _I_META + 4
+    for p in _I_PARTS:
+        arr = np.asarray(i_init[p], dtype=np.int64)
+        views[p] = I[off: off + arr.size].reshape(arr.shape)
+        views[p][...] = arr
+        meta += [off, arr.size]
+        off += arr.size
+    I[: _I_META] = meta
+    I[_I_META: _I_META + 4] = (int(s.torque_mode), s.hold, s.amap.shape[1], s.r0.shape[0])
+    return F, I, views
+
+
 # --------------------------------------------------------------------------------------------
 # the single env
 # --------------------------------------------------------------------------------------------
@@ -428,9 +492,13 @@ class QuadAttitudeEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / s.control_period))}
         self._st: BatchState | None = None
         self._dt = float(s.task.config.dt)
-        self._out = np.zeros((1, 8))  # reward, running cost, ITSE (3), max|e| (3)
+        self._F, self._I, v = _pack(s)
+        self._out = v["out"]  # reward, running cost, ITSE (3), max|e| (3)
+        self._out0 = v["out"][0]
         self._obs = np.zeros((1, OBS_DIM), dtype=np.float32)
-        self._rows = np.zeros(1, dtype=np.int64)
+        self._obs0 = self._obs[0]
+        self._rows = v["rows"]
+        self._views = v
         self._gust_seed = 0
         self._history: list[np.ndarray] = []
 
@@ -443,11 +511,11 @@ class QuadAttitudeEnv(gym.Env):
         # the state of Simulator.reset_batch, with the arrays reused and the (read-only) cached
         # gust table viewed rather than copied
         st = self._st
-        if st is None:
-            self._st = st = BatchState(
-                x=np.zeros((1, K.NX)), uh=np.zeros((1, 3)), acc=np.zeros((1, K.NACC)),
-                k=np.zeros(1, dtype=np.int64), status=np.zeros(1, dtype=np.int64),
-                gains=s.g0_kernel[None].copy(), gidx=np.zeros(1, dtype=np.int64), gust=None)
+        if st is None:  # views into the packed arrays of _pack()
+            v = self._views
+            self._st = st = BatchState(x=v["x"], uh=v["uh"], acc=v["acc"], k=v["k"],
+                                       status=v["status"], gains=v["gains"], gidx=v["gidx"],
+                                       gust=None)
         st.x[:] = 0.0
         st.uh[:] = 0.0
         st.acc[:] = 0.0
@@ -459,7 +527,7 @@ class QuadAttitudeEnv(gym.Env):
         self._observe()
         if self.render_mode is not None:
             self._history = [self._record()]
-        return self._obs[0].copy(), {"t": 0.0, "gust_seed": gs}
+        return self._obs0.copy(), {"t": 0.0, "gust_seed": gs}
 
     def step(self, action):
         st = self._st
@@ -473,15 +541,12 @@ class QuadAttitudeEnv(gym.Env):
             raise ValueError(f"action must have shape ({s.adim},) (action_mode="
                              f"{self.action_mode!r}), got shape {a.shape}: {action!r}")
         a = a.reshape(1, s.adim)
-        sim = s.sim
-        code = _step_single(a, self._rows, s.torque_mode, s.amap, st.x, st.uh, st.acc, st.k,
-                            st.status, st.gains, s.hold, sim.ref, st.gust, st.gidx, sim.cfg,
-                            s.icfg, s.r0, s.lohi, s.par, self._obs, self._out)
+        code = _step_packed(a, self._F, self._I, s.sim.ref, st.gust, self._obs)
         if code >= 0:
             s.raise_bad_action(a, self._rows, code)
         if code == -4:
             raise RuntimeError("the episode has ended; call reset()")
-        out = self._out[0]
+        out = self._out0
         run = out[2:8].copy()  # one fresh array per step, never shared between infos
         info = {"t": float(st.k[0]) * self._dt, "itse": run[:3], "me": run[3:],
                 "cost": float(out[1]), "gust_seed": self._gust_seed}
@@ -491,7 +556,7 @@ class QuadAttitudeEnv(gym.Env):
             info.update(s.final_info(st.acc[0], int(st.status[0])))
         if self.render_mode is not None:
             self._history.append(self._record())
-        return self._obs[0].copy(), float(out[0]), terminated, truncated, info
+        return self._obs0.copy(), float(out[0]), terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:
