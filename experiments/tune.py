@@ -59,10 +59,11 @@ def tune(task_name: str = "paper-step", optimizer: str = "cmaes", budget: int = 
 
 
 def add_parser(sub):
+    from quad_att_env import CONTROLLERS, available_tasks
+
     p = sub.add_parser("tune", help="tune a controller's gains with one optimizer")
-    p.add_argument("--task", default="paper-step", choices=("paper-step", "paper-cosine"))
-    p.add_argument("--controller", default="nftsmc-leso",
-                   choices=("nftsmc-leso", "smc-leso", "ladrc"))
+    p.add_argument("--task", default="paper-step", choices=available_tasks())
+    p.add_argument("--controller", default="nftsmc-leso", choices=CONTROLLERS)
     p.add_argument("--optimizer", default="cmaes", help="a name from `optimizers.available()`")
     p.add_argument("--budget", type=int, default=500, help="evaluations (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="optimizer seed")
