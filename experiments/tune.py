@@ -82,7 +82,11 @@ def run(args) -> int:
               f"{optimizers.available()}", file=sys.stderr)
         return 2
     try:
-        seeds = tuple(int(s) for s in args.gust_seeds.split(","))
+        try:
+            seeds = tuple(int(s) for s in args.gust_seeds.split(","))
+        except ValueError:
+            raise ValueError(f"--gust-seeds must be comma-separated integers >= 0, got "
+                             f"{args.gust_seeds!r}") from None
         if args.budget < 1:
             raise ValueError(f"--budget must be >= 1, got {args.budget}")
         out = tune(args.task, args.optimizer, args.budget, args.seed, args.controller, seeds,

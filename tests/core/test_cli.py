@@ -104,3 +104,14 @@ def test_bench_command_prints_ratio_rows(capsys, tmp_path):
 def test_bench_refuses_unknown_section(capsys):
     assert main(["bench", "--only", "gpu"]) == 2
     assert "sections must be among" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--optimizer", "gradient-descent"], "unknown optimizer 'gradient-descent'"),
+    (["--budget", "0"], "--budget must be >= 1"),
+    (["--gust-seeds", "1,x"], "--gust-seeds must be comma-separated integers"),
+    (["--gust-seeds", "-1"], "seed must be an integer >= 0"),
+])
+def test_tune_bad_input_exits_2(argv, match, capsys):
+    assert main(["tune", "--quiet", *argv]) == 2
+    assert match in capsys.readouterr().err
