@@ -8,6 +8,7 @@ import sys
 import numpy as np
 
 from .gusts import GUST_LAWS
+from .metrics import METRIC_NAMES
 from .params import CHANNELS, CONTROLLERS, paper_gains
 from .references import REFERENCES
 from .sim import INTEGRATORS, OBSERVERS
@@ -82,8 +83,7 @@ def run(args) -> int:
         return 0
     print(f"{args.controller} on {args.reference}: cost {result.cost:.6g}"
           + (f"  DIVERGED at t = {result.t_div:.4g} s" if result.diverged else ""))
-    keys = ("itse", "rmse", "me", "mean_e", "mae", "robustness", "max_abs_u", "tv_u")
-    print(f"{'channel':8s}" + "".join(f"{k:>12s}" for k in keys))
+    print(f"{'channel':8s}" + "".join(f"{k:>12s}" for k in METRIC_NAMES))
     for ch in CHANNELS:
-        print(f"{ch:8s}" + "".join(f"{result.metrics[ch][k]:12.5g}" for k in keys))
+        print(f"{ch:8s}" + "".join(f"{result.metrics[ch][k]:12.5g}" for k in METRIC_NAMES))
     return 0

@@ -190,8 +190,7 @@ class EpisodeResult:
     def to_json(self) -> dict:
         def clean(v):
             return None if not np.isfinite(v) else float(v)
-        keys = ("itse", "rmse", "me", "mean_e", "mae", "robustness", "max_abs_u", "tv_u")
-        return {"metrics": {ch: {k: clean(self.metrics[ch][k]) for k in keys}
+        return {"metrics": {ch: {k: clean(self.metrics[ch][k]) for k in M.METRIC_NAMES}
                             for ch in CHANNELS},
                 "cost": float(self.cost), "diverged": bool(self.diverged),
                 "t_div": self.t_div}
@@ -201,7 +200,7 @@ class Simulator:
     """Compiled closed loop for one :class:`SimConfig`."""
 
     def __init__(self, config: SimConfig | None = None, **overrides):
-        config = (config or SimConfig()).with_(**overrides) if overrides else (config or SimConfig())
+        config = (config or SimConfig()).with_(**overrides)
         self.config = config
         self.layout = gain_layout(config.controller)
         n, dt = config.n_steps, config.dt
@@ -327,8 +326,6 @@ class Simulator:
     def simulate(self, gains, seed: int = 0, weights=(1.0, 1.0, 1.0)) -> EpisodeResult:
         """One episode with traces at every grid point t_0 .. t_N."""
         st = self.reset_batch(gains, [seed])
-        if st.x.shape[0] != 1:
-            raise ValueError("simulate takes one gain vector")
         n = self.config.n_steps
         rec = np.full((n + 1, K.NREC), np.nan)
         K.run_traced(st.x, st.uh, st.acc, st.k, st.status, st.gains, self.ref, st.gust, st.gidx,
