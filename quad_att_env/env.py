@@ -173,22 +173,12 @@ class _Setup:
 
 
 def _resolve_task(task, overrides: dict, action_mode: str, control_period: float) -> Task:
-    overrides = dict(overrides)
     if isinstance(task, Task):
         if overrides:
-            seeds = overrides.pop("seeds", None)
-            seed = overrides.pop("seed", None)
-            if seeds is not None and seed is not None:
-                raise TypeError("give either seed or seeds, not both")
-            seeds = task.seeds if seeds is None and seed is None else \
-                ((seed,) if seeds is None else tuple(seeds))
-            weights = overrides.pop("weights", task.weights)
-            task = Task(task.name, task.config.with_(**overrides), seeds, weights)
-    elif isinstance(task, str):
-        if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; allowed: {sorted(TASKS)}")
-        overrides["control_period"] = control_period  # also the hold of control="sampled"
-        task = make_task(task, **overrides)
+            task = task.with_(**overrides)
+    elif isinstance(task, str):  # make_task refuses unknown names
+        # also the hold of control="sampled"
+        task = make_task(task, **{**overrides, "control_period": control_period})
     else:
         raise ValueError(f"task must be a task name {sorted(TASKS)} or a Task, got {task!r}")
     if action_mode == "torque":
@@ -196,8 +186,7 @@ def _resolve_task(task, overrides: dict, action_mode: str, control_period: float
         if not np.all(np.isfinite(lim)):
             # READING #7: unlimited tasks get the Table-1-derived limits in torque mode
             paper = task.config.params.paper_torque_limit
-            task = Task(task.name, task.config.with_(torque_limit=tuple(
-                np.where(np.isfinite(lim), lim, paper))), task.seeds, task.weights)
+            task = task.with_(torque_limit=tuple(np.where(np.isfinite(lim), lim, paper)))
     return task
 
 
@@ -333,25 +322,21 @@ def _pack(s: "_Setup"):
               "gains": s.g0_kernel[None].copy(), "out": np.zeros((1, 8))}
     i_init = {"rows": np.zeros(1, np.int64), "k": np.zeros(1, np.int64),
               "status": np.zeros(1, np.int64), "gidx": np.zeros(1, np.int64), "icfg": s.icfg}
+    meta: list[int] = []
+    views: dict[str, np.ndarray] = {}
+
+    def lay_out(buf, parts, init, off):
+        for p in parts:
+            arr = np.asarray(init[p], dtype=buf.dtype)
+            views[p] = buf[off: off + arr.size].reshape(arr.shape)
+            views[p][...] = arr
+            meta.extend((off, arr.size))
+            off += arr.size
+
     F = np.empty(sum(f_init[p].size for p in _F_PARTS))
-    meta = []
-    views = {}
-    off = 0
-    for p in _F_PARTS:
-        arr = np.asarray(f_init[p], dtype=np.float64)
-        views[p] = F[off: off + arr.size].reshape(arr.shape)
-        views[p][...] = arr
-        meta += [off, arr.size]
-        off += arr.size
-    n_int = sum(i_init[p].size for p in _I_PARTS)
-    I = np.empty(_I_META + 4 + n_int, dtype=np.int64)
-    off = _I_META + 4
-    for p in _I_PARTS:
-        arr = np.asarray(i_init[p], dtype=np.int64)
-        views[p] = I[off: off + arr.size].reshape(arr.shape)
-        views[p][...] = arr
-        meta += [off, arr.size]
-        off += arr.size
+    lay_out(F, _F_PARTS, f_init, 0)
+    I = np.empty(_I_META + 4 + sum(i_init[p].size for p in _I_PARTS), dtype=np.int64)
+    lay_out(I, _I_PARTS, i_init, _I_META + 4)
     I[: _I_META] = meta
     I[_I_META: _I_META + 4] = (int(s.torque_mode), s.hold, s.amap.shape[1], s.r0.shape[0])
     return F, I, views

@@ -104,6 +104,11 @@ class Task:
     def horizon(self) -> float:
         return self.config.horizon
 
+    def with_(self, **overrides) -> "Task":
+        """The same task with overrides (SimConfig fields, ``seed``/``seeds``, ``weights``)."""
+        seeds, weights, cfg = _split_overrides(overrides, self.seeds, self.weights)
+        return Task(self.name, self.config.with_(**cfg), seeds, weights)
+
     def paper_gains(self) -> np.ndarray:
         return paper_gains(self.config.controller)
 
@@ -130,17 +135,24 @@ def make_task(name: str = "paper-step", **overrides) -> Task:
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; allowed: {sorted(TASKS)}")
     spec = TASKS[name]
-    seeds = overrides.pop("seeds", None)
-    seed = overrides.pop("seed", None)
-    if seeds is not None and seed is not None:
+    seeds, weights, cfg = _split_overrides(overrides, (0,), spec["weights"])
+    return Task(name, SimConfig().with_(**{**spec["config"], **cfg}), seeds, weights)
+
+
+def _split_overrides(overrides: dict, seeds, weights):
+    """(seeds, weights, SimConfig overrides) from task overrides, with the given defaults."""
+    cfg = dict(overrides)
+    bank = cfg.pop("seeds", None)
+    seed = cfg.pop("seed", None)
+    if bank is not None and seed is not None:
         raise TypeError("give either seed or seeds, not both")
-    if seeds is None:
-        seeds = (0,) if seed is None else (seed,)
-    elif np.ndim(seeds) == 0:
-        raise ValueError(f"seeds must be a sequence of integers, got {seeds!r}")
-    weights = overrides.pop("weights", spec["weights"])
-    cfg = SimConfig().with_(**{**spec["config"], **overrides})
-    return Task(name, cfg, tuple(seeds), weights)
+    if bank is not None:
+        if np.ndim(bank) == 0:
+            raise ValueError(f"seeds must be a sequence of integers, got {bank!r}")
+        seeds = bank
+    elif seed is not None:
+        seeds = (seed,)
+    return tuple(seeds), cfg.pop("weights", weights), cfg
 
 
 def available_tasks() -> list[str]:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from quad_att_env import kernel as K
-from quad_att_env import make_task, metrics as M
+from quad_att_env import metrics as M
 from quad_att_env.env import QuadAttitudeEnv
 
 
