@@ -132,6 +132,12 @@ def _check_int(name: str, value, lo: int) -> int:
     return int(value)
 
 
+def check_int(name: str, value, lo: int) -> None:
+    """Raise ValueError unless ``value`` is an int (not a bool) >= ``lo`` (static parameters)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an int >= {lo}, got {value!r}")
+
+
 def check_range(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False) -> None:
     """Raise ValueError unless ``lo (<|<=) value (<|<=) hi``; message quotes both."""
     ok = np.isfinite(value) if isinstance(value, (float, int, np.number)) else False

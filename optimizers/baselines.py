@@ -8,14 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import qmc
 
-from .base import Optimizer, check_range, reflect
+from .base import Optimizer, check_int, check_range, reflect
 
 __all__ = ["RandomSearch", "SobolSearch", "DifferentialEvolution", "OnePlusOneES", "NelderMead"]
-
-
-def _check_int(name, v, lo):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-        raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
 
 
 # ================================================================================================
@@ -24,7 +19,7 @@ class RandomParams:
     batch: int = 50          # points per ask
 
     def __post_init__(self):
-        _check_int("batch", self.batch, 1)
+        check_int("batch", self.batch, 1)
 
 
 class RandomSearch(Optimizer):
@@ -52,7 +47,7 @@ class SobolParams:
     batch: int = 64          # points per ask
 
     def __post_init__(self):
-        _check_int("batch", self.batch, 1)
+        check_int("batch", self.batch, 1)
 
 
 class SobolSearch(Optimizer):
@@ -91,7 +86,7 @@ class DEParams:
     CR: float = 0.9          # binomial crossover rate, [0, 1]
 
     def __post_init__(self):
-        _check_int("pop_size", self.pop_size, 4)
+        check_int("pop_size", self.pop_size, 4)
         check_range("F", self.F, 0, 2, lo_open=True)
         check_range("CR", self.CR, 0, 1)
 
@@ -160,7 +155,7 @@ class ESParams:
     def __post_init__(self):
         check_range("sigma0", self.sigma0, 0, None, lo_open=True)
         check_range("sigma_min", self.sigma_min, 0, self.sigma0, lo_open=True, hi_open=True)
-        _check_int("patience", self.patience, 0)
+        check_int("patience", self.patience, 0)
 
 
 class OnePlusOneES(Optimizer):

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Optimizer, check_range, reflect
+from .base import Optimizer, check_int, check_range, reflect
 
 __all__ = ["FOAParams", "SmellFOA", "DirectFOA", "afoa_step"]
 
@@ -74,9 +74,7 @@ class FOAParams:
     h_unit: float = 0.02        # DirectFOA: unit-cube length of one step unit
 
     def __post_init__(self):
-        if isinstance(self.pop_size, bool) or not isinstance(self.pop_size, (int, np.integer)) \
-                or self.pop_size < 1:
-            raise ValueError(f"pop_size must be an int >= 1, got {self.pop_size!r}")
+        check_int("pop_size", self.pop_size, 1)
         if self.step not in ("fixed", "adaptive"):
             raise ValueError(f"step must be 'fixed' or 'adaptive', got {self.step!r}")
         if self.smell not in ("inverse", "cost"):

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Optimizer, check_range
+from .base import Optimizer, check_int, check_range
 
 __all__ = ["IGAParams", "IGA", "sbx", "polynomial_mutation", "adaptive_probability"]
 
@@ -49,9 +49,7 @@ class IGAParams:
 
     def __post_init__(self):
         for k, lo in (("pop_size", 2), ("n_elite", 0), ("tournament", 1)):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ValueError(f"{k} must be an int >= {lo}, got {v!r}")
+            check_int(k, getattr(self, k), lo)
         if self.pop_size % 2:
             raise ValueError(f"pop_size must be even (pairs of parents), got {self.pop_size!r}")
         if self.n_elite >= self.pop_size:

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Optimizer, check_range
+from .base import Optimizer, check_int, check_range
 
 __all__ = ["RLParams", "SB3Bandit", "make_bandit_env"]
 
@@ -120,9 +120,7 @@ class RLParams:
         check_range("learning_rate", self.learning_rate, 0, None, lo_open=True)
         for k, lo in (("n_steps", 2), ("batch_size", 0), ("n_epochs", 1),
                       ("learning_starts", -1)):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ValueError(f"{k} must be an int >= {lo}, got {v!r}")
+            check_int(k, getattr(self, k), lo)
         check_range("log_std_init", self.log_std_init, -20, 2)
         check_range("action_noise", self.action_noise, 0, None)
 
