@@ -45,15 +45,27 @@ def test_zoh_gust_is_held_for_a_tenth_of_a_second_and_independent_of_the_step():
     assert len(np.unique(seg[:, 0])) == 100  # a fresh draw every segment
 
 
+def _gust_seen_by_plant(result, inertia):
+    """True lumped disturbance minus the coupling of eq. (2), times I: the gust torque."""
+    w = result.traces["rate"][:-1]
+    I = inertia
+    coupling = np.stack([w[:, 1] * w[:, 2] * (I[1] - I[2]) / I[0],
+                         w[:, 0] * w[:, 2] * (I[2] - I[0]) / I[1],
+                         w[:, 0] * w[:, 1] * (I[0] - I[1]) / I[2]], axis=1)
+    return (result.traces["disturbance"][:-1] - coupling) * I
+
+
 def test_gust_does_not_depend_on_controller_or_gains():
-    t1 = make_task("paper-step", seed=5)
-    t2 = make_task("paper-step", seed=5, controller="ladrc")
+    t1 = make_task("paper-step", seed=5, horizon=1.0)
+    t2 = make_task("paper-step", seed=5, horizon=1.0, controller="ladrc")
     r1 = t1.simulate(paper_gains())
     r2 = t2.simulate(paper_gains("ladrc"))
-    # the disturbance minus the (controller-dependent) coupling term is the gust: compare the
-    # gust tables directly, and check the traces are driven by them
-    np.testing.assert_array_equal(t1.simulator.gust_for(5), t2.simulator.gust_for(5))
-    assert not np.allclose(r1.traces["torque"], r2.traces["torque"])
+    assert not np.allclose(r1.traces["torque"], r2.traces["torque"])  # different loops
+    # ... driven by the same wind: what each plant saw equals the seed's gust table
+    I = PAPER_PARAMS.inertia
+    seen1, seen2 = _gust_seen_by_plant(r1, I), _gust_seen_by_plant(r2, I)
+    np.testing.assert_allclose(seen1, seen2, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(seen1, t1.simulator.gust_for(5)[:, 0], rtol=0, atol=1e-9)
 
 
 def test_amplitude_scales_the_torque_not_the_wind():
@@ -84,11 +96,5 @@ def test_true_disturbance_in_trace_equals_gust_plus_coupling():
     cfg = SimConfig(horizon=0.5)
     sim = Simulator(cfg)
     r = sim.simulate(paper_gains(), seed=2)
-    tab = sim.gust_for(2)[:, 0]  # step-start values
-    I = cfg.params.inertia
-    w = r.traces["rate"][:-1]
-    coupling = np.stack([w[:, 1] * w[:, 2] * (I[1] - I[2]) / I[0],
-                         w[:, 0] * w[:, 2] * (I[2] - I[0]) / I[1],
-                         w[:, 0] * w[:, 1] * (I[0] - I[1]) / I[2]], axis=1)
-    np.testing.assert_allclose(r.traces["disturbance"][:-1], coupling + tab / I, rtol=1e-9,
-                               atol=1e-12)
+    np.testing.assert_allclose(_gust_seen_by_plant(r, cfg.params.inertia), sim.gust_for(2)[:, 0],
+                               rtol=1e-9, atol=1e-12)

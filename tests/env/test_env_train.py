@@ -31,6 +31,9 @@ def test_sb3_ppo_with_sb3_vec_env():
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0,
                 device="cpu")
     model.learn(total_timesteps=512)
+    assert model.num_timesteps >= 512
+    actions, _ = model.predict(venv.reset(), deterministic=True)
+    assert actions.shape == (2, 12) and np.all(np.abs(actions) <= 1.0)
 
 
 def test_external_agent_loop():

@@ -31,9 +31,11 @@ def test_bias_probe_is_reproducible_and_cli_prints_a_row(capsys):
 FAST = ["afoa", "foa", "iga", "random", "sobol", "de"]
 
 
-def test_overhead_at_most_100_us_per_evaluation():
-    rows = overhead_rows(dim=12, budget=2000, names=FAST, repeats=3)
+def test_overhead_rows_measure_every_named_optimizer():
+    # the 100 us target is judged by `quadatt bench` (ratios, same-run baselines), not here:
+    # a timed assertion in a test flakes on a shared machine
+    rows = overhead_rows(dim=12, budget=2000, names=FAST, repeats=1)
     assert [r["name"] for r in rows] == FAST
     for r in rows:
         assert set(r) >= {"name", "us_per_eval", "batch"}
-        assert np.isfinite(r["us_per_eval"]) and 0 < r["us_per_eval"] <= 100.0, r
+        assert np.isfinite(r["us_per_eval"]) and r["us_per_eval"] > 0, r
