@@ -6,13 +6,11 @@ import sys
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quad_att_env import cli as sim_cli
-
-    from . import bench, tune
+    from . import bench, simulate, tune
 
     p = argparse.ArgumentParser(prog="quadatt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
-    sim_cli.add_parser(sub)
+    simulate.add_parser(sub)
     tune.add_parser(sub)
     bench.add_parser(sub)
     return p

@@ -7,16 +7,17 @@ Public API::
     result = task.simulate(quad_att_env.paper_gains("nftsmc-leso"))
     env = gymnasium.make("QuadAttitude-v0")             # after `import quad_att_env`
 """
+from ._version import __version__
 from .gusts import GUST_LAWS, GustSpec
 from .params import CONTROLLERS, PAPER_PARAMS, QuadParams, gain_layout, paper_gains
 from .references import REFERENCES
 from .sim import EpisodeResult, SimConfig, Simulator
-from .tasks import Space, Task, available_tasks, make_task
-
-__version__ = "0.1.0"
+from .space import Space
+from .tasks import Task, available_tasks, make_task
 
 __all__ = [
-    "CONTROLLERS", "GUST_LAWS", "REFERENCES", "PAPER_PARAMS", "EpisodeResult", "GustSpec",
+    "__version__", "CONTROLLERS", "GUST_LAWS", "REFERENCES", "PAPER_PARAMS", "EpisodeResult",
+    "GustSpec",
     "QuadParams", "SimConfig", "Simulator", "Space", "Task", "available_tasks", "gain_layout",
     "make_task", "paper_gains",
 ]

@@ -7,8 +7,8 @@ which the tests hold this kernel against.
 
 Layouts (all float64 unless noted)
 ----------------------------------
-``x``      (B, NX)   state: angles phi, theta, psi [rad]; rates [rad/s]; observer z[c, 0..2]
-                     at ``6 + 3 c + i``.
+``x``      (B, NX)   state: angles phi, theta, psi [rad] at ``X_ANGLE + c``; rates [rad/s] at
+                     ``X_RATE + c``; observer z[c, i] (i = 0, 1, 2) at ``X_Z + 3 c + i``.
 ``uh``     (B, 3)    held torque [N m] (sampled law or external torque modes).
 ``acc``    (B, NACC) online metrics: per channel ``c`` at ``c * NA`` the integrals
                      (ITSE, ISE, IE, IAE, int f, int fhat, int f^2, int fhat^2, int f fhat), then
@@ -33,13 +33,16 @@ import numpy as np
 from numba import njit, prange
 
 NX = 15
+X_ANGLE, X_RATE, X_Z = 0, 3, 6  # offsets in a state row
 NA = 12  # per-channel accumulator stride
 A_ITSE, A_ISE, A_IE, A_IAE, A_SF, A_SFH, A_SFF, A_SFHFH, A_SFFH, A_ME, A_MAXU, A_TVU = range(NA)
 A_UPREV = 3 * NA
 A_TDIV = A_UPREV + 3
 NACC = A_TDIV + 1
-NQ = 9  # integrands per channel
-NREC = 25  # trace columns: t, r[3], angle[3], rate[3], z[9], f[3], u[3]
+NQ = 9  # integrands per channel: laid out as the first NQ accumulators (A_ITSE .. A_SFFH)
+# trace columns: t, r[3], angle[3], rate[3], z[9], f[3], u[3]
+R_T, R_REF, R_ANGLE, R_RATE, R_Z, R_F, R_U = 0, 1, 4, 7, 10, 19, 22
+NREC = 25
 
 RUNNING, DONE, DIVERGED = 0, 1, 2
 
@@ -50,6 +53,17 @@ NCFG = 17
 # icfg indices
 I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD = range(8)
 NICFG = 8
+
+# P: per-episode physical constants as one tuple (registers in the hot loop), 3 channels each
+# where plural: b, 1/b, 1/I, I, torque limit; then gamma, p, ESO alpha1, alpha2, delta.
+P_B, P_INV_B, P_INV_I, P_I, P_LIM, P_GAMMA, P_P, P_ALPHA1, P_ALPHA2, P_DELTA = (
+    0, 3, 6, 9, 12, 15, 16, 17, 18, 19)
+# G: per-channel gain tuple of :func:`_gains`, stride NG: w_o, observer gains l1..l3 (eq. 14),
+# the law's gains g1..g3 after w_o, and 1/(g1 gamma).
+G_WO, G_L1, G_L2, G_L3, G_G1, G_G2, G_G3, G_INV_BG = range(8)
+NG = 8
+# F: integer flags tuple
+F_CTRL, F_MODE, F_SIG, F_FAST, F_OBS = range(5)
 
 CTRL_NFTSMC, CTRL_SMC, CTRL_LADRC = 0, 1, 2
 OBS_LESO, OBS_ESO = 0, 1
@@ -62,7 +76,7 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 @njit(inline="always", **_JIT)
 def _sig(v, a, fast_sqrt, sig_mode):
-    """sig(v)^a = |v|^a tanh(v) (eq. 25, Remark 6) or |v|^a sign(v) (READING #11 option)."""
+    """sig(v)^a = |v|^a tanh(v) (eq. 25, Remark 6) or |v|^a sign(v) (docs/model.md #11 option)."""
     av = abs(v)
     mag = math.sqrt(av) if fast_sqrt else av ** a
     if sig_mode == SIG_TANH:
@@ -81,7 +95,7 @@ def _law(ctrl, z1, z2, z3, r, rd, rdd, g1, g2, g3, inv_bg, inv_b, gamma, p, sig_
     (g1, g2, g3) are the channel's gains after w_o; inv_b = 1/b; inv_bg = 1/(beta gamma).
     """
     if ctrl == CTRL_NFTSMC:
-        # eq. (25)-(29), READING #10 (e = x_r - x1hat, e_dot = x_r_dot - x2hat), #12, #13
+        # eq. (25)-(29), docs/model.md #10 (e = x_r - x1hat, e_dot = x_r_dot - x2hat), #12, #13
         beta = g1
         e = r - z1
         ed = rd - z2
@@ -101,17 +115,17 @@ def _law(ctrl, z1, z2, z3, r, rd, rdd, g1, g2, g3, inv_bg, inv_b, gamma, p, sig_
             sig_2g = _sig(ed, 2.0 - gamma, False, sig_mode)
             s = e + beta * sig_g  # eq. (25)
             sig_p = _sig(s, p, False, sig_mode)
-        u_e = sig_2g * inv_bg + rdd - z3  # eq. (26), READING #12: -x3hat
+        u_e = sig_2g * inv_bg + rdd - z3  # eq. (26), docs/model.md #12: -x3hat
         u_r = g2 * s + g3 * sig_p  # eq. (28)
         return (u_e + u_r) * inv_b  # eq. (29)
     if ctrl == CTRL_SMC:
-        # eq. (55) with READING #15: e = x1hat - x_r, S = e_dot + c e
+        # eq. (55) with docs/model.md #15: e = x1hat - x_r, S = e_dot + c e
         c = g1
         e = z1 - r
         ed = z2 - rd
         S = ed + c * e
         return (-g2 * S - c * ed + rdd - z3) * inv_b
-    # LADRC eq. (56), READING #16: standard u = (w_c^2 (x_r - x1hat) - 2 w_c x2hat - x3hat)/b
+    # LADRC eq. (56), docs/model.md #16: standard u = (w_c^2 (x_r - x1hat) - 2 w_c x2hat - x3hat)/b
     wc = g1
     return (wc * wc * (r - z1) - 2.0 * wc * z2 - z3) * inv_b
 
@@ -141,65 +155,70 @@ def _gains(g, gamma):
 def _deriv(x, t, ref, kk, pt, gust, gi, G, P, F, uh, dx, q, uo, fo):
     """Closed-loop derivative at time t (step kk, point pt); fills dx, integrands q, u, f.
 
-    G: gain tuple of :func:`_gains`; P: (b[3], 1/b[3], 1/I[3], I[3], lim[3], gamma, p, alpha1,
-    alpha2, delta); F: (controller, mode, sig, fast, observer).
+    G: gain tuple of :func:`_gains` (offsets ``NG c + G_*``); P: physical constants (offsets
+    ``P_*``); F: integer flags (offsets ``F_*``).
     """
     ctrl, mode, sig_mode, fast, obs = F
     for c in range(3):
         if mode == MODE_CONTINUOUS:
-            u = _law(ctrl, x[6 + 3 * c], x[7 + 3 * c], x[8 + 3 * c], ref[kk, pt, c, 0],
-                     ref[kk, pt, c, 1], ref[kk, pt, c, 2], G[8 * c + 4], G[8 * c + 5],
-                     G[8 * c + 6], G[8 * c + 7], P[3 + c], P[15], P[16], sig_mode, fast == 1)
+            g = NG * c
+            z = X_Z + 3 * c
+            u = _law(ctrl, x[z], x[z + 1], x[z + 2], ref[kk, pt, c, 0], ref[kk, pt, c, 1],
+                     ref[kk, pt, c, 2], G[g + G_G1], G[g + G_G2], G[g + G_G3], G[g + G_INV_BG],
+                     P[P_INV_B + c], P[P_GAMMA], P[P_P], sig_mode, fast == 1)
         else:
             u = uh[c]
-        lim = P[12 + c]  # READING #7: optional actuator limit
+        lim = P[P_LIM + c]  # docs/model.md #7: optional actuator limit
         if u > lim:
             u = lim
         elif u < -lim:
             u = -lim
         uo[c] = u
-    ixx = P[9]
-    iyy = P[10]
-    izz = P[11]
-    # eq. (2) with d_i = gust torque / I of eq. (7)
-    a0 = (uo[0] + x[4] * x[5] * (iyy - izz) + gust[gi, kk, pt, 0]) * P[6]
-    a1 = (uo[1] + x[3] * x[5] * (izz - ixx) + gust[gi, kk, pt, 1]) * P[7]
-    a2 = (uo[2] + x[3] * x[4] * (ixx - iyy) + gust[gi, kk, pt, 2]) * P[8]
+    ixx = P[P_I]
+    iyy = P[P_I + 1]
+    izz = P[P_I + 2]
+    # eq. (2) with d_i = gust torque / I of eq. (7); rates p, q, r at X_RATE + 0, 1, 2
+    a0 = (uo[0] + x[X_RATE + 1] * x[X_RATE + 2] * (iyy - izz) + gust[gi, kk, pt, 0]) * P[P_INV_I]
+    a1 = (uo[1] + x[X_RATE] * x[X_RATE + 2] * (izz - ixx) + gust[gi, kk, pt, 1]) * P[P_INV_I + 1]
+    a2 = (uo[2] + x[X_RATE] * x[X_RATE + 1] * (ixx - iyy) + gust[gi, kk, pt, 2]) * P[P_INV_I + 2]
     for c in range(3):
         acc = a0 if c == 0 else (a1 if c == 1 else a2)
-        dx[c] = x[3 + c]
-        dx[3 + c] = acc
-        b = P[c]
+        dx[X_ANGLE + c] = x[X_RATE + c]
+        dx[X_RATE + c] = acc
+        b = P[P_B + c]
         f = acc - b * uo[c]  # true lumped disturbance, eq. (8)
         fo[c] = f
-        z1 = x[6 + 3 * c]
-        z2 = x[7 + 3 * c]
-        z3 = x[8 + 3 * c]
+        z = X_Z + 3 * c
+        g = NG * c
+        z1 = x[z]
+        z2 = x[z + 1]
+        z3 = x[z + 2]
         if obs == OBS_LESO:
-            # eq. (13)-(15): L = (3 w_o, 3 w_o^2, w_o^3), y = angle (READING #8, #9)
-            ey = x[c] - z1
-            dx[6 + 3 * c] = z2 + G[8 * c + 1] * ey
-            dx[7 + 3 * c] = z3 + b * uo[c] + G[8 * c + 2] * ey
-            dx[8 + 3 * c] = G[8 * c + 3] * ey
+            # eq. (13)-(15): L = (3 w_o, 3 w_o^2, w_o^3), y = angle (docs/model.md #8, #9)
+            ey = x[X_ANGLE + c] - z1
+            dx[z] = z2 + G[g + G_L1] * ey
+            dx[z + 1] = z3 + b * uo[c] + G[g + G_L2] * ey
+            dx[z + 2] = G[g + G_L3] * ey
         else:
-            # eq. (53)-(54), READING #17: beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b
-            e = z1 - x[c]
-            dx[6 + 3 * c] = z2 - G[8 * c + 1] * e
-            dx[7 + 3 * c] = z3 - G[8 * c + 2] * _fal(e, P[17], P[19]) + b * uo[c]
-            dx[8 + 3 * c] = -G[8 * c + 3] * _fal(e, P[18], P[19])
-        # integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (READING #22)
-        e = ref[kk, pt, c, 0] - x[c]
+            # eq. (53)-(54), docs/model.md #17: beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b
+            e = z1 - x[X_ANGLE + c]
+            dx[z] = z2 - G[g + G_L1] * e
+            dx[z + 1] = z3 - G[g + G_L2] * _fal(e, P[P_ALPHA1], P[P_DELTA]) + b * uo[c]
+            dx[z + 2] = -G[g + G_L3] * _fal(e, P[P_ALPHA2], P[P_DELTA])
+        # integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (docs/model.md #22),
+        # at the offsets of the accumulators they feed
+        e = ref[kk, pt, c, 0] - x[X_ANGLE + c]
         fh = z3
         o = NQ * c
-        q[o] = t * e * e
-        q[o + 1] = e * e
-        q[o + 2] = e
-        q[o + 3] = abs(e)
-        q[o + 4] = f
-        q[o + 5] = fh
-        q[o + 6] = f * f
-        q[o + 7] = fh * fh
-        q[o + 8] = f * fh
+        q[o + A_ITSE] = t * e * e
+        q[o + A_ISE] = e * e
+        q[o + A_IE] = e
+        q[o + A_IAE] = abs(e)
+        q[o + A_SF] = f
+        q[o + A_SFH] = fh
+        q[o + A_SFF] = f * f
+        q[o + A_SFHFH] = fh * fh
+        q[o + A_SFFH] = f * fh
 
 
 @njit(inline="always", **_JIT)
@@ -219,24 +238,26 @@ def _sample(acc, k, uo, e0, e1, e2):
 
 @njit(inline="always", **_JIT)
 def _record(rec, k, t, ref, kk, pt, x, fo, uo):
-    rec[k, 0] = t
+    rec[k, R_T] = t
     for c in range(3):
-        rec[k, 1 + c] = ref[kk, pt, c, 0]
-        rec[k, 4 + c] = x[c]
-        rec[k, 7 + c] = x[3 + c]
-        rec[k, 19 + c] = fo[c]
-        rec[k, 22 + c] = uo[c]
+        rec[k, R_REF + c] = ref[kk, pt, c, 0]
+        rec[k, R_ANGLE + c] = x[X_ANGLE + c]
+        rec[k, R_RATE + c] = x[X_RATE + c]
+        rec[k, R_F + c] = fo[c]
+        rec[k, R_U + c] = uo[c]
     for i in range(9):
-        rec[k, 10 + i] = x[6 + i]
+        rec[k, R_Z + i] = x[X_Z + i]
 
 
 @njit(inline="always", **_JIT)
 def _held_law(x, ref, kk, pt, G, P, F, uh):
     """Sample the control law into the held torque (digital controller)."""
     for c in range(3):
-        uh[c] = _law(F[0], x[6 + 3 * c], x[7 + 3 * c], x[8 + 3 * c], ref[kk, pt, c, 0],
-                     ref[kk, pt, c, 1], ref[kk, pt, c, 2], G[8 * c + 4], G[8 * c + 5],
-                     G[8 * c + 6], G[8 * c + 7], P[3 + c], P[15], P[16], F[2], F[3] == 1)
+        g = NG * c
+        z = X_Z + 3 * c
+        uh[c] = _law(F[F_CTRL], x[z], x[z + 1], x[z + 2], ref[kk, pt, c, 0], ref[kk, pt, c, 1],
+                     ref[kk, pt, c, 2], G[g + G_G1], G[g + G_G2], G[g + G_G3], G[g + G_INV_BG],
+                     P[P_INV_B + c], P[P_GAMMA], P[P_P], F[F_SIG], F[F_FAST] == 1)
 
 
 @njit(**_JIT)
@@ -253,7 +274,7 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
     i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
     P = (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
          cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P], cfg[C_ALPHA1],
-         cfg[C_ALPHA2], cfg[C_DELTA])
+         cfg[C_ALPHA2], cfg[C_DELTA])  # laid out as the P_* offsets
     F = (icfg[I_CTRL], mode, icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
     k1 = work[0]
     k2 = work[1]
@@ -277,7 +298,8 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
             _held_law(x, ref, k, 0, G, P, F, uh)
         _deriv(x, t, ref, k, 0, gust, gi, G, P, F, uh, k1, q1, uo, fo)
-        _sample(acc, k, uo, ref[k, 0, 0, 0] - x[0], ref[k, 0, 1, 0] - x[1], ref[k, 0, 2, 0] - x[2])
+        _sample(acc, k, uo, ref[k, 0, 0, 0] - x[X_ANGLE], ref[k, 0, 1, 0] - x[X_ANGLE + 1],
+                ref[k, 0, 2, 0] - x[X_ANGLE + 2])
         if recording:
             _record(rec, k, t, ref, k, 0, x, fo, uo)
         if rk4:
@@ -306,9 +328,9 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         # divergence: non-finite or exploding states end the run (NaN fails every comparison)
         ok = True
         for c in range(3):
-            if not (abs(x[c]) <= amax and abs(x[3 + c]) <= rmax):
+            if not (abs(x[X_ANGLE + c]) <= amax and abs(x[X_RATE + c]) <= rmax):
                 ok = False
-        for i in range(6, NX):
+        for i in range(X_Z, NX):
             if not (abs(x[i]) < 1e200):
                 ok = False
         if not ok:
@@ -319,8 +341,8 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         if mode == MODE_SAMPLED and n % hold == 0:
             _held_law(x, ref, n - 1, 2, G, P, F, uh)
         _deriv(x, n * dt, ref, n - 1, 2, gust, gi, G, P, F, uh, k1, q1, uo, fo)
-        _sample(acc, n, uo, ref[n - 1, 2, 0, 0] - x[0], ref[n - 1, 2, 1, 0] - x[1],
-                ref[n - 1, 2, 2, 0] - x[2])
+        _sample(acc, n, uo, ref[n - 1, 2, 0, 0] - x[X_ANGLE], ref[n - 1, 2, 1, 0] - x[X_ANGLE + 1],
+                ref[n - 1, 2, 2, 0] - x[X_ANGLE + 2])
         if recording:
             _record(rec, n, n * dt, ref, n - 1, 2, x, fo, uo)
         acc[A_TDIV] = n * dt

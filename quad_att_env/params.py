@@ -100,14 +100,16 @@ class GainLayout:
         bad = ~np.isfinite(g)
         if bad.any():
             i, j = np.argwhere(bad)[0]
-            raise ValueError(f"gain {self.names[j]} (row {i}) must be finite, got {float(g[i, j])!r}")
+            raise ValueError(f"gain {self.names[j]} (row {i}) must be finite, "
+                             f"got {float(g[i, j])!r}")
         if check_bounds:
             lo, hi = np.array(self.lower), np.array(self.upper)
             out = (g < lo) | (g > hi)
             if out.any():
                 i, j = np.argwhere(out)[0]
                 raise ValueError(
-                    f"gain {self.names[j]} (row {i}) = {float(g[i, j])!r} is outside its documented "
+                    f"gain {self.names[j]} (row {i}) = {float(g[i, j])!r} is outside its "
+                    f"documented "
                     f"bounds [{lo[j]}, {hi[j]}] {self.units[j]}")
         return g
 

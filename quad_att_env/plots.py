@@ -60,3 +60,30 @@ def render_rgb(result, width: int = 640, height: int = 480) -> np.ndarray:
     img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     plt.close(fig)
     return img
+
+
+def render_history(hist: np.ndarray, horizon: float) -> np.ndarray:
+    """The env's ``rgb_array`` render: attitude (with reference) and torque traces as an
+    (H, W, 3) uint8 image. ``hist`` rows: t, angle (3), reference (3), torque (3)."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as e:  # pragma: no cover
+        raise ImportError("rendering needs matplotlib: pip install matplotlib") from e
+    fig = Figure(figsize=(6.4, 4.8), dpi=80)
+    canvas = FigureCanvasAgg(fig)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    for c, (ch, col) in enumerate(zip(CHANNELS, colors)):
+        if len(hist):
+            ax1.plot(hist[:, 0], hist[:, 1 + c], color=col, label=ch)
+            ax1.plot(hist[:, 0], hist[:, 4 + c], color=col, ls="--", lw=0.8)
+            ax2.step(hist[:, 0], hist[:, 7 + c], where="post", color=col, label=ch)
+    ax1.set_ylabel("angle [rad]")
+    ax1.legend(loc="upper right", fontsize=7)
+    ax2.set_ylabel("torque [N m]")
+    ax2.set_xlabel("t [s]")
+    ax2.set_xlim(0.0, horizon)
+    fig.tight_layout()
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()

@@ -212,7 +212,8 @@ class Simulator:
         cfg = np.zeros(K.NCFG)
         cfg[K.C_DT] = dt
         cfg[K.C_B0:K.C_B0 + 3] = config.params.b
-        cfg[K.C_I0:K.C_I0 + 3] = config.params.inertia * _vec3("inertia_scale", config.inertia_scale)
+        scale = _vec3("inertia_scale", config.inertia_scale)
+        cfg[K.C_I0:K.C_I0 + 3] = config.params.inertia * scale
         cfg[K.C_LIM0:K.C_LIM0 + 3] = config.torque_limits()
         cfg[K.C_GAMMA] = config.gamma
         cfg[K.C_P] = config.p
@@ -242,7 +243,7 @@ class Simulator:
     # --- gusts -------------------------------------------------------------------------------
     def gust_for(self, seed: int) -> np.ndarray:
         """Gust table (N, 3, 3) for one seed; depends only on the gust law, seed and horizon."""
-        seed = _check_seed(seed)
+        seed = check_seed(seed)
         tab = self._gust_cache.get(seed)
         if tab is None:
             tab = gust_table(self._spec, seed, self.config.n_steps, self.config.dt,
@@ -296,10 +297,18 @@ class Simulator:
                 raise ValueError(f"torques must be finite, got {tq!r}")
             st.uh[:] = tq
             icfg = self.icfg_torque
-        self._run(st, int(nsteps), icfg, parallel)
+        self.run(st, int(nsteps), icfg, parallel)
         return st
 
-    def _run(self, st: BatchState, nsteps: int, icfg, parallel) -> None:
+    def run(self, st: BatchState, nsteps: int, icfg=None, parallel: bool | None = None) -> None:
+        """Advance every running episode of ``st`` by ``nsteps`` steps with the kernel flags
+        ``icfg`` (default: this configuration's control law; ``icfg_torque`` holds ``st.uh``).
+
+        ``parallel`` None: over the numba threads when there are several episodes and threads.
+        No validation here (the caller built ``st`` with :meth:`reset_batch`).
+        """
+        if icfg is None:
+            icfg = self.icfg
         b = st.x.shape[0]
         nthreads = numba.get_num_threads()
         if parallel is None:
@@ -320,7 +329,7 @@ class Simulator:
     # --- whole episodes ----------------------------------------------------------------------
     def run_batch(self, gains, seeds, parallel: bool | None = None) -> BatchState:
         st = self.reset_batch(gains, seeds)
-        self._run(st, self.config.n_steps, self.icfg, parallel)
+        self.run(st, self.config.n_steps, self.icfg, parallel)
         return st
 
     def simulate(self, gains, seed: int = 0, weights=(1.0, 1.0, 1.0)) -> EpisodeResult:
@@ -345,7 +354,8 @@ class Simulator:
                              float(st.acc[0, K.A_TDIV]) if diverged else None)
 
 
-def _check_seed(seed) -> int:
+def check_seed(seed) -> int:
+    """A gust seed as an int; ValueError unless it is an integer >= 0 (bools refused)."""
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"gust seed must be an integer >= 0, got {seed!r}")
     return int(seed)

@@ -2,9 +2,9 @@
 
 ``make_task("paper-step")``    Case 1: steps [1, -1, 0.5] rad from t = 0, zoh gust amplitude 1,
                                10 s, cost = ITSE summed over roll, pitch and yaw (unnormalised,
-                               READING #23).
+                               docs/model.md #23).
 ``make_task("paper-cosine")``  Case 3: roll follows eq. (52), pitch and yaw hold 0, gust x10 on
-                               every channel, 10 s, cost = roll ITSE (READING #20).
+                               every channel, 10 s, cost = roll ITSE (docs/model.md #20).
 
 Overrides (keyword arguments): any :class:`~quad_att_env.sim.SimConfig` field (controller,
 observer, reference, gust, amplitude, horizon, dt, integrator, control, control_period,
@@ -13,14 +13,13 @@ bank: the cost is averaged over it) and ``weights`` (per-channel ITSE weights).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from . import kernel as K
 from . import metrics as M
-from .params import GainLayout, paper_gains
-from .sim import EpisodeResult, SimConfig, Simulator, _check_seed
+from .params import paper_gains
+from .sim import EpisodeResult, SimConfig, Simulator, check_seed
+from .space import Space
 
 TASKS = {
     "paper-step": dict(config=dict(reference="paper-step", amplitude=1.0),
@@ -28,49 +27,6 @@ TASKS = {
     "paper-cosine": dict(config=dict(reference="paper-cosine", amplitude=10.0),
                          weights=(1.0, 0.0, 0.0)),
 }
-
-
-@dataclass(frozen=True)
-class Space:
-    """The box searched over: names, units, bounds and which coordinates are log-scaled.
-
-    ``from_unit`` maps the unit cube onto the box (geometric where ``log``), ``to_unit`` back;
-    ``from_symmetric`` maps [-1, 1] (the env's action box) the same way.
-    """
-
-    names: tuple[str, ...]
-    units: tuple[str, ...]
-    lower: np.ndarray
-    upper: np.ndarray
-    log: np.ndarray
-
-    @classmethod
-    def from_layout(cls, layout: GainLayout) -> "Space":
-        return cls(layout.names, layout.units, np.array(layout.lower), np.array(layout.upper),
-                   np.array(layout.log, dtype=bool))
-
-    @property
-    def dim(self) -> int:
-        return len(self.names)
-
-    def from_unit(self, u) -> np.ndarray:
-        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-        lin = self.lower + u * (self.upper - self.lower)
-        geo = self.lower * (self.upper / self.lower) ** u
-        return np.clip(np.where(self.log, geo, lin), self.lower, self.upper)
-
-    def to_unit(self, x) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        lin = (x - self.lower) / (self.upper - self.lower)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            geo = np.log(x / self.lower) / np.log(self.upper / self.lower)
-        return np.where(self.log, geo, lin)
-
-    def from_symmetric(self, a) -> np.ndarray:
-        return self.from_unit((np.asarray(a, dtype=float) + 1.0) / 2.0)
-
-    def to_symmetric(self, x) -> np.ndarray:
-        return 2.0 * self.to_unit(x) - 1.0
 
 
 class Task:
@@ -85,7 +41,7 @@ class Task:
     def __init__(self, name: str, config: SimConfig, seeds: tuple[int, ...], weights):
         self.name = name
         self.config = config
-        self.seeds = tuple(_check_seed(s) for s in seeds)
+        self.seeds = tuple(check_seed(s) for s in seeds)
         if not self.seeds:
             raise ValueError("a task needs at least one gust seed")
         w = np.asarray(weights, dtype=float)
@@ -115,7 +71,7 @@ class Task:
     def evaluate(self, gains, seeds=None, parallel: bool | None = None) -> np.ndarray:
         """Costs (B,) of gain vectors (B, d) (or one (d,)), averaged over the gust bank."""
         g = self.simulator.layout.validate(gains)
-        seeds = self.seeds if seeds is None else tuple(_check_seed(s) for s in seeds)
+        seeds = self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
         b, s = g.shape[0], len(seeds)
         st = self.simulator.run_batch(np.repeat(g, s, axis=0), list(seeds) * b, parallel)
         c = M.cost(st.acc, st.status, self.weights, self.horizon).reshape(b, s)

@@ -1,4 +1,4 @@
-"""The C port of the kernel (quad_att_env/_c/loop.c) against the compiled numba kernel.
+"""The C port of the kernel (experiments/bench/loop.c) against the compiled numba kernel.
 
 An independent implementation of the same scheme (NFTSMC-LESO, sqrt fast path, tanh, LESO,
 RK4 at 1 ms, continuous law, no torque limit): per-channel ITSE, max|e| and max|u| must agree
@@ -11,8 +11,8 @@ import shutil
 import numpy as np
 import pytest
 
+from experiments.bench.kernel import CLoop, c_vs_kernel, compile_c_loop
 from quad_att_env import kernel as K
-from quad_att_env.bench import CLoop, c_vs_kernel, compile_c_loop
 from quad_att_env.params import paper_gains
 from quad_att_env.sim import SimConfig, Simulator
 

@@ -118,7 +118,7 @@ def test_constructor_arguments():
     env = QuadAttitudeEnv(horizon=0.105)
     assert env.max_episode_steps == 11
     env.reset(seed=0)
-    for i in range(11):
+    for _ in range(11):
         *_, term, trunc, info = env.step(np.zeros(12, np.float32))
     assert trunc and not term and info["t"] == pytest.approx(0.105)
 

@@ -58,7 +58,7 @@ def test_external_agent_loop():
 
 
 def test_bench_rows_shape():
-    from quad_att_env.bench_env import env_rows
+    from experiments.bench.env import env_rows
 
     rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2)
     assert [r["unit"] for r in rows] == ["steps/s", "s/env step"]

@@ -125,7 +125,7 @@ def test_vector_seeding():
 def test_vector_truncates_at_max_episode_steps():
     venv = QuadAttitudeVectorEnv(num_envs=2, max_episode_steps=5)
     venv.reset(seed=0)
-    for i in range(5):
+    for _ in range(5):
         _, _, term, trunc, infos = venv.step(np.zeros((2, 12), np.float32))
     assert np.all(trunc) and not np.any(term) and np.all(infos["_metrics"])
     obs, r, *_ = venv.step(np.zeros((2, 12), np.float32))

@@ -22,7 +22,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from . import kernel as K
+from quad_att_env import kernel as K
 
 
 def _median(xs):
@@ -63,7 +63,7 @@ def single_env_row(repeats: int = 5, steps: int = 20000, seed: int = 0) -> dict:
 
 def vector_env_row(repeats: int = 5, num_envs: int = 1024, seed: int = 0,
                    horizon: float | None = None) -> dict:
-    from .env import QuadAttitudeVectorEnv
+    from quad_att_env.env import QuadAttitudeVectorEnv
 
     kw = {} if horizon is None else {"horizon": horizon}
     venv = QuadAttitudeVectorEnv(num_envs=num_envs, **kw)

@@ -18,11 +18,12 @@ speed-up of the kernel over ``baseline``, i.e. ``baseline / value``, from those 
 * ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) on the same continuous-time closed
   loop built from pyref's per-equation functions, the ITSE integrand as extra states (target
   >= 30x; its ITSE is checked against the kernel's to a few significant figures);
-* an equivalent C loop (``_c/loop.c``, compiled here with gcc -O3 -march=native) of the same
-  scheme; checked against the kernel to 1e-10 relative (it is bit-identical when compiled with
-  ``-ffp-contract=off``), then timed (target kernel / C <= 1.5). Skipped if gcc is missing.
+* an equivalent C loop (``loop.c`` beside this module, compiled here with gcc -O3
+  -march=native) of the same scheme; checked against the kernel to 1e-10 relative (it is
+  bit-identical when compiled with ``-ffp-contract=off``), then timed (target kernel / C <=
+  1.5). Skipped if gcc is missing.
 
-Run ``python -m quad_att_env.bench`` (``--quick`` for a short run).
+Run ``python -m experiments.bench.kernel`` (``--quick`` for a short run).
 """
 from __future__ import annotations
 
@@ -32,7 +33,6 @@ import os
 import shutil
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -40,12 +40,14 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from . import kernel as K
-from . import pyref
-from .params import paper_gains
-from .sim import SimConfig, Simulator
+from quad_att_env import kernel as K
+from quad_att_env import pyref
+from quad_att_env.params import paper_gains
+from quad_att_env.sim import SimConfig, Simulator
 
-C_SOURCE = Path(__file__).resolve().parent / "_c" / "loop.c"
+from .table import print_rows
+
+C_SOURCE = Path(__file__).resolve().parent / "loop.c"
 # -ffp-contract=off: no fused multiply-add, like numba (fastmath=False), so that the C loop
 # rounds exactly as the kernel does; -fno-math-errno: sqrt as one instruction, as numba's
 # (errno is never set by numba either; results are unchanged). -O3 -march=native as asked.
@@ -125,7 +127,7 @@ class CLoop:
 
 
 def compile_c_loop(flags: tuple[str, ...] = C_FLAGS) -> CLoop | None:
-    """Compile ``_c/loop.c`` into a temporary directory and load it; None if gcc is missing."""
+    """Compile ``loop.c`` into a temporary directory and load it; None if gcc is missing."""
     gcc = shutil.which("gcc")
     if gcc is None or not C_SOURCE.is_file():
         return None
@@ -245,7 +247,7 @@ def parallel_capacity(nthreads: int, seconds: float = 0.2) -> float:
     try:
         nwork = 1000
         numba.set_num_threads(1)
-        while _clock(lambda: _spin_parallel(nwork, 1)) < seconds / 4:
+        while _clock(lambda: _spin_parallel(nwork, 1)) < seconds / 4:  # noqa: B023
             nwork *= 2
         ratios = []
         for _ in range(3):
@@ -300,7 +302,7 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
     st_fresh = [sim.reset_batch(g1, [seed])]
 
     def k_call_only():  # the compiled call alone, on a state prepared outside the clock
-        sim._run(st_fresh[0], n, sim.icfg, False)
+        sim.run(st_fresh[0], n, parallel=False)
 
     def k_b20():
         return sim.run_batch(g20, seeds20)
@@ -438,37 +440,6 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
     else:
         rows.append(_row("kernel vs C loop: SKIPPED (gcc not found)", math.nan, "ms/episode"))
     return rows
-
-
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "NO"
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            return str(v)
-        if v != 0 and (abs(v) < 1e-3 or abs(v) >= 1e5):
-            return f"{v:.2e}"
-        return f"{v:.4g}"
-    return str(v)
-
-
-def print_rows(rows: list[dict], file=None) -> None:
-    """Aligned text table of benchmark rows (with a section column if the rows have one)."""
-    file = file or sys.stdout
-    cols = ("name", "value", "unit", "baseline", "ratio", "target", "ok")
-    if any("section" in r for r in rows):
-        cols = ("section",) + cols
-    table = [cols] + [tuple(_fmt(r.get(c)) for c in cols) for r in rows]
-    width = [max(len(line[i]) for line in table) for i in range(len(cols))]
-    for j, line in enumerate(table):
-        left = 2 if cols[0] == "section" else 1  # text columns, left-aligned
-        cells = [line[i].ljust(width[i]) for i in range(left)] + \
-            [line[i].rjust(width[i]) for i in range(left, len(cols))]
-        print("  ".join(cells), file=file)
-        if j == 0:
-            print("  ".join("-" * w for w in width), file=file)
 
 
 def main(argv=None) -> int:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import sys
 
+from .table import print_rows
+
 SECTIONS = ("kernel", "env", "optimizers")
 
 
@@ -36,14 +38,14 @@ def run_bench(sections=SECTIONS, repeats: int = 5, quick: bool = False) -> list[
     rows: list[dict] = []
     episode = None
     if "kernel" in sections:
-        from quad_att_env.bench import kernel_rows
+        from .kernel import kernel_rows
 
         for r in kernel_rows(repeats=repeats, quick=quick, verbose=False):
             rows.append({"section": "kernel", **r})
             if episode is None and r["name"].startswith("kernel: 1 episode"):
                 episode = float(r["value"]) * 1e-3  # ms/episode -> s
     if "env" in sections:
-        from quad_att_env.bench_env import env_rows
+        from .env import env_rows
 
         rows += [{"section": "env", **r} for r in env_rows(repeats=repeats)]
     if "optimizers" in sections:
@@ -71,8 +73,6 @@ def run(args) -> int:
               f"got {args.only!r}, {args.repeats}", file=sys.stderr)
         return 2
     rows = run_bench(sections, repeats=args.repeats, quick=args.quick)
-    from quad_att_env.bench import print_rows
-
     print_rows(rows)
     if args.json:
         with open(args.json, "w") as fh:

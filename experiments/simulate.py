@@ -7,12 +7,12 @@ import sys
 
 import numpy as np
 
-from .gusts import GUST_LAWS
-from .metrics import METRIC_NAMES
-from .params import CHANNELS, CONTROLLERS, paper_gains
-from .references import REFERENCES
-from .sim import INTEGRATORS, OBSERVERS
-from .tasks import make_task
+from quad_att_env.gusts import GUST_LAWS
+from quad_att_env.metrics import METRIC_NAMES
+from quad_att_env.params import CHANNELS, CONTROLLERS, paper_gains
+from quad_att_env.references import REFERENCES
+from quad_att_env.sim import INTEGRATORS, OBSERVERS
+from quad_att_env.tasks import make_task
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -74,7 +74,7 @@ def run(args) -> int:
         return _fail(str(exc))
     result = task.simulate(gains)
     if args.plot:
-        from .plots import save_episode_figure
+        from quad_att_env.plots import save_episode_figure
         save_episode_figure(result, args.plot,
                             f"{args.controller}, {args.reference}, gust {args.gust} "
                             f"x{task.config.gust_spec.amplitude:g}, seed {args.seed}")

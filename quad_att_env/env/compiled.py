@@ -1,0 +1,202 @@
+"""Compiled step helpers of the envs: action writing, observation, one packed single-env step.
+
+No dynamics here: :func:`step_single` calls the kernel's ``advance_serial`` (the same compiled
+loop as ``task.evaluate``) and everything else is read off the kernel's state and accumulators
+through the named offsets of :mod:`quad_att_env.kernel` and :mod:`quad_att_env.env.layout`.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .. import kernel as K
+from ..space import unit_to_value
+from .layout import (
+    AM_LOG,
+    AM_LOWER,
+    AM_TORQUE,
+    AM_UPPER,
+    NAMAP,
+    NOUT,
+    O_COST,
+    O_ITSE,
+    O_ME,
+    O_REWARD,
+    OBS_DIM,
+    OBS_PER_CH,
+    OBS_T,
+    PAR_HORIZON,
+    PAR_INV_N,
+    PAR_PENALTY,
+    PAR_W,
+    R0_R,
+    R0_RD,
+)
+
+# step_single's return codes (>= 0: index of the first invalid action value)
+STEP_RUNNING, STEP_HORIZON, STEP_DIVERGED, STEP_NOT_RUNNING = -1, -2, -3, -4
+
+
+@njit(cache=True, nogil=True)
+def write_actions(a, rows, torque_mode, amap, gains, uh):
+    """Check actions (B', d) against [-1, 1] and write them into the kernel state of ``rows``.
+
+    Gains mode: ``unit_to_value((a + 1) / 2, ...)``, the map of ``Space.from_symmetric``.
+    Torque mode: held torque ``a * limit``. Returns -1, or the flat index of the first value
+    outside [-1, 1] (NaN and inf included), in which case nothing is written.
+    """
+    nb, d = a.shape
+    for i in range(nb):
+        for j in range(d):
+            v = a[i, j]
+            if not (v >= -1.0 and v <= 1.0):
+                return i * d + j
+    pc = d // 3
+    for i in range(nb):
+        b = rows[i]
+        if torque_mode:
+            for c in range(3):
+                uh[b, c] = a[i, c] * amap[AM_TORQUE, c]
+        else:
+            for j in range(d):
+                gains[b, j // pc, j % pc] = unit_to_value(
+                    (a[i, j] + 1.0) / 2.0, amap[AM_LOWER, j], amap[AM_UPPER, j],
+                    amap[AM_LOG, j] > 0.0)
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def observe(x, acc, k, status, rows, r0, lohi, par, obs, out):
+    """Observations (float32) of ``rows`` and their ``out`` entries (layout ``O_*``).
+
+    The reward is the decrease of the running weighted ITSE since the last call; on divergence
+    it makes the return exactly the task's penalty ``-PENALTY (2 - t_div / T)``.
+    """
+    inv_n = par[PAR_INV_N]
+    penalty = par[PAR_PENALTY]
+    horizon = par[PAR_HORIZON]
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        kb = k[b]
+        for c in range(3):
+            r = r0[kb, c, R0_R]
+            z = K.X_Z + 3 * c
+            v0 = r - x[b, K.X_ANGLE + c]  # e
+            v1 = r0[kb, c, R0_RD] - x[b, z + 1]  # r_dot - x2_hat
+            v2 = x[b, z + 2]  # x3_hat
+            for j in range(OBS_PER_CH):
+                v = v0 if j == 0 else (v1 if j == 1 else (v2 if j == 2 else r))
+                o = OBS_PER_CH * c + j
+                if v != v:  # NaN only on a diverged step: report 0
+                    v = 0.0
+                elif v < lohi[0, o]:
+                    v = lohi[0, o]
+                elif v > lohi[1, o]:
+                    v = lohi[1, o]
+                obs[b, o] = v
+            out[b, O_ITSE + c] = acc[b, K.NA * c + K.A_ITSE]
+            out[b, O_ME + c] = acc[b, K.NA * c + K.A_ME]
+        obs[b, OBS_T] = kb * inv_n
+        cnow = (par[PAR_W] * acc[b, K.A_ITSE] + par[PAR_W + 1] * acc[b, K.NA + K.A_ITSE]
+                + par[PAR_W + 2] * acc[b, 2 * K.NA + K.A_ITSE])
+        if status[b] == K.DIVERGED:
+            out[b, O_REWARD] = -(penalty * (2.0 - acc[b, K.A_TDIV] / horizon) - out[b, O_COST])
+        else:
+            out[b, O_REWARD] = -(cnow - out[b, O_COST])
+        out[b, O_COST] = cnow
+
+
+@njit(cache=True, nogil=True)
+def step_single(a, rows, torque_mode, amap, x, uh, acc, k, status, gains, nsteps, ref, gust,
+                gidx, cfg, icfg, r0, lohi, par, obs, out):
+    """One env step of row 0 in one call: actions, the task's kernel, observation.
+
+    Returns a ``STEP_*`` code, or the index of the first invalid action value (nothing done).
+    """
+    if status[0] != K.RUNNING:
+        return STEP_NOT_RUNNING
+    bad = write_actions(a, rows, torque_mode, amap, gains, uh)
+    if bad >= 0:
+        return bad
+    K.advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg)
+    observe(x, acc, k, status, rows, r0, lohi, par, obs, out)
+    if status[0] == K.RUNNING:
+        return STEP_RUNNING
+    return STEP_HORIZON if status[0] == K.DONE else STEP_DIVERGED
+
+
+# The single env's state and constants live in one float and one int array, so that one env
+# step is one compiled call of 6 arguments: numba's per-argument dispatch costs ~60 ns, which
+# matters at ~8 us per step. pack() lays them out; step_packed() takes views of them.
+# Part indices; part i's (offset, size) pair sits at I[2 i], I[2 i + 1] (float parts first).
+FP_AMAP, FP_CFG, FP_R0, FP_LOHI, FP_PAR, FP_X, FP_UH, FP_ACC, FP_GAINS, FP_OUT = range(10)
+F_PARTS = ("amap", "cfg", "r0", "lohi", "par", "x", "uh", "acc", "gains", "out")
+IP_ROWS, IP_K, IP_STATUS, IP_GIDX, IP_ICFG = range(len(F_PARTS), len(F_PARTS) + 5)
+I_PARTS = ("rows", "k", "status", "gidx", "icfg")
+I_META = 2 * (len(F_PARTS) + len(I_PARTS))  # then the scalars M_* at I[I_META + M_*]
+M_TORQUE, M_HOLD, M_AMAP_W, M_NREF = range(4)
+NMETA = 4
+
+
+@njit(inline="always", cache=True, nogil=True)
+def _part(buf, meta, i):
+    """Flat view of part ``i`` of ``buf`` (offsets and sizes in ``meta``)."""
+    return buf[meta[2 * i]: meta[2 * i] + meta[2 * i + 1]]
+
+
+@njit(cache=True, nogil=True)
+def step_packed(a, F, I, ref, gust, obs):
+    """:func:`step_single` on the views of :func:`pack`'s arrays (``a`` is (1, d))."""
+    o = I[:I_META]
+    m = I[I_META:]
+    w = m[M_AMAP_W]
+    amap = _part(F, o, FP_AMAP).reshape(NAMAP, w)
+    cfg = _part(F, o, FP_CFG)
+    r0 = _part(F, o, FP_R0).reshape(m[M_NREF], 3, 2)
+    lohi = _part(F, o, FP_LOHI).reshape(2, OBS_DIM)
+    par = _part(F, o, FP_PAR)
+    x = _part(F, o, FP_X).reshape(1, K.NX)
+    uh = _part(F, o, FP_UH).reshape(1, 3)
+    acc = _part(F, o, FP_ACC).reshape(1, K.NACC)
+    gains = _part(F, o, FP_GAINS).reshape(1, 3, 4)
+    out = _part(F, o, FP_OUT).reshape(1, NOUT)
+    rows = _part(I, o, IP_ROWS)
+    k = _part(I, o, IP_K)
+    status = _part(I, o, IP_STATUS)
+    gidx = _part(I, o, IP_GIDX)
+    icfg = _part(I, o, IP_ICFG)
+    return step_single(a, rows, m[M_TORQUE] == 1, amap, x, uh, acc, k, status, gains,
+                       m[M_HOLD], ref, gust, gidx, cfg, icfg, r0, lohi, par, obs, out)
+
+
+def pack(s):
+    """(F, I, views) for an :class:`~quad_att_env.env.setup.EnvSetup` ``s``: one float and one
+    int array holding a single env's state and constants, and named views into them."""
+    f_init = {"amap": s.amap, "cfg": s.sim.cfg, "r0": s.r0, "lohi": s.lohi, "par": s.par,
+              "x": np.zeros((1, K.NX)), "uh": np.zeros((1, 3)), "acc": np.zeros((1, K.NACC)),
+              "gains": s.g0_kernel[None].copy(), "out": np.zeros((1, NOUT))}
+    i_init = {"rows": np.zeros(1, np.int64), "k": np.zeros(1, np.int64),
+              "status": np.zeros(1, np.int64), "gidx": np.zeros(1, np.int64), "icfg": s.icfg}
+    meta: list[int] = []
+    views: dict[str, np.ndarray] = {}
+
+    def lay_out(buf, parts, init, off):
+        for p in parts:
+            arr = np.asarray(init[p], dtype=buf.dtype)
+            views[p] = buf[off: off + arr.size].reshape(arr.shape)
+            views[p][...] = arr
+            meta.extend((off, arr.size))
+            off += arr.size
+
+    F = np.empty(sum(f_init[p].size for p in F_PARTS))
+    lay_out(F, F_PARTS, f_init, 0)
+    I = np.empty(I_META + NMETA + sum(i_init[p].size for p in I_PARTS), dtype=np.int64)
+    lay_out(I, I_PARTS, i_init, I_META + NMETA)
+    I[:I_META] = meta
+    scalars = np.empty(NMETA, dtype=np.int64)
+    scalars[M_TORQUE] = int(s.torque_mode)
+    scalars[M_HOLD] = s.hold
+    scalars[M_AMAP_W] = s.amap.shape[1]
+    scalars[M_NREF] = s.r0.shape[0]
+    I[I_META: I_META + NMETA] = scalars
+    return F, I, views

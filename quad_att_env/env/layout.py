@@ -1,0 +1,34 @@
+"""Names of the env's constants and of every offset into its packed arrays.
+
+The compiled step helpers (:mod:`quad_att_env.env.compiled`) read small float arrays laid out
+here; numba folds these module constants, so the names cost nothing at run time.
+"""
+from __future__ import annotations
+
+from ..params import CHANNELS
+
+ACTION_MODES = ("gains", "torque")
+OBS_QUANTITIES = ("e", "e_dot", "f_hat", "r")
+OBS_NAMES = tuple(f"{q}_{ch}" for ch in CHANNELS for q in OBS_QUANTITIES) + ("t_norm",)
+OBS_DIM = len(OBS_NAMES)
+F_HAT_MAX = 1e6  # rad/s^2, observation bound of the LESO disturbance estimate x3_hat
+SEED_HIGH = 2 ** 31 - 1  # gust seeds are drawn from [0, SEED_HIGH)
+
+# observation offsets: channel c's quantity q at OBS_PER_CH * c + q, then t / T
+OBS_E, OBS_EDOT, OBS_FHAT, OBS_R = range(4)
+OBS_PER_CH = len(OBS_QUANTITIES)
+OBS_T = 3 * OBS_PER_CH
+# rows of ``amap``: gain lower and upper bounds, log flags (gains mode), torque limits
+AM_LOWER, AM_UPPER, AM_LOG, AM_TORQUE = range(4)
+NAMAP = 4
+# ``par``: 1/N, divergence penalty, horizon T, channel weights (3)
+PAR_INV_N, PAR_PENALTY, PAR_HORIZON, PAR_W = range(4)
+NPAR = PAR_W + 3
+# ``out`` (B, NOUT): the step's reward, running weighted ITSE, ITSE (3), running max|e| (3)
+O_REWARD, O_COST, O_ITSE, O_ME = 0, 1, 2, 5
+NOUT = O_ME + 3
+# ``r0`` (N + 1, 3, 2): (r, r_dot) at every grid instant
+R0_R, R0_RD = 0, 1
+
+assert OBS_T + 1 == OBS_DIM
+assert OBS_NAMES[OBS_PER_CH * 1 + OBS_FHAT] == "f_hat_pitch"

@@ -1,0 +1,202 @@
+"""What the single and the vector env share: the task, spaces, layouts and action checks.
+
+:class:`EnvSetup` is built once per env from its arguments; it resolves the task, builds the
+action and observation spaces, and lays out the small constant arrays the compiled step helpers
+of :mod:`quad_att_env.env.compiled` read. Every offset into those arrays has a name below.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+
+from .. import kernel as K
+from .. import metrics as M
+from ..params import CHANNELS
+from ..sim import BatchState, check_seed
+from ..tasks import TASKS, Task, make_task
+from .compiled import write_actions
+from .layout import (
+    ACTION_MODES,
+    AM_LOG,
+    AM_LOWER,
+    AM_TORQUE,
+    AM_UPPER,
+    F_HAT_MAX,
+    NAMAP,
+    NPAR,
+    OBS_DIM,
+    OBS_E,
+    OBS_EDOT,
+    OBS_FHAT,
+    OBS_PER_CH,
+    OBS_R,
+    OBS_T,
+    PAR_HORIZON,
+    PAR_INV_N,
+    PAR_PENALTY,
+    PAR_W,
+)
+
+
+class EnvSetup:
+    """Task, kernel arrays, spaces and the action mapping, built once per env."""
+
+    def __init__(self, task, action_mode, control_period, leso_gains, overrides):
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; "
+                             f"allowed: {list(ACTION_MODES)}")
+        if not (isinstance(control_period, (int, float)) and not isinstance(control_period, bool)
+                and math.isfinite(control_period) and control_period > 0):
+            raise ValueError(f"control_period must be a finite number > 0 s, "
+                             f"got {control_period!r}")
+        task = resolve_task(task, overrides, action_mode, control_period)
+        cfg = task.config
+        hold = round(control_period / cfg.dt)
+        if hold < 1 or abs(hold * cfg.dt - control_period) > 1e-9 * control_period:
+            raise ValueError(f"control_period = {control_period!r} s must be a whole multiple of "
+                             f"the task step dt = {cfg.dt!r} s")
+        self.task = task
+        self.sim = sim = task.simulator
+        self.action_mode = action_mode
+        self.control_period = float(control_period)
+        self.hold = int(hold)
+        self.n = cfg.n_steps
+        self.horizon = float(cfg.horizon)
+        self.max_steps = -(-self.n // self.hold)  # a shorter last period if hold does not divide n
+        self.weights = np.array(task.weights, dtype=float)
+        self.penalty = float(task.penalty)
+        self.layout = sim.layout
+        self.space = task.space
+        self.pc = sim.layout.per_channel
+
+        # the kernel's gains before the first action (and the LESO bandwidths in torque mode)
+        g0 = task.paper_gains().reshape(3, self.pc).copy()
+        if leso_gains is not None:
+            if action_mode != "torque":
+                raise ValueError("leso_gains applies to action_mode='torque' only (in 'gains' "
+                                 "mode the action sets w_o)")
+            wo = np.broadcast_to(np.asarray(leso_gains, dtype=float), (3,)) \
+                if np.ndim(leso_gains) == 0 else np.asarray(leso_gains, dtype=float)
+            lo, hi = self.space.lower[0], self.space.upper[0]
+            if wo.shape != (3,) or not np.all(np.isfinite(wo)) or np.any(wo < lo) \
+                    or np.any(wo > hi):
+                raise ValueError(f"leso_gains must be 1 or 3 observer bandwidths w_o in "
+                                 f"[{lo}, {hi}] rad/s, got {leso_gains!r}")
+            g0[:, 0] = wo
+        self.g0 = g0.reshape(-1)
+        self.g0_kernel = self.layout.to_kernel(self.g0[None, :])[0]
+
+        if action_mode == "gains":
+            self.action_space = spaces.Box(-1.0, 1.0, (self.space.dim,), dtype=np.float32)
+            self.icfg = sim.icfg
+            self.torque_limit = cfg.torque_limits()
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+            self.icfg = sim.icfg_torque
+            self.torque_limit = cfg.torque_limits()
+            assert np.all(np.isfinite(self.torque_limit))
+        self.adim = self.action_space.shape[0]
+        self.ashape = (self.adim,)
+        self.torque_mode = action_mode == "torque"
+        amap = np.zeros((NAMAP, max(self.adim, self.space.dim)))
+        amap[AM_LOWER, : self.space.dim] = self.space.lower
+        amap[AM_UPPER, : self.space.dim] = self.space.upper
+        amap[AM_LOG, : self.space.dim] = self.space.log
+        if self.torque_mode:
+            amap[AM_TORQUE, :3] = self.torque_limit
+        self.amap = amap
+        par = np.empty(NPAR)
+        par[PAR_INV_N] = 1.0 / self.n
+        par[PAR_PENALTY] = self.penalty
+        par[PAR_HORIZON] = self.horizon
+        par[PAR_W: PAR_W + 3] = self.weights
+        self.par = par
+
+        # reference at every control instant: step start (right limit), t_N as the left limit
+        ref = sim.ref
+        r0 = np.empty((self.n + 1, 3, 2))
+        r0[: self.n] = ref[:, 0, :, 0:2]  # (r, r_dot) = R0_R, R0_RD
+        r0[self.n] = ref[self.n - 1, 2, :, 0:2]
+        self.r0 = r0
+        r_max = np.maximum(np.abs(ref[..., 0]).max(axis=(0, 1)), 1.0)
+        rd_max = np.abs(ref[..., 1]).max(axis=(0, 1))
+        hi = np.empty(OBS_DIM)
+        for c in range(3):
+            o = OBS_PER_CH * c
+            hi[o + OBS_E] = M.ANGLE_MAX + r_max[c]
+            hi[o + OBS_EDOT] = M.RATE_MAX + rd_max[c]
+            hi[o + OBS_FHAT] = F_HAT_MAX
+            hi[o + OBS_R] = r_max[c]
+        hi[OBS_T] = 1.0
+        lo = -hi
+        lo[OBS_T] = 0.0
+        # declared in float32; clipping uses the float32 values so obs always lie inside
+        self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
+                                            dtype=np.float32)
+        self.lohi = np.stack([self.observation_space.low,
+                              self.observation_space.high]).astype(float)
+
+    # --- actions ------------------------------------------------------------------------------
+    def apply_actions(self, st: BatchState, a: np.ndarray, rows: np.ndarray) -> None:
+        """Check actions (B', adim) and write them (gains or held torques) into ``rows``."""
+        bad = write_actions(a, rows, self.torque_mode, self.amap, st.gains, st.uh)
+        if bad >= 0:
+            self.raise_bad_action(a, rows, bad)
+
+    def raise_bad_action(self, a: np.ndarray, rows: np.ndarray, bad: int):
+        i, j = divmod(int(bad), self.adim)
+        where = f"action[{j}]" if a.shape[0] == 1 else f"action[{i}, {j}] (env {rows[i]})"
+        raise ValueError(f"{where} = {float(a[i, j])!r} is outside the action space [-1, 1] "
+                         f"(action_mode={self.action_mode!r}, {self.adim} components; values "
+                         f"must be finite); action = {a[i].tolist()!r}")
+
+    def seed_from_options(self, drawn: int, options) -> int:
+        if options is None:
+            return drawn
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {options!r}")
+        bad = sorted(set(options) - {"scenario", "gust_seed"})
+        if bad:
+            raise ValueError(f"unknown reset option(s) {bad}; allowed: ['gust_seed', 'scenario']")
+        if "scenario" in options and "gust_seed" in options:
+            raise ValueError("give options 'scenario' or 'gust_seed', not both")
+        if "scenario" in options:
+            i = options["scenario"]
+            nb = len(self.task.seeds)
+            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) \
+                    or not 0 <= i < nb:
+                raise ValueError(f"options['scenario'] must be an integer in [0, {nb - 1}] "
+                                 f"(the task's gust bank {self.task.seeds}), got {i!r}")
+            return self.task.seeds[int(i)]
+        if "gust_seed" in options:
+            return check_seed(options["gust_seed"])
+        return drawn
+
+    def final_info(self, acc_row: np.ndarray, status: int) -> dict:
+        with np.errstate(all="ignore"):
+            mets = M.from_accumulators(acc_row[None, :])
+            cost = float(M.cost(acc_row[None, :], np.array([status]), self.weights,
+                                self.horizon)[0])
+        return {"metrics": {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS},
+                "episode_cost": cost, "diverged": bool(status == K.DIVERGED),
+                "t_end": float(acc_row[K.A_TDIV])}
+
+
+def resolve_task(task, overrides: dict, action_mode: str, control_period: float) -> Task:
+    if isinstance(task, Task):
+        if overrides:
+            task = task.with_(**overrides)
+    elif isinstance(task, str):  # make_task refuses unknown names
+        # also the hold of control="sampled"
+        task = make_task(task, **{**overrides, "control_period": control_period})
+    else:
+        raise ValueError(f"task must be a task name {sorted(TASKS)} or a Task, got {task!r}")
+    if action_mode == "torque":
+        lim = task.config.torque_limits()
+        if not np.all(np.isfinite(lim)):
+            # docs/model.md #7: unlimited tasks get the Table-1-derived limits in torque mode
+            paper = task.config.params.paper_torque_limit
+            task = task.with_(torque_limit=tuple(np.where(np.isfinite(lim), lim, paper)))
+    return task

@@ -1,0 +1,206 @@
+"""The native vector env of ``QuadAttitude-v0``: N episodes advanced by one kernel call per step."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .. import kernel as K
+from .. import metrics as M
+from ..params import CHANNELS
+from ..sim import BatchState
+from ..tasks import Task
+from .compiled import observe
+from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, OBS_DIM, SEED_HIGH
+from .setup import EnvSetup
+
+
+class QuadAttitudeVectorEnv(VectorEnv):
+    """N independent :class:`QuadAttitudeEnv` episodes advanced by one kernel call per step.
+
+    Same arguments as :class:`QuadAttitudeEnv` plus ``num_envs`` and ``max_episode_steps``
+    (``gym.make_vec`` passes the registered 1000; episodes are truncated at the earlier of it
+    and the horizon, as ``gym.make``'s ``TimeLimit`` does for the single env). No rendering.
+
+    Autoreset: Gymnasium's ``NEXT_STEP`` mode. An env that ended is reset by the following
+    ``step`` call, which ignores its action and returns its first observation with reward 0,
+    ``terminated = truncated = False``.
+
+    Seeding: ``reset(seed=s)`` seeds sub-env i's generator with ``s + i`` (as ``SyncVectorEnv``
+    does), ``reset(seed=[s_0, ..., s_N-1])`` with ``s_i``; each sub-env draws its gust seeds
+    from its own generator exactly as a :class:`QuadAttitudeEnv` reset with that seed, so the
+    vector env equals N single envs step for step. ``options`` takes ``scenario`` or
+    ``gust_seed``, each one value for all envs or a sequence of N.
+
+    ``infos``: ``t`` (N,), ``itse`` (N, 3), ``me`` (N, 3), ``cost`` (N,) every step; for the
+    envs that ended: ``metrics`` {channel: {metric: (N,)}}, ``episode_cost``, ``diverged``,
+    ``t_end``; for the envs that were reset: ``gust_seed``; each with its ``_key`` mask.
+
+    Memory: each env holds its gust table (10 s at 1 ms: 720 kB, i.e. 740 MB for 1024 envs).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, task: str | Task = "paper-step",
+                 action_mode: str = "gains", control_period: float = 0.01,
+                 leso_gains=None, max_episode_steps: int | None = None,
+                 render_mode: str | None = None, **overrides):
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError(f"QuadAttitudeVectorEnv does not render; render_mode must be None, "
+                             f"got {render_mode!r}")
+        self._s = s = EnvSetup(task, action_mode, control_period, leso_gains, overrides)
+        if max_episode_steps is not None and (
+                isinstance(max_episode_steps, bool) or
+                not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got "
+                             f"{max_episode_steps!r}")
+        self.num_envs = n = int(num_envs)
+        self.task = s.task
+        self.action_mode = action_mode
+        self.control_period = s.control_period
+        self.max_episode_steps = s.max_steps if max_episode_steps is None \
+            else min(int(max_episode_steps), s.max_steps)
+        self.render_mode = None
+        self.single_action_space = s.action_space
+        self.single_observation_space = s.observation_space
+        self.action_space = batch_space(s.action_space, n)
+        self.observation_space = batch_space(s.observation_space, n)
+        sim = s.sim
+        self._st = BatchState(
+            x=np.zeros((n, K.NX)), uh=np.zeros((n, 3)), acc=np.zeros((n, K.NACC)),
+            k=np.zeros(n, dtype=np.int64), status=np.full(n, K.DONE, dtype=np.int64),
+            gains=np.repeat(s.g0_kernel[None], n, axis=0), gidx=np.arange(n, dtype=np.int64),
+            gust=np.zeros((n, s.n, 3, 3)))
+        self._obs = np.zeros((n, OBS_DIM), dtype=np.float32)
+        self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._gust_seeds = np.zeros(n, dtype=np.int64)
+        self._rngs: list[np.random.Generator] | None = None
+        self._all = np.arange(n, dtype=np.int64)
+        self._sim = sim
+        self._started = False
+
+    # --- gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"reset(seed=...) takes an int or {n} seeds, got {seed!r}")
+        if seed is not None:
+            super().reset(seed=seeds[0])
+        if self._rngs is None or seed is not None:
+            rngs = self._rngs or [None] * n
+            for i, sd in enumerate(seeds):
+                if sd is not None or rngs[i] is None:
+                    rngs[i], _ = seeding.np_random(sd)
+            self._rngs = rngs
+        per_env = self._split_options(options)
+        self._reset_rows(self._all, per_env)
+        self._autoreset[:] = False
+        self._started = True
+        infos = {"t": np.zeros(n), "_t": np.ones(n, dtype=bool),
+                 "gust_seed": self._gust_seeds.copy(), "_gust_seed": np.ones(n, dtype=bool)}
+        return self._obs.copy(), infos
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        s, st, n = self._s, self._st, self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (n, s.adim):
+            raise ValueError(f"actions must have shape ({n}, {s.adim}) (action_mode="
+                             f"{self.action_mode!r}), got shape {a.shape}")
+        resetting = self._autoreset
+        run = ~resetting
+        any_reset = bool(resetting.any())
+        rows = np.flatnonzero(run) if any_reset else self._all
+        if rows.size:
+            s.apply_actions(st, a[rows] if any_reset else a, rows)
+            if any_reset:  # ended envs must not move (they are reset below)
+                st.status[resetting] = K.DONE
+            self._sim.run(st, s.hold, s.icfg)
+            observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs,
+                    self._out)
+        self._steps[rows] += 1
+        status = st.status
+        terminated = run & (status == K.DIVERGED)
+        truncated = run & ~terminated & ((status == K.DONE) |
+                                         (self._steps >= self.max_episode_steps))
+        ended = terminated | truncated
+        if any_reset:  # envs that ended at the previous step start their next episode now
+            rr = np.flatnonzero(resetting)
+            self._reset_rows(rr, [None] * n)
+        rewards = self._out[:, O_REWARD].copy()
+        if any_reset:
+            rewards[rr] = 0.0
+        infos: dict[str, Any] = {
+            "t": st.k * s.task.config.dt, "_t": np.ones(n, dtype=bool),
+            "itse": self._out[:, O_ITSE:O_ITSE + 3].copy(), "_itse": np.ones(n, dtype=bool),
+            "me": self._out[:, O_ME:O_ME + 3].copy(), "_me": np.ones(n, dtype=bool),
+            "cost": self._out[:, O_COST].copy(), "_cost": np.ones(n, dtype=bool)}
+        if any_reset:
+            infos["gust_seed"] = np.where(resetting, self._gust_seeds, 0)
+            infos["_gust_seed"] = resetting.copy()
+        if ended.any():  # rows that ended now were not reset above: their accumulators stand
+            with np.errstate(all="ignore"):
+                mets = M.from_accumulators(st.acc)
+                cost = M.cost(st.acc, status, s.weights, s.horizon)
+            infos["metrics"] = {ch: {k: np.where(ended, v, 0.0) for k, v in mets[ch].items()}
+                                for ch in CHANNELS}
+            infos["_metrics"] = ended.copy()
+            infos["episode_cost"] = np.where(ended, cost, 0.0)
+            infos["_episode_cost"] = ended.copy()
+            infos["diverged"] = terminated.copy()
+            infos["_diverged"] = ended.copy()
+            infos["t_end"] = np.where(ended, st.acc[:, K.A_TDIV], 0.0)
+            infos["_t_end"] = ended.copy()
+        self._autoreset = ended
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def close_extras(self, **kwargs):
+        self._started = False
+
+    # --- internals ----------------------------------------------------------------------------
+    def _split_options(self, options) -> list:
+        n = self.num_envs
+        if options is None:
+            return [None] * n
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {options!r}")
+        out = [dict() for _ in range(n)]
+        for key, val in options.items():
+            vals = [val] * n if np.ndim(val) == 0 else list(val)
+            if len(vals) != n:
+                raise ValueError(f"options[{key!r}] must be one value or {n} values, got {val!r}")
+            for i in range(n):
+                out[i][key] = vals[i]
+        return out
+
+    def _reset_rows(self, rows: np.ndarray, per_env: list) -> None:
+        s, st = self._s, self._st
+        for b in rows:
+            drawn = int(self._rngs[b].integers(0, SEED_HIGH))
+            gs = s.seed_from_options(drawn, per_env[b])
+            self._gust_seeds[b] = gs
+            st.gust[b] = self._sim.gust_for(gs)
+        st.x[rows] = 0.0
+        st.uh[rows] = 0.0
+        st.acc[rows] = 0.0
+        st.k[rows] = 0
+        st.status[rows] = K.RUNNING
+        st.gains[rows] = s.g0_kernel
+        self._out[rows] = 0.0
+        self._steps[rows] = 0
+        observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs, self._out)
