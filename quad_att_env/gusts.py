@@ -6,7 +6,7 @@ sampled at the kernel's stage times). Every candidate of a tuning run is judged 
 
 Laws (``GustSpec.law``)
 -----------------------
-``zoh`` (default, READING #3)  zero-order-hold Gaussian sequences held ``hold`` = 0.1 s:
+``zoh`` (default, docs/model.md #3)  zero-order-hold Gaussian sequences held ``hold`` = 0.1 s:
     V_w,i ~ N(2.5, 1^2) m/s independent per rotor, V_p ~ N(V_hover, 0.5^2) m/s clipped at
     >= 0.1 V_hover, V_hover = sqrt(m g / (8 rho A)) = 12.71 m/s.
 ``filtered``  the same means and standard deviations, but each speed is a Gauss-Markov
@@ -16,7 +16,8 @@ Laws (``GustSpec.law``)
     V_p = V_hover. The seed is ignored.
 ``none``  no gust.
 
-The amplitude factor of Cases 2 and 3 scales the torque d of eq. (7), not the wind (READING #4).
+The amplitude factor of Cases 2 and 3 scales the torque d of eq. (7), not the wind
+(docs/model.md #4).
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ _EPS = 1e-9
 @dataclass(frozen=True)
 class GustSpec:
     law: str = "zoh"
-    amplitude: float = 1.0  # -, scale factor on the gust torque (READING #4)
+    amplitude: float = 1.0  # -, scale factor on the gust torque (docs/model.md #4)
     vw_mean: float = 2.5  # m/s
     vw_std: float = 1.0  # m/s
     vp_std: float = 0.5  # m/s
@@ -62,9 +63,9 @@ class GustSpec:
 def gust_torque(vw: np.ndarray, vp: np.ndarray, params: QuadParams = PAPER_PARAMS) -> np.ndarray:
     """Torques (roll, pitch, yaw) in N m from rotor crosswind speeds vw (..., 4) and V_p (...).
 
-    eq. (5) with f_m,i = 2 rho A V_p^2 (READING #2), in the cancellation-free form
+    eq. (5) with f_m,i = 2 rho A V_p^2 (docs/model.md #2), in the cancellation-free form
     f_w,i = 2 rho A V_w^2 / (sqrt(1 + V_w^2/V_p^2) + 1); eq. (6) m_drag = rho A V_w^2 / 2;
-    eq. (7) roll (f_w4 - f_w2) l, pitch (f_w3 - f_w1) l, yaw sum of m_drag (READING #5).
+    eq. (7) roll (f_w4 - f_w2) l, pitch (f_w3 - f_w1) l, yaw sum of m_drag (docs/model.md #5).
     """
     vw = np.asarray(vw, dtype=float)
     vp = np.asarray(vp, dtype=float)[..., None]

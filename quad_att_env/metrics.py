@@ -9,7 +9,7 @@ Two forms, which the tests hold against each other:
 * from traces (:func:`from_traces`): trapezoid rule on the step-grid samples, and the
   per-sample Pearson form of eq. (51). 2nd order; biased at coarse steps by a zero-order-hold gust.
 
-Definitions (READING #22): e = r - y with y the true angle; ITSE = int t e^2 dt (eq. 50);
+Definitions (docs/model.md #22): e = r - y with y the true angle; ITSE = int t e^2 dt (eq. 50);
 RMSE = sqrt(int e^2 dt / T); ME = max |e|; MeanE = int e dt / T (signed); MAE = int |e| dt / T;
 robustness = 100 x Pearson correlation of the true lumped disturbance f = y_ddot - b u
 (coupling + gust + inertia mismatch) with the LESO estimate x3_hat (eq. 51), in percent;

@@ -27,13 +27,14 @@ class QuadParams:
     A: float = 0.0113  # m^2, propeller disc area
     rho: float = 1.29  # kg/m^3, air density
     k_T: float = 1.45e-6  # N s^2, thrust constant
-    k_M: float = 2.31e-5  # N m s^2 as printed; unusable (READING #6), not used by the plant
+    k_M: float = 2.31e-5  # N m s^2 as printed; unusable (docs/model.md #6), not used by the plant
     Ixx: float = 0.094  # kg m^2
     Iyy: float = 0.094  # kg m^2
     Izz: float = 0.086  # kg m^2
-    # READING #6: a typical yaw-torque-to-thrust ratio, used only for the derived yaw torque limit.
+    # docs/model.md #6: a typical yaw-torque-to-thrust ratio, used only for the derived yaw
+    # torque limit.
     yaw_moment_ratio: float = 0.016  # m
-    thrust_to_weight: float = 2.0  # -, used only for the derived torque limits (READING #7)
+    thrust_to_weight: float = 2.0  # -, used only for the derived torque limits (docs/model.md #7)
 
     def __post_init__(self) -> None:
         for name in ("l", "m", "g", "A", "rho", "k_T", "k_M", "Ixx", "Iyy", "Izz",
@@ -52,15 +53,16 @@ class QuadParams:
 
     @property
     def v_hover(self) -> float:
-        """Hover induced velocity sqrt(m g / (8 rho A)) in m/s (momentum theory, READING #3)."""
+        """Hover induced velocity sqrt(m g / (8 rho A)) in m/s (momentum theory,
+        docs/model.md #3)."""
         return math.sqrt(self.m * self.g / (8.0 * self.rho * self.A))
 
     @property
     def paper_torque_limit(self) -> np.ndarray:
-        """Torque limits in N m derived from Table 1 (READING #7).
+        """Torque limits in N m derived from Table 1 (docs/model.md #7).
 
         f_max = thrust_to_weight * m g / 4 per rotor; roll/pitch f_max l; yaw 2 f_max k_M/k_T
-        with the typical ratio k_M/k_T = 0.016 m (READING #6).
+        with the typical ratio k_M/k_T = 0.016 m (docs/model.md #6).
         """
         f_max = self.thrust_to_weight * self.m * self.g / 4.0
         rp = f_max * self.l
@@ -134,7 +136,7 @@ def _layout(controller: str, fields: list[tuple[str, str, float, float]]) -> Gai
 
 
 # Search bounds. w_o is capped at 2000 rad/s: RK4 at the default 1 ms step is stable for the
-# LESO's triple pole up to 2.785/dt = 2785 rad/s (READING, numerics).
+# LESO's triple pole up to 2.785/dt = 2785 rad/s (docs/model.md #25).
 LAYOUTS: dict[str, GainLayout] = {
     # eq. (25)-(29): per channel (w_o, beta, k1, k2); gamma, p fixed (Remark 8)
     "nftsmc-leso": _layout("nftsmc-leso", [

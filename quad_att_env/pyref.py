@@ -1,6 +1,6 @@
 """Readable plain-Python reference of the closed loop: the tests hold the kernel against it.
 
-Written from the paper and READING.md, independently of :mod:`quad_att_env.kernel` (no shared
+Written from the paper and docs/model.md, independently of :mod:`quad_att_env.kernel` (no shared
 code except the input tables for the reference signal and the gust, which are data). Slow on
 purpose: plain floats, one function per equation.
 """
@@ -16,13 +16,13 @@ from .sim import SimConfig, Simulator
 
 
 def sig(v: float, a: float, mode: str) -> float:
-    """sig(v)^a, eq. (25): |v|^a tanh(v) (Remark 6), or |v|^a sign(v) (READING #11)."""
+    """sig(v)^a, eq. (25): |v|^a tanh(v) (Remark 6), or |v|^a sign(v) (docs/model.md #11)."""
     shape = math.tanh(v) if mode == "tanh" else (v > 0) - (v < 0)
     return abs(v) ** a * shape
 
 
 def nftsmc(z, r, rd, rdd, gains, b, gamma, p, mode):
-    """eq. (25)-(29) as read in READING #10, #12, #13."""
+    """eq. (25)-(29) as read in docs/model.md #10, #12, #13."""
     _, beta, k1, k2 = gains
     e = r - z[0]
     e_dot = rd - z[1]
@@ -33,7 +33,7 @@ def nftsmc(z, r, rd, rdd, gains, b, gamma, p, mode):
 
 
 def smc(z, r, rd, rdd, gains, b):
-    """eq. (55) with READING #15."""
+    """eq. (55) with docs/model.md #15."""
     _, c, k = gains[:3]
     e = z[0] - r
     e_dot = z[1] - rd
@@ -42,7 +42,7 @@ def smc(z, r, rd, rdd, gains, b):
 
 
 def ladrc(z, r, gains, b):
-    """eq. (56), standard reading (READING #16)."""
+    """eq. (56), standard reading (docs/model.md #16)."""
     wc = gains[1]
     return (wc ** 2 * (r - z[0]) - 2.0 * wc * z[1] - z[2]) / b
 
@@ -62,7 +62,7 @@ def fal(e, alpha, delta):
 
 
 def eso(z, y, u, b, wo, a1, a2, delta):
-    """eq. (53) with beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b (READING #17)."""
+    """eq. (53) with beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b (docs/model.md #17)."""
     e = z[0] - y
     return [z[1] - 3 * wo * e,
             z[2] - 3 * wo ** 2 * fal(e, a1, delta) + b * u,

@@ -2,7 +2,7 @@
 
 A reference gives (r, r_dot, r_ddot) per channel. The kernel reads it at three points per step
 (start as a right limit, midpoint, end as a left limit), so a jump on the step grid, such as
-eq. (52)'s at t = 5 s, is resolved exactly without an impulse (READING #18, #19).
+eq. (52)'s at t = 5 s, is resolved exactly without an impulse (docs/model.md #18, #19).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ _EPS = 1e-9
 
 @dataclass(frozen=True)
 class Step:
-    """Constant attitude command from t = 0 with zero derivatives (Case 1, READING #18)."""
+    """Constant attitude command from t = 0 with zero derivatives (Case 1, docs/model.md #18)."""
 
     values: tuple[float, float, float] = (1.0, -1.0, 0.5)  # rad (roll, pitch, yaw)
 
@@ -35,7 +35,8 @@ class Step:
 class PaperCosine:
     """eq. (52): roll 0 on [0, 5) s, 0.1 cos(0.25 pi t - 1.25 pi) on [5, 10] s; pitch, yaw 0.
 
-    Derivatives are those of the cosine piece; the jump at t = 5 s has no impulse (READING #19).
+    Derivatives are those of the cosine piece; the jump at t = 5 s has no impulse
+    (docs/model.md #19).
     """
 
     amplitude: float = 0.1  # rad

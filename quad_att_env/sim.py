@@ -52,13 +52,13 @@ class SimConfig:
     observer       'leso' (eq. 12-15) or 'eso' (eq. 53-54)
     reference      'paper-step', 'paper-cosine', 3 step angles [rad], or a callable
     gust           :class:`GustSpec` or a law name ('zoh', 'filtered', 'sine', 'none')
-    amplitude      gust torque scale (READING #4); overrides ``gust.amplitude`` when given
+    amplitude      gust torque scale (docs/model.md #4); overrides ``gust.amplitude`` when given
     horizon, dt    [s]; dt must divide the horizon; RK4 (default) or Euler
     control        'continuous' (law evaluated at every stage, the Simulink reading) or
                    'sampled' (evaluated every ``control_period`` s and held)
-    torque_limit   None (as printed), 'paper' (Table-1-derived, READING #7) or N m (1 or 3)
+    torque_limit   None (as printed), 'paper' (Table-1-derived, docs/model.md #7) or N m (1 or 3)
     inertia_scale  plant inertia = scale x Table 1; observers/laws keep the nominal b = 1/I
-    sig            'tanh' (eq. 25) or 'sign' (READING #11 option); gamma, p: Remark 8
+    sig            'tanh' (eq. 25) or 'sign' (docs/model.md #11 option); gamma, p: Remark 8
     """
 
     controller: str = "nftsmc-leso"

@@ -17,13 +17,13 @@ def test_gust_torque_formula_against_direct_evaluation():
     vw = rng.normal(2.5, 1.0, size=(50, 4))
     vp = rng.normal(12.7, 0.5, size=50)
     p = PAPER_PARAMS
-    fm = 2 * p.rho * p.A * vp ** 2  # READING #2
+    fm = 2 * p.rho * p.A * vp ** 2  # docs/model.md #2
     fw = 2 * p.rho * p.A * vp[:, None] ** 2 * np.sqrt(1 + vw ** 2 / vp[:, None] ** 2) - fm[:, None]
     drag = p.rho * p.A * vw ** 2 / 2  # eq. (6)
     expected = np.stack([(fw[:, 3] - fw[:, 1]) * p.l, (fw[:, 2] - fw[:, 0]) * p.l,
                          drag.sum(axis=1)], axis=1)  # eq. (7)
     np.testing.assert_allclose(gust_torque(vw, vp), expected, rtol=1e-9, atol=1e-15)
-    assert np.all(gust_torque(vw, vp)[:, 2] > 0)  # READING #5: yaw sees a positive mean
+    assert np.all(gust_torque(vw, vp)[:, 2] > 0)  # docs/model.md #5: yaw sees a positive mean
 
 
 def test_same_seed_same_gust_different_seed_different_gust():
