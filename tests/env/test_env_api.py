@@ -39,13 +39,22 @@ def test_make_with_module_prefix_without_import():
 
 
 @pytest.mark.parametrize("mode", MODES)
-def test_checkers_pass_without_warnings(mode):
+def test_gymnasium_checker_passes_without_warnings(mode):
+    env = gym.make("QuadAttitude-v0", action_mode=mode)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+
+
+@pytest.mark.rl
+@pytest.mark.parametrize("mode", MODES)
+def test_sb3_checker_passes_without_warnings(mode):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     env = gym.make("QuadAttitude-v0", action_mode=mode)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        gym_check_env(env.unwrapped)
         sb3_check_env(env.unwrapped, warn=True)
     assert [str(w.message) for w in caught] == []
 

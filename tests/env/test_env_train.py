@@ -6,6 +6,7 @@ import pytest
 import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
 
 
+@pytest.mark.rl
 @pytest.mark.parametrize("mode", ["gains", "torque"])
 def test_sb3_ppo_trains(mode):
     from stable_baselines3 import PPO
@@ -21,6 +22,7 @@ def test_sb3_ppo_trains(mode):
     assert np.isfinite(r)
 
 
+@pytest.mark.rl
 def test_sb3_ppo_with_sb3_vec_env():
     """SB3 batches Gymnasium single envs in its own VecEnv (it does not take gymnasium.vector)."""
     from stable_baselines3 import PPO
