@@ -28,13 +28,12 @@ def _register() -> None:
 
     if "QuadAttitude-v0" in registry:
         return
-    # Time limit = horizon / control period of the defaults (10 s / 10 ms); the env also
-    # truncates itself at its own horizon, whatever its arguments.
+    # No fixed max_episode_steps: the env truncates itself at its horizon (horizon /
+    # control_period steps, whatever gym.make is given) and reports that length in its spec.
     register(
         id="QuadAttitude-v0",
         entry_point="quad_att_env.env:QuadAttitudeEnv",
         vector_entry_point="quad_att_env.env:QuadAttitudeVectorEnv",
-        max_episode_steps=1000,
     )
 
 

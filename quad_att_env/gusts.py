@@ -16,6 +16,21 @@ Laws (``GustSpec.law``)
     V_p = V_hover. The seed is ignored.
 ``none``  no gust.
 
+Storage (:func:`gust_nodes`). The kernel does not read a table per RK4 stage: it reads the
+law's own nodes and samples them at its stage times, so memory scales with the number of holds,
+not of integration steps (10 s of zoh at 1 ms: 101 x 3 values, 2.4 kB, instead of 720 kB):
+
+* ``zoh`` and ``none``: one value per hold and channel; the kernel takes the hold index as
+  :func:`gust_table` does (right limit at a step start, value at the midpoint, left limit at
+  the step end), so the values it sees are bit-identical to the table's.
+* ``filtered``: the torque at the law's own 0.01 s grid; the kernel interpolates linearly,
+  with ``numpy.interp``'s formula.
+* ``sine``: seed-independent, so its one table (every stage point) is shared by all episodes.
+
+:func:`gust_table` expands a realization on the step grid: it is the reference the kernel's
+sampling is tested against (``tests/core/test_gusts.py``) and what the C and solve_ivp
+baselines of ``quadatt bench`` read.
+
 The amplitude factor of Cases 2 and 3 scales the torque d of eq. (7), not the wind
 (docs/model.md #4).
 """
@@ -29,7 +44,11 @@ import numpy as np
 from .params import PAPER_PARAMS, QuadParams
 
 GUST_LAWS = ("zoh", "filtered", "sine", "none")
-_EPS = 1e-9
+HOLD_EPS = 1e-9  # hold boundaries that fall on the step grid are taken exactly
+_EPS = HOLD_EPS
+# how the kernel samples a realization's nodes (icfg I_GUST): held values, linear
+# interpolation on a uniform grid, or one node per stage point (3 per step)
+GUST_HOLD, GUST_LINEAR, GUST_DENSE = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -134,3 +153,35 @@ def gust_table(spec: GustSpec, seed: int, n_steps: int, dt: float,
         for c in range(3):
             out[:, j, c] = np.interp(t, grid, tor[:, c])
     return spec.amplitude * out
+
+
+def gust_sampling(spec: GustSpec, dt: float) -> tuple[int, float]:
+    """``(kind, node spacing [s])`` of :func:`gust_nodes` for a law, without drawing."""
+    if spec.law == "none" or spec.amplitude == 0.0 or spec.law == "zoh":
+        return GUST_HOLD, spec.hold
+    if spec.law == "sine":
+        return GUST_DENSE, dt
+    return GUST_LINEAR, spec.filter_dt
+
+
+def gust_nodes(spec: GustSpec, seed: int, n_steps: int, dt: float,
+               params: QuadParams = PAPER_PARAMS) -> tuple[int, float, np.ndarray]:
+    """Compact realization for the kernel: ``(kind, node spacing [s], nodes (M, 3) [N m])``.
+
+    ``kind`` is ``GUST_HOLD`` (zoh, none), ``GUST_LINEAR`` (filtered) or ``GUST_DENSE`` (sine:
+    3 nodes per step, the same for every seed). The same random draws as :func:`gust_table`.
+    """
+    horizon = n_steps * dt
+    if spec.law == "none" or spec.amplitude == 0.0:
+        return GUST_HOLD, spec.hold, np.zeros((1, 3))
+    if spec.law == "sine":
+        tab = gust_table(spec, seed, n_steps, dt, params)
+        return GUST_DENSE, dt, np.ascontiguousarray(tab.reshape(3 * n_steps, 3))
+    rng = np.random.default_rng(seed)
+    if spec.law == "zoh":
+        nseg = int(math.ceil(horizon / spec.hold - _EPS)) + 1
+        vw, vp = _draw_speeds(spec, rng, nseg, params)
+        return GUST_HOLD, spec.hold, spec.amplitude * gust_torque(vw, vp, params)
+    ng = int(math.ceil(horizon / spec.filter_dt - _EPS)) + 1
+    vw, vp = _draw_speeds(spec, rng, ng, params)
+    return GUST_LINEAR, spec.filter_dt, spec.amplitude * gust_torque(vw, vp, params)

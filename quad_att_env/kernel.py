@@ -18,7 +18,9 @@ Layouts (all float64 unless noted)
 ``ref``    (N, 3, 3, 3) reference [step, point, channel, (r, r_dot, r_ddot)], points being the
            step start (right limit), the midpoint, and the step end (left limit), so jumps on
            the step grid are resolved exactly ("jump-aware").
-``gust``   (S, N, 3, 3) gust torque [N m] [scenario, step, point, channel], same points.
+``gust``   (S, M, 3) gust realizations as the law's nodes [N m] [scenario, node, channel]
+           (:func:`quad_att_env.gusts.gust_nodes`), sampled by :func:`_gust_at` at the same
+           three points per step (kind ``icfg[I_GUST]``, node spacing ``cfg[C_GUST_STEP]``).
 ``gidx``   (B,) int64 scenario row of ``gust`` for each episode.
 ``cfg``/``icfg`` scalar configuration, indices ``C_*`` / ``I_*`` below.
 
@@ -31,6 +33,8 @@ import math
 
 import numpy as np
 from numba import njit, prange
+
+from .gusts import GUST_DENSE, GUST_HOLD, HOLD_EPS
 
 NX = 15
 X_ANGLE, X_RATE, X_Z = 0, 3, 6  # offsets in a state row
@@ -49,10 +53,11 @@ RUNNING, DONE, DIVERGED = 0, 1, 2
 # cfg indices
 C_DT, C_B0, C_I0, C_LIM0, C_GAMMA, C_P, C_ALPHA1, C_ALPHA2, C_DELTA, C_ANGLE_MAX, C_RATE_MAX = (
     0, 1, 4, 7, 10, 11, 12, 13, 14, 15, 16)
-NCFG = 17
+C_GUST_STEP = 17
+NCFG = 18
 # icfg indices
-I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD = range(8)
-NICFG = 8
+I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD, I_GUST = range(9)
+NICFG = 9
 
 # P: per-episode physical constants as one tuple (registers in the hot loop), 3 channels each
 # where plural: b, 1/b, 1/I, I, torque limit; then gamma, p, ESO alpha1, alpha2, delta.
@@ -72,6 +77,52 @@ MODE_CONTINUOUS, MODE_SAMPLED, MODE_TORQUE = 0, 1, 2
 SIG_TANH, SIG_SIGN = 0, 1
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@njit(inline="always", **_JIT)
+def _gust_at(nodes, gi, kind, step, dt, k, pt, out, o):
+    """Gust torque (3 channels) at point ``pt`` of step ``k`` into ``out[o:o + 3]``.
+
+    Points: the step start (right limit), midpoint, step end (left limit), the times and hold
+    indices computed exactly as ``gusts.gust_table`` does, so zoh values are bit-identical to
+    its table; ``GUST_LINEAR`` interpolates as ``numpy.interp``; ``GUST_DENSE`` has a node per
+    point.
+    """
+    m = nodes.shape[1]
+    if kind == GUST_DENSE:
+        j = 3 * k + pt
+        for c in range(3):
+            out[o + c] = nodes[gi, j, c]
+        return
+    kf = float(k)
+    t = kf * dt if pt == 0 else ((kf + 0.5) * dt if pt == 1 else (kf + 1.0) * dt)
+    if kind == GUST_HOLD:
+        if pt == 2:
+            j = int(math.ceil(t / step - HOLD_EPS)) - 1
+        else:
+            j = int(math.floor(t / step + HOLD_EPS))
+        j = min(max(j, 0), m - 1)
+        for c in range(3):
+            out[o + c] = nodes[gi, j, c]
+        return
+    # GUST_LINEAR: numpy.interp on the grid x_j = j * step
+    j = min(max(int(math.floor(t / step)), 0), m - 1)
+    while j + 1 < m and (j + 1) * step <= t:
+        j += 1
+    while j > 0 and j * step > t:
+        j -= 1
+    if j == m - 1:
+        for c in range(3):
+            out[o + c] = nodes[gi, j, c]
+        return
+    x0 = j * step
+    x1 = (j + 1) * step
+    for c in range(3):
+        f0 = nodes[gi, j, c]
+        if t == x0:
+            out[o + c] = f0
+        else:
+            out[o + c] = (nodes[gi, j + 1, c] - f0) / (x1 - x0) * (t - x0) + f0
 
 
 @njit(inline="always", **_JIT)
@@ -152,9 +203,10 @@ def _gains(g, gamma):
 
 
 @njit(inline="always", **_JIT)
-def _deriv(x, t, ref, kk, pt, gust, gi, G, P, F, uh, dx, q, uo, fo):
+def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
     """Closed-loop derivative at time t (step kk, point pt); fills dx, integrands q, u, f.
 
+    ``gv``: the step's gust torques, point ``pt`` channel ``c`` at ``3 pt + c`` (_gust_at).
     G: gain tuple of :func:`_gains` (offsets ``NG c + G_*``); P: physical constants (offsets
     ``P_*``); F: integer flags (offsets ``F_*``).
     """
@@ -178,9 +230,10 @@ def _deriv(x, t, ref, kk, pt, gust, gi, G, P, F, uh, dx, q, uo, fo):
     iyy = P[P_I + 1]
     izz = P[P_I + 2]
     # eq. (2) with d_i = gust torque / I of eq. (7); rates p, q, r at X_RATE + 0, 1, 2
-    a0 = (uo[0] + x[X_RATE + 1] * x[X_RATE + 2] * (iyy - izz) + gust[gi, kk, pt, 0]) * P[P_INV_I]
-    a1 = (uo[1] + x[X_RATE] * x[X_RATE + 2] * (izz - ixx) + gust[gi, kk, pt, 1]) * P[P_INV_I + 1]
-    a2 = (uo[2] + x[X_RATE] * x[X_RATE + 1] * (ixx - iyy) + gust[gi, kk, pt, 2]) * P[P_INV_I + 2]
+    gp = 3 * pt
+    a0 = (uo[0] + x[X_RATE + 1] * x[X_RATE + 2] * (iyy - izz) + gv[gp]) * P[P_INV_I]
+    a1 = (uo[1] + x[X_RATE] * x[X_RATE + 2] * (izz - ixx) + gv[gp + 1]) * P[P_INV_I + 1]
+    a2 = (uo[2] + x[X_RATE] * x[X_RATE + 1] * (ixx - iyy) + gv[gp + 2]) * P[P_INV_I + 2]
     for c in range(3):
         acc = a0 if c == 0 else (a1 if c == 1 else a2)
         dx[X_ANGLE + c] = x[X_RATE + c]
@@ -287,6 +340,9 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
     q4 = work[8]
     uo = work[9]
     fo = work[10]
+    gv = work[11]
+    gkind = icfg[I_GUST]
+    gstep = cfg[C_GUST_STEP]
     amax = cfg[C_ANGLE_MAX]
     rmax = cfg[C_RATE_MAX]
     h2 = 0.5 * dt
@@ -297,7 +353,9 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         t = k * dt
         if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
             _held_law(x, ref, k, 0, G, P, F, uh)
-        _deriv(x, t, ref, k, 0, gust, gi, G, P, F, uh, k1, q1, uo, fo)
+        for pt in range(3):
+            _gust_at(gust, gi, gkind, gstep, dt, k, pt, gv, 3 * pt)
+        _deriv(x, t, ref, k, 0, gv, G, P, F, uh, k1, q1, uo, fo)
         _sample(acc, k, uo, ref[k, 0, 0, 0] - x[X_ANGLE], ref[k, 0, 1, 0] - x[X_ANGLE + 1],
                 ref[k, 0, 2, 0] - x[X_ANGLE + 2])
         if recording:
@@ -305,13 +363,13 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         if rk4:
             for i in range(NX):
                 xs[i] = x[i] + h2 * k1[i]
-            _deriv(xs, t + h2, ref, k, 1, gust, gi, G, P, F, uh, k2, q2, uo, fo)
+            _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k2, q2, uo, fo)
             for i in range(NX):
                 xs[i] = x[i] + h2 * k2[i]
-            _deriv(xs, t + h2, ref, k, 1, gust, gi, G, P, F, uh, k3, q3, uo, fo)
+            _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k3, q3, uo, fo)
             for i in range(NX):
                 xs[i] = x[i] + dt * k3[i]
-            _deriv(xs, t + dt, ref, k, 2, gust, gi, G, P, F, uh, k4, q4, uo, fo)
+            _deriv(xs, t + dt, ref, k, 2, gv, G, P, F, uh, k4, q4, uo, fo)
             for i in range(NX):
                 x[i] += w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
             for c in range(3):
@@ -340,7 +398,8 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         # final grid point t_N: one more evaluation for max|e|, max|u|, TV(u) and the trace
         if mode == MODE_SAMPLED and n % hold == 0:
             _held_law(x, ref, n - 1, 2, G, P, F, uh)
-        _deriv(x, n * dt, ref, n - 1, 2, gust, gi, G, P, F, uh, k1, q1, uo, fo)
+        _gust_at(gust, gi, gkind, gstep, dt, n - 1, 2, gv, 6)
+        _deriv(x, n * dt, ref, n - 1, 2, gv, G, P, F, uh, k1, q1, uo, fo)
         _sample(acc, n, uo, ref[n - 1, 2, 0, 0] - x[X_ANGLE], ref[n - 1, 2, 1, 0] - x[X_ANGLE + 1],
                 ref[n - 1, 2, 2, 0] - x[X_ANGLE + 2])
         if recording:
@@ -352,7 +411,7 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
 
 @njit(**_JIT)
 def _work():
-    return np.zeros((11, NX + 3 * NQ))
+    return np.zeros((12, NX + 3 * NQ))
 
 
 @njit(**_JIT)
@@ -397,3 +456,17 @@ def run_traced(x, uh, acc, k, status, gains, ref, gust, gidx, cfg, icfg, rec):
                           cfg, icfg, rec, True, work)
     status[0] = st
     k[0] = kb
+
+
+@njit(**_JIT)
+def sample_gust(nodes, gi, kind, step, dt, n):
+    """The gust torques (n, 3 points, 3 channels) the kernel sees for scenario row ``gi``:
+    :func:`_gust_at` at every step (the tests hold it against ``gusts.gust_table``)."""
+    out = np.empty((n, 3, 3))
+    row = np.empty(3)
+    for k in range(n):
+        for pt in range(3):
+            _gust_at(nodes, gi, kind, step, dt, k, pt, row, 0)
+            for c in range(3):
+                out[k, pt, c] = row[c]
+    return out

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from .gusts import gust_table
 from .metrics import ANGLE_MAX, PENALTY, RATE_MAX
 from .references import reference_table
 from .sim import SimConfig, Simulator
@@ -87,7 +88,9 @@ class Reference:
         self.c = config
         sim = Simulator(config)  # only for its validated input tables
         self.ref = reference_table(config.reference, config.n_steps, config.dt).tolist()
-        self.gust = sim.gust_for(seed).tolist()
+        # the gust as a table on the step grid (gusts.gust_table), not the kernel's sampling
+        self.gust = gust_table(config.gust_spec, seed, config.n_steps, config.dt,
+                               config.params).tolist()
         self.b = [float(v) for v in config.params.b]
         scale = np.broadcast_to(np.asarray(config.inertia_scale, dtype=float), (3,))
         self.inertia = [float(v) for v in config.params.inertia * scale]

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import kernel as K
 from . import metrics as M
-from .gusts import GUST_LAWS, GustSpec, gust_table
+from .gusts import GUST_LAWS, GustSpec, gust_nodes, gust_sampling
 from .params import CHANNELS, CONTROLLER_CODE, PAPER_PARAMS, QuadParams, gain_layout
 from .references import make_reference, reference_table
 
@@ -169,7 +169,7 @@ class BatchState:
     status: np.ndarray
     gains: np.ndarray
     gidx: np.ndarray
-    gust: np.ndarray
+    gust: np.ndarray  # (S, M, 3) realizations as nodes (kernel layout ``gust``)
 
     @property
     def itse(self) -> np.ndarray:
@@ -206,6 +206,8 @@ class Simulator:
         n, dt = config.n_steps, config.dt
         self.ref = reference_table(config.reference, n, dt)
         self._spec = config.gust_spec
+        self.gust_kind, self.gust_step = gust_sampling(self._spec, dt)
+        self.gust_seeded = self._spec.law in ("zoh", "filtered") and self._spec.amplitude != 0
         self._gust_cache: dict[int, np.ndarray] = {}
         self._bank_key: tuple | None = None
         self._bank = None
@@ -222,6 +224,7 @@ class Simulator:
         cfg[K.C_DELTA] = config.eso_delta
         cfg[K.C_ANGLE_MAX] = M.ANGLE_MAX
         cfg[K.C_RATE_MAX] = M.RATE_MAX
+        cfg[K.C_GUST_STEP] = self.gust_step
         self.cfg = cfg
         self.icfg = self._icfg(K.MODE_CONTINUOUS if config.control == "continuous"
                                else K.MODE_SAMPLED)
@@ -238,23 +241,35 @@ class Simulator:
         ic[K.I_SIG] = SIG_MODES.index(c.sig)
         ic[K.I_FAST] = int(c.gamma == 1.5 and c.p == 0.5)
         ic[K.I_HOLD] = c.hold_steps
+        ic[K.I_GUST] = self.gust_kind
         return ic
 
     # --- gusts -------------------------------------------------------------------------------
     def gust_for(self, seed: int) -> np.ndarray:
-        """Gust table (N, 3, 3) for one seed; depends only on the gust law, seed and horizon."""
+        """The realization of one gust seed as the kernel reads it: nodes (M, 3) in N m
+        (:func:`quad_att_env.gusts.gust_nodes`). Depends only on the gust law, seed and
+        horizon; seed-independent laws (sine, none) give one shared, read-only array."""
         seed = check_seed(seed)
-        tab = self._gust_cache.get(seed)
-        if tab is None:
-            tab = gust_table(self._spec, seed, self.config.n_steps, self.config.dt,
-                             self.config.params)
-            if len(self._gust_cache) > 64:
+        key = seed if self.gust_seeded else 0
+        nodes = self._gust_cache.get(key)
+        if nodes is None:
+            _, _, nodes = gust_nodes(self._spec, key, self.config.n_steps, self.config.dt,
+                                     self.config.params)
+            nodes.setflags(write=False)
+            if len(self._gust_cache) >= 4096:  # 2.4 kB each at the defaults
                 self._gust_cache.clear()
-            self._gust_cache[seed] = tab
-        return tab
+            self._gust_cache[key] = nodes
+        return nodes
+
+    def gust_table(self, seed: int) -> np.ndarray:
+        """The gust torques (N, 3 points, 3 channels) the kernel samples for one seed (for
+        baselines and plots; the kernel itself never builds this table)."""
+        nodes = self.gust_for(seed)[None]
+        return K.sample_gust(nodes, 0, self.gust_kind, self.gust_step, self.config.dt,
+                             self.config.n_steps)
 
     def gust_bank(self, seeds) -> np.ndarray:
-        """Stacked gust tables (S, N, 3, 3); the last bank is kept (tasks reuse theirs)."""
+        """Stacked realizations (S, M, 3); the last bank is kept (tasks reuse theirs)."""
         key = tuple(seeds)
         if self._bank_key != key:
             self._bank = np.stack([self.gust_for(s) for s in key])

@@ -102,7 +102,7 @@ class CLoop:
         cfg = sim.cfg
         keep = dict(
             ref=np.ascontiguousarray(sim.ref, dtype=np.float64),
-            gust=np.ascontiguousarray(sim.gust_for(seed), dtype=np.float64),
+            gust=np.ascontiguousarray(sim.gust_table(seed), dtype=np.float64),
             gains=np.ascontiguousarray(sim.layout.to_kernel(g)[0], dtype=np.float64),
             b=np.ascontiguousarray(cfg[K.C_B0:K.C_B0 + 3]),
             inertia=np.ascontiguousarray(cfg[K.C_I0:K.C_I0 + 3]),
@@ -173,7 +173,7 @@ def ivp_closed_loop(config: SimConfig, gains, seed: int, rtol: float = 1e-6,
     """The same closed loop as a continuous-time ODE for ``scipy.integrate.solve_ivp`` (RK45).
 
     RHS from pyref's per-equation functions (``nftsmc``, ``leso``, ``plant``); the gust torque
-    is piecewise constant, looked up as ``gust_for(seed)[k, 0]`` with ``k = floor(t / dt)`` (the
+    is piecewise constant, looked up as ``gust_table(seed)[k, 0]`` with ``k = floor(t / dt)`` (the
     zoh value on the step), the reference likewise from the kernel's table (exact for the
     constant steps of paper-step); three extra states integrate t e^2 (the ITSE).
     Returns ITSE (3,), the number of RHS evaluations and the solver status.
@@ -185,7 +185,7 @@ def ivp_closed_loop(config: SimConfig, gains, seed: int, rtol: float = 1e-6,
         raise ValueError("the solve_ivp baseline is written for NFTSMC-LESO without a limit")
     sim = Simulator(config)
     ref = sim.ref.tolist()
-    gust = sim.gust_for(seed).tolist()
+    gust = sim.gust_table(seed).tolist()
     n, dt = config.n_steps, config.dt
     b = [float(v) for v in config.params.b]
     scale = np.broadcast_to(np.asarray(config.inertia_scale, dtype=float), (3,))

@@ -1,6 +1,8 @@
 """The single Gymnasium env ``QuadAttitude-v0``: one episode of a task's compiled closed loop."""
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 
@@ -106,9 +108,10 @@ class QuadAttitudeEnv(gym.Env):
 
     * Termination: divergence (an angle beyond +-100 rad, a rate beyond +-1e4 rad/s or a
       non-finite state), with the penalty return above.
-    * Truncation: the task horizon T (10 s by default; ``ceil(T / control_period)`` steps, 1000
-      by default). ``gym.make`` also applies a ``TimeLimit`` of 1000 steps (the defaults'
-      horizon); with a longer episode pass ``max_episode_steps=env.unwrapped.max_episode_steps``.
+    * Truncation: the task horizon T (10 s by default), i.e. ``ceil(T / control_period)``
+      steps (1000 by default). The env truncates itself; the registration sets no fixed
+      ``max_episode_steps``, and ``env.spec.max_episode_steps`` reports this env's own episode
+      length, whatever ``horizon`` and ``control_period`` were given to ``gym.make``.
 
     ## Arguments
 
@@ -162,6 +165,19 @@ class QuadAttitudeEnv(gym.Env):
         self._views = v
         self._gust_seed = 0
         self._history: list[np.ndarray] = []
+
+    # --- spec: the episode length follows the horizon ---------------------------------------
+    @property
+    def spec(self):
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value) -> None:
+        # gym.make assigns the registered spec after construction; keep its max_episode_steps
+        # truthful (the registration has none: the env truncates at its own horizon)
+        if value is not None and value.max_episode_steps != self.max_episode_steps:
+            value = dataclasses.replace(value, max_episode_steps=self.max_episode_steps)
+        self.__dict__["_spec"] = value
 
     # --- gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

@@ -22,8 +22,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
     """N independent :class:`QuadAttitudeEnv` episodes advanced by one kernel call per step.
 
     Same arguments as :class:`QuadAttitudeEnv` plus ``num_envs`` and ``max_episode_steps``
-    (``gym.make_vec`` passes the registered 1000; episodes are truncated at the earlier of it
-    and the horizon, as ``gym.make``'s ``TimeLimit`` does for the single env). No rendering.
+    (none by default: episodes are truncated at the task horizon, or at the earlier of it and
+    ``max_episode_steps`` when one is given). No rendering.
 
     Autoreset: Gymnasium's ``NEXT_STEP`` mode. An env that ended is reset by the following
     ``step`` call, which ignores its action and returns its first observation with reward 0,
@@ -39,7 +39,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
     envs that ended: ``metrics`` {channel: {metric: (N,)}}, ``episode_cost``, ``diverged``,
     ``t_end``; for the envs that were reset: ``gust_seed``; each with its ``_key`` mask.
 
-    Memory: each env holds its gust table (10 s at 1 ms: 720 kB, i.e. 740 MB for 1024 envs).
+    Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
+    2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -76,7 +77,10 @@ class QuadAttitudeVectorEnv(VectorEnv):
             x=np.zeros((n, K.NX)), uh=np.zeros((n, 3)), acc=np.zeros((n, K.NACC)),
             k=np.zeros(n, dtype=np.int64), status=np.full(n, K.DONE, dtype=np.int64),
             gains=np.repeat(s.g0_kernel[None], n, axis=0), gidx=np.arange(n, dtype=np.int64),
-            gust=np.zeros((n, s.n, 3, 3)))
+            gust=np.zeros((n,) + sim.gust_for(0).shape))
+        if not sim.gust_seeded:  # one realization for every seed (sine, none): one shared row
+            self._st.gust = sim.gust_for(0)[None]
+            self._st.gidx[:] = 0
         self._obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
         self._steps = np.zeros(n, dtype=np.int64)
@@ -194,7 +198,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
             drawn = int(self._rngs[b].integers(0, SEED_HIGH))
             gs = s.seed_from_options(drawn, per_env[b])
             self._gust_seeds[b] = gs
-            st.gust[b] = self._sim.gust_for(gs)
+            if self._sim.gust_seeded:
+                st.gust[b] = self._sim.gust_for(gs)
         st.x[rows] = 0.0
         st.uh[rows] = 0.0
         st.acc[rows] = 0.0

@@ -65,7 +65,7 @@ def test_gust_does_not_depend_on_controller_or_gains():
     I = PAPER_PARAMS.inertia
     seen1, seen2 = _gust_seen_by_plant(r1, I), _gust_seen_by_plant(r2, I)
     np.testing.assert_allclose(seen1, seen2, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(seen1, t1.simulator.gust_for(5)[:, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(seen1, t1.simulator.gust_table(5)[:, 0], rtol=0, atol=1e-9)
 
 
 def test_amplitude_scales_the_torque_not_the_wind():
@@ -96,5 +96,5 @@ def test_true_disturbance_in_trace_equals_gust_plus_coupling():
     cfg = SimConfig(horizon=0.5)
     sim = Simulator(cfg)
     r = sim.simulate(paper_gains(), seed=2)
-    np.testing.assert_allclose(_gust_seen_by_plant(r, cfg.params.inertia), sim.gust_for(2)[:, 0],
+    np.testing.assert_allclose(_gust_seen_by_plant(r, cfg.params.inertia), sim.gust_table(2)[:, 0],
                                rtol=1e-9, atol=1e-12)

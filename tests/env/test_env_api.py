@@ -21,10 +21,44 @@ def test_registration_spec():
     spec = gym.spec("QuadAttitude-v0")
     assert spec.entry_point == "quad_att_env.env:QuadAttitudeEnv"
     assert spec.vector_entry_point == "quad_att_env.env:QuadAttitudeVectorEnv"
+    # no fixed time limit at registration: the env truncates at its own horizon
+    assert spec.max_episode_steps is None
     env = gym.make("QuadAttitude-v0")
-    # the time limit is the default horizon over the default control period
-    assert spec.max_episode_steps == env.unwrapped.max_episode_steps == 1000
+    assert env.spec.max_episode_steps == env.unwrapped.max_episode_steps == 1000
     assert env.unwrapped.task.config.horizon / env.unwrapped.control_period == pytest.approx(1000)
+
+
+@pytest.mark.parametrize("kw,steps", [(dict(horizon=20.0), 2000),
+                                      (dict(horizon=2.0, control_period=0.02), 100),
+                                      (dict(horizon=0.105, dt=5e-3, control_period=0.01), 11)])
+def test_time_limit_follows_the_horizon(kw, steps):
+    env = gym.make("QuadAttitude-v0", **kw)
+    assert env.spec.max_episode_steps == env.unwrapped.max_episode_steps == steps
+    env.reset(seed=0)
+    a = env.unwrapped.task.space.to_symmetric(env.unwrapped.task.paper_gains()).astype(np.float32)
+    n = 0
+    while True:
+        *_, term, trunc, info = env.step(a)
+        n += 1
+        if term or trunc:
+            break
+    assert (n, term, trunc) == (steps, False, True)
+    assert info["t"] == pytest.approx(kw["horizon"])
+    assert info["t_end"] == pytest.approx(kw["horizon"])
+    # an explicit time limit still wins, and the outer spec says so
+    short = gym.make("QuadAttitude-v0", max_episode_steps=7, **kw)
+    assert short.spec.max_episode_steps == 7
+
+
+@pytest.mark.rl
+def test_sb3_checker_silent_with_a_long_horizon():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("QuadAttitude-v0", horizon=20.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(env, warn=True)
+    assert [str(w.message) for w in caught] == []
 
 
 def test_make_with_module_prefix_without_import():
