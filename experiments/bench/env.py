@@ -11,6 +11,15 @@
   baseline: ``task.simulator.run_batch`` of the same episodes (same gains, same gust seeds),
   divided by ``num_envs * steps_per_episode``. Target: ratio <= 1.3.
 
+* ``vector_env_memory``: resident memory a fresh process gains by making and resetting
+  ``gym.make_vec("QuadAttitude-v0", num_envs=N)`` (N = 1024 and 16384; target: 16384 envs under
+  1 GB); baseline, in the same process: the gust tables of the earlier layout (one (steps, 3, 3)
+  float64 table per env, allocated and filled; for more than 4096 envs their size is computed
+  rather than allocated), i.e. what the nodes replace.
+* ``vector_env_create_s``: seconds to make and reset 1024 envs (target < 1 s); baseline:
+  ``gym.make_vec("CartPole-v1", 1024, vectorization_mode="vector_entry_point")`` made and reset
+  in the same process.
+
 Each repeat times the env and its baseline back to back; ``ratio`` is the median of these paired
 ratios (robust to load from other processes on shared cores), ``value`` and ``baseline`` the
 medians of each series. Both sides include their gust-table generation (1.7 ms per seed).
@@ -100,10 +109,77 @@ def vector_env_row(repeats: int = 5, num_envs: int = 1024, seed: int = 0,
             "target": 1.3, "ok": ratio <= 1.3}
 
 
+_MEMORY_PROBE = r"""
+import json, resource, sys, time
+import numpy as np
+import gymnasium as gym
+import quad_att_env  # noqa: F401
+
+def rss():  # current resident set size in bytes (Linux)
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * resource.getpagesize()
+
+n = int(sys.argv[1])
+gym.make_vec("QuadAttitude-v0", num_envs=8, vectorization_mode="vector_entry_point").reset(seed=0)
+gym.make_vec("CartPole-v1", num_envs=8, vectorization_mode="vector_entry_point").reset(seed=0)
+r0 = rss()
+t0 = time.perf_counter()
+venv = gym.make_vec("QuadAttitude-v0", num_envs=n, vectorization_mode="vector_entry_point")
+venv.reset(seed=0)
+t_make = time.perf_counter() - t0
+r1 = rss()
+steps = venv.unwrapped._s.n
+if n <= 4096:  # the earlier layout: one table per env (beyond that: its size, computed)
+    old = np.ones((n, steps, 3, 3))
+    r2 = rss()
+    del old
+else:
+    r2 = r1 + n * steps * 9 * 8
+t0 = time.perf_counter()
+cart = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+cart.reset(seed=0)
+t_cart = time.perf_counter() - t0
+print(json.dumps({"new": r1 - r0, "old": r2 - r1, "make_s": t_make, "cart_s": t_cart}))
+"""
+
+
+def _probe(num_envs: int) -> dict:
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _MEMORY_PROBE, str(num_envs)], check=True,
+                         capture_output=True, text=True, timeout=600).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def vector_memory_rows(repeats: int = 3, sizes=(1024, 16384)) -> list[dict]:
+    """Resident memory per vector env and creation time (fresh processes; medians)."""
+    rows = []
+    for n in sizes:
+        runs = [_probe(n) for _ in range(repeats)]
+        new = _median([r["new"] for r in runs]) / 2**20
+        old = _median([r["old"] for r in runs]) / 2**20
+        rows.append({"name": f"vector env, {n} envs: resident memory of make + reset "
+                             "(baseline: the earlier one-table-per-env gust layout)",
+                     "value": new, "unit": "MB", "baseline": old, "ratio": old / max(new, 1e-9),
+                     "target": 1024.0 if n == 16384 else None,
+                     "ok": new < 1024.0 if n == 16384 else None})
+        if n == 1024:
+            mk = _median([r["make_s"] for r in runs])
+            cart = _median([r["cart_s"] for r in runs])
+            rows.append({"name": "vector env, 1024 envs: make + reset time (baseline: "
+                                 "CartPole-v1 native vector env, same process)",
+                         "value": mk, "unit": "s", "baseline": cart, "ratio": mk / cart,
+                         "target": 1.0, "ok": mk < 1.0})
+    return rows
+
+
 def env_rows(repeats: int = 5, *, steps: int = 20000, num_envs: int = 1024,
              horizon: float | None = None) -> list[dict]:
-    """Both benchmark rows (see the module docstring); ``horizon`` shortens the vector run."""
-    return [single_env_row(repeats, steps), vector_env_row(repeats, num_envs, horizon=horizon)]
+    """Every env row (see the module docstring); ``horizon`` shortens the vector run."""
+    return [single_env_row(repeats, steps), vector_env_row(repeats, num_envs, horizon=horizon),
+            *vector_memory_rows(max(1, min(repeats, 3)))]
 
 
 if __name__ == "__main__":  # pragma: no cover
