@@ -1,4 +1,4 @@
-"""The `quadatt` command: simulate, tune, bench."""
+"""The `quadatt` command: simulate, tune, bench, leaderboard, evaluate-agent."""
 from __future__ import annotations
 
 import argparse
@@ -9,12 +9,14 @@ def build_parser() -> argparse.ArgumentParser:
     from quad_att_env import cli as sim_cli
 
     from . import bench, tune
+    from .leaderboard import cli as leaderboard_cli
 
     p = argparse.ArgumentParser(prog="quadatt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     sim_cli.add_parser(sub)
     tune.add_parser(sub)
     bench.add_parser(sub)
+    leaderboard_cli.add_parser(sub)
     return p
 
 

@@ -1,0 +1,219 @@
+"""The leaderboard's tasks: named specs, their scenario banks and the objectives built on them.
+
+A :class:`TaskSpec` is pure data (picklable, hashable to JSON): which core task, which
+overrides, how many training gust seeds and inertia variants a run sees, and the size of the
+held-out bank. :func:`scenarios` turns a spec, a plan seed and a run index into the run's
+training scenarios and the task's held-out scenarios (common random numbers: every optimizer's
+run ``r`` sees the same training gusts); :class:`Objective` scores gain vectors on a scenario
+set with the core :class:`quad_att_env.Task` (one ``evaluate`` call per batch and inertia
+variant) and counts the episodes it simulated.
+
+Seeds. Training gust seeds are even, held-out gust seeds odd (``2 x + 1``), so the banks are
+disjoint by construction (and checked); they come from three separate SeedSequence streams
+keyed by (plan seed, stream, task key[, run]): training scenarios, held-out scenarios and the
+optimizer's own seed (:func:`optimizer_seed`).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+#: SeedSequence stream ids (the first spawn-key entry): never reuse one for another purpose.
+STREAM_TRAIN, STREAM_HELDOUT, STREAM_OPTIMIZER, STREAM_AGENT = 1, 2, 3, 4
+SEED_HALF = 2**30  # gust seeds are 2 x or 2 x + 1 with x < 2**30, so < 2**31 - 1
+INERTIA_RANGE = (0.8, 1.2)  # +-20 % plant inertia error of the robust task (per axis)
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One leaderboard task.
+
+    name            leaderboard name (``paper-step``, ``paper-step-limited``, ``robust``, ...)
+    base            core task (``quad_att_env.make_task`` name)
+    overrides       core task overrides as sorted (key, value) pairs (e.g. torque_limit, horizon)
+    train_gusts     gust seeds per run (the training cost is the mean over them)
+    train_inertia   inertia variants per run (0: nominal plant only); each a 3-vector in
+                    ``INERTIA_RANGE``, one core Task per variant
+    heldout_gusts   held-out gust seeds (>= 32)
+    heldout_inertia held-out inertia variants (0: nominal only)
+    description     one line for the report
+    """
+
+    name: str
+    base: str
+    overrides: tuple = ()
+    train_gusts: int = 1
+    train_inertia: int = 0
+    heldout_gusts: int = 32
+    heldout_inertia: int = 0
+    description: str = ""
+
+    def __post_init__(self):
+        if self.heldout_gusts < 32:
+            raise ValueError(f"heldout_gusts must be >= 32, got {self.heldout_gusts!r}")
+        if self.train_gusts < 1:
+            raise ValueError(f"train_gusts must be >= 1, got {self.train_gusts!r}")
+
+    def with_horizon(self, horizon: float) -> "TaskSpec":
+        ov = dict(self.overrides)
+        ov["horizon"] = float(horizon)
+        return TaskSpec(**{**asdict(self), "overrides": tuple(sorted(ov.items()))})
+
+    @property
+    def horizon(self) -> float:
+        return float(dict(self.overrides).get("horizon", 10.0))
+
+    def to_json(self) -> dict:
+        return {**asdict(self), "overrides": [list(kv) for kv in self.overrides]}
+
+    @property
+    def hash(self) -> str:
+        """sha256 (16 hex) of the spec; part of every cell identity."""
+        return digest(self.to_json())
+
+    @property
+    def key(self) -> int:
+        """32-bit integer from the task *name*, keying its SeedSequence streams."""
+        return int(hashlib.sha256(self.name.encode()).hexdigest()[:8], 16)
+
+    @property
+    def episodes_per_eval(self) -> int:
+        return self.train_gusts * max(1, self.train_inertia)
+
+
+def digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+
+_LIMITED = (("torque_limit", "paper"),)
+#: Every leaderboard task, in priority order (a plan moves the last ones to ``full`` first).
+TASKS: dict[str, TaskSpec] = {s.name: s for s in (
+    TaskSpec("paper-step", "paper-step",
+             description="Case 1 as printed: steps [1, -1, 0.5] rad, zoh gust, ITSE of all axes"),
+    TaskSpec("paper-cosine", "paper-cosine",
+             description="Case 3 as printed: eq. (52) on roll, gust x10, roll ITSE"),
+    TaskSpec("paper-step-limited", "paper-step", overrides=_LIMITED,
+             description="Case 1 with the Table-1-derived torque limits (1.885, 1.885, 0.302 N m)"),
+    TaskSpec("robust", "paper-step", overrides=_LIMITED, train_gusts=2, train_inertia=2,
+             heldout_inertia=4,
+             description="torque-limited Case 1, mean over 2 gusts x 2 inertia errors in "
+                         "[0.8, 1.2]^3 per run; held out: 32 gusts x 4 inertia errors"),
+)}
+
+
+def get_spec(name: str) -> TaskSpec:
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; allowed: {list(TASKS)}")
+    return TASKS[name]
+
+
+# ------------------------------------------------------------------------------------------------
+# scenarios
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Scenarios:
+    """Gust seeds and inertia scales (None: the nominal plant only). The cost of a gain vector
+    is the core task's bank mean per inertia variant, combined by :func:`combine`."""
+
+    gusts: tuple[int, ...]
+    inertia: tuple[tuple[float, float, float], ...] | None = None
+
+    def to_json(self) -> dict:
+        return {"gusts": list(self.gusts),
+                "inertia": None if self.inertia is None else [list(v) for v in self.inertia]}
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.gusts) * (1 if self.inertia is None else len(self.inertia))
+
+
+def _draw(seq: np.random.SeedSequence, n_gusts: int, n_inertia: int, parity: int) -> Scenarios:
+    rng = np.random.default_rng(seq)
+    gusts = 2 * rng.choice(SEED_HALF, size=n_gusts, replace=False) + parity
+    inertia = None
+    if n_inertia:
+        lo, hi = INERTIA_RANGE
+        inertia = tuple(tuple(float(x) for x in row) for row in rng.uniform(lo, hi, (n_inertia, 3)))
+    return Scenarios(tuple(int(s) for s in gusts), inertia)
+
+
+def train_scenarios(spec: TaskSpec, plan_seed: int, run: int) -> Scenarios:
+    """Training scenarios of run ``run``: the same for every optimizer (paired runs)."""
+    seq = np.random.SeedSequence(plan_seed, spawn_key=(STREAM_TRAIN, spec.key, run))
+    return _draw(seq, spec.train_gusts, spec.train_inertia, parity=0)
+
+
+def heldout_scenarios(spec: TaskSpec, plan_seed: int) -> Scenarios:
+    """The task's held-out bank (odd gust seeds: disjoint from every training seed)."""
+    seq = np.random.SeedSequence(plan_seed, spawn_key=(STREAM_HELDOUT, spec.key))
+    return _draw(seq, spec.heldout_gusts, spec.heldout_inertia, parity=1)
+
+
+def optimizer_seed(spec: TaskSpec, plan_seed: int, run: int) -> int:
+    """The optimizer's own seed for run ``run``, from its own stream (not the scenarios')."""
+    seq = np.random.SeedSequence(plan_seed, spawn_key=(STREAM_OPTIMIZER, spec.key, run))
+    return int(seq.generate_state(1)[0])
+
+
+def check_disjoint(train: list[Scenarios], heldout: Scenarios) -> None:
+    seen = {s for sc in train for s in sc.gusts}
+    both = seen & set(heldout.gusts)
+    assert not both, f"held-out gust seeds {sorted(both)} also train"
+
+
+# ------------------------------------------------------------------------------------------------
+# objective
+# ------------------------------------------------------------------------------------------------
+def combine(costs: np.ndarray, penalty: float) -> np.ndarray:
+    """Composite cost (K variants, B) -> (B,): the mean over variants, or, if any variant
+    diverged (cost >= penalty), the largest penalty, so diverged stays above every stable run."""
+    costs = np.asarray(costs, dtype=float)
+    div = costs >= penalty
+    return np.where(div.any(axis=0), costs.max(axis=0), costs.mean(axis=0))
+
+
+@dataclass
+class Objective:
+    """Scores gains (B, d) on a scenario set: one ``Task.evaluate`` call per inertia variant.
+
+    ``episodes`` counts the simulated episodes (B x scenarios per call).
+    """
+
+    spec: TaskSpec
+    scenarios: Scenarios
+    controller: str = "nftsmc-leso"
+    episodes: int = 0
+    tasks: list = field(default_factory=list)
+
+    def __post_init__(self):
+        import quad_att_env
+
+        ov = dict(self.spec.overrides)
+        ov.setdefault("controller", self.controller)
+        seeds = self.scenarios.gusts
+        if self.scenarios.inertia is None:
+            self.tasks = [quad_att_env.make_task(self.spec.base, seeds=seeds, **ov)]
+        else:
+            self.tasks = [quad_att_env.make_task(self.spec.base, seeds=seeds, inertia_scale=v, **ov)
+                          for v in self.scenarios.inertia]
+        self.space = self.tasks[0].space
+        self.penalty = self.tasks[0].penalty
+
+    def __call__(self, gains) -> np.ndarray:
+        g = np.atleast_2d(np.asarray(gains, dtype=float))
+        costs = np.stack([t.evaluate(g) for t in self.tasks])
+        self.episodes += g.shape[0] * self.scenarios.n_episodes
+        return combine(costs, self.penalty)
+
+    def from_unit(self, U) -> np.ndarray:
+        return self.space.from_unit(U)
+
+    def paper_gains(self) -> np.ndarray:
+        return self.tasks[0].paper_gains()
+
+    def nominal_task(self):
+        """The first variant's core task (figures simulate it)."""
+        return self.tasks[0]
