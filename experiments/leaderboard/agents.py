@@ -2,7 +2,8 @@
 
 An agent is ``sb3:ALGO`` (a stable-baselines3 class, trained here on ``QuadAttitude-v0`` or
 loaded with ``--load``) or ``module:attr`` (an object with ``predict(obs)`` returning an action
-or ``(action, state)``, or a plain callable ``obs -> action``). Its deterministic policy is run
+or ``(action, state)``, or a plain callable ``obs -> action``; a class is instantiated with no
+arguments). Its deterministic policy is run
 on every held-out scenario of the task (the bank of :func:`.tasks.heldout_scenarios`, the same
 derivation as the leaderboard's), one ``QuadAttitude-v0`` episode per (inertia variant, gust
 seed), and the episode costs are combined exactly as :meth:`quad_att_env.Task.evaluate` and
@@ -48,6 +49,12 @@ def resolve_agent(spec: str):
         obj = getattr(obj, part, None)
         if obj is None:
             raise ValueError(f"agent {spec!r}: {mod!r} has no attribute {attr!r}")
+    if isinstance(obj, type):  # a class is a factory: build the agent with no arguments
+        try:
+            obj = obj()
+        except Exception as exc:
+            raise ValueError(f"agent {spec!r}: {attr}() failed ({type(exc).__name__}: "
+                             f"{exc})") from None
     if not (hasattr(obj, "predict") or callable(obj)):
         raise ValueError(f"agent {spec!r}: {attr!r} has neither predict(obs) nor is callable")
     return "object", obj
@@ -111,7 +118,7 @@ def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):
         action_space = envs[0].action_space
 
         def __init__(self):
-            self.episodes = 0
+            self.episodes = self.steps = 0
             self.env = envs[0]
 
         def reset(self, *, seed=None, options=None):
@@ -121,6 +128,7 @@ def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):
             return self.env.reset(options={"gust_seed": 2 * int(rng.integers(T.SEED_HALF))})
 
         def step(self, action):
+            self.steps += 1
             return self.env.step(action)
 
     return TrainingEnv()
@@ -153,9 +161,10 @@ def heldout_cost(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> tuple[fl
 
 
 def train_or_load(kind, obj, spec, mode, timesteps, seed, plan_seed, load=None):
-    """(agent, train episodes). sb3: ``load`` a zip or train ``timesteps`` env steps."""
+    """(agent, training episodes, training env steps). sb3: ``load`` a zip or train for
+    ``timesteps`` env steps (SB3 rounds up to whole rollouts; the steps taken are returned)."""
     if kind != "sb3":
-        return obj, 0
+        return obj, 0, 0
     env = _training_env(spec, mode, plan_seed, seed)
     with _own_global_rng():
         if load:
@@ -163,4 +172,4 @@ def train_or_load(kind, obj, spec, mode, timesteps, seed, plan_seed, load=None):
         else:
             model = obj("MlpPolicy", env, seed=seed, verbose=0, device="cpu")
             model.learn(total_timesteps=timesteps)
-    return model, env.episodes
+    return model, env.episodes, env.steps

@@ -61,7 +61,7 @@ def _fail(prog, msg) -> int:
 
 
 # ------------------------------------------------------------------------------------------------
-def connect_dask(address=None, local=None, timeout: float = 5.0):
+def connect_dask(address=None, local=None, timeout: float = 3.0):
     """A dask.distributed Client (no cluster code of ours); ValueError if unreachable."""
     try:
         from dask.distributed import Client, LocalCluster
@@ -272,11 +272,12 @@ def run_agent_cli(args) -> int:
                                                       "heldout_hash", "seed", "loaded_from",
                                                       "timesteps", "version")})
         try:
-            agent, n_ep = agents.train_or_load(kind, obj, spec, args.mode, args.timesteps,
-                                               args.seed, args.plan_seed, args.load)
+            agent, n_ep, n_steps = agents.train_or_load(kind, obj, spec, args.mode,
+                                                        args.timesteps, args.seed,
+                                                        args.plan_seed, args.load)
             cost, n_held = agents.heldout_cost(agent, spec, args.plan_seed, args.mode)
-            row.update(train_episodes=n_ep, heldout_cost=cost, heldout_episodes=n_held,
-                       status="done", error=None)
+            row.update(train_episodes=n_ep, train_steps=n_steps, heldout_cost=cost,
+                       heldout_episodes=n_held, status="done", error=None)
         except Exception as exc:  # stored as failed, like a leaderboard run
             row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
         row["ended"] = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
@@ -288,6 +289,6 @@ def run_agent_cli(args) -> int:
         print(f"{prog}: {args.agent} failed: {row['error']}", file=sys.stderr)
         return 1
     print(f"{args.agent} ({args.mode}) on {spec.name}: held-out cost {row['heldout_cost']:.6g} "
-          f"over {row['heldout_episodes']} episodes; trained {row['timesteps']} env steps, "
+          f"over {row['heldout_episodes']} episodes; trained {row['train_steps']} env steps, "
           f"{row['train_episodes']} episodes; stored in {args.store} (policy {row['policy_id']})")
     return 0

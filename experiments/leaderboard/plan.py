@@ -127,6 +127,8 @@ def installed_optimizers() -> tuple[list[str], list[str]]:
             ok.append(name)
         except ImportError as exc:
             missing.append(f"{name}: {exc}")
+        except Exception:  # installed but broken: its runs are stored as failed, with the error
+            ok.append(name)
     return ok, missing
 
 

@@ -166,11 +166,11 @@ def markdown(rows, summary, refs, header_lines, policies, figures) -> str:
         L += ["## policies (evaluate-agent)", "",
               "Deterministic policies scored on the same held-out scenarios as the leaderboard "
               "task (same bank derivation). Budget in env steps and training episodes.", "",
-              "| task | agent | mode | timesteps | train episodes | held-out cost | paper gains "
-              "| status |", "|---|---|---|---|---|---|---|---|"]
+              "| task | agent | mode | requested steps | env steps | train episodes | held-out "
+              "cost | paper gains | status |", "|---|---|---|---|---|---|---|---|---|"]
         for p in policies:
             L.append(f"| {p['task']} | {p['agent']} | {p['mode']} | {p['timesteps']} | "
-                     f"{p['train_episodes']} | {_g(p['heldout_cost'])} | "
+                     f"{p['train_steps']} | {p['train_episodes']} | {_g(p['heldout_cost'])} | "
                      f"{_g(refs.get(p['task']))} | {p['status']} |")
         L.append("")
     if figures:
@@ -259,9 +259,10 @@ def figures(rows, refs, out_dir, plan_seed_of) -> list[str]:
         plt.close(fig)
         written.append(name)
 
-    cmap = plt.get_cmap("tab20")
+    cmap = plt.get_cmap("tab20")  # dark shades first, then the light ones: neighbours differ
     all_opts = sorted({r["optimizer"] for _, d in groups.values() for r in d})
-    color = {o: cmap(i % 20) for i, o in enumerate(all_opts)}
+    shade = [*range(0, 20, 2), *range(1, 20, 2)]
+    color = {o: cmap(shade[i % 20]) for i, o in enumerate(all_opts)}
 
     # convergence and held-out anytime
     for fname, key in (("convergence.png", "history"), ("heldout_anytime.png", "heldout_curve")):
@@ -344,7 +345,7 @@ def figures(rows, refs, out_dir, plan_seed_of) -> list[str]:
                       key=lambda o: np.median([r["heldout_cost"] for r in done
                                                if r["optimizer"] == o]))
         data = [[r["heldout_cost"] for r in done if r["optimizer"] == o] for o in opts]
-        ax.boxplot(data, tick_labels=opts, vert=True)
+        ax.boxplot(data, tick_labels=opts)
         if refs.get(task) is not None:
             ax.axhline(refs[task], color="k", ls="--", lw=0.8, label="paper gains")
             ax.legend(fontsize=7)

@@ -41,7 +41,8 @@ VOLATILE = {"git_commit", "git_dirty", "numpy", "numba", "scipy", "gymnasium", "
 POLICY_COLUMNS = [
     ("policy_id", "TEXT PRIMARY KEY"), ("agent", "TEXT"), ("mode", "TEXT"), ("task", "TEXT"),
     ("task_hash", "TEXT"), ("heldout_hash", "TEXT"), ("plan_seed", "INTEGER"),
-    ("seed", "INTEGER"), ("timesteps", "INTEGER"), ("train_episodes", "INTEGER"),
+    ("seed", "INTEGER"), ("timesteps", "INTEGER"), ("train_steps", "INTEGER"),
+    ("train_episodes", "INTEGER"),
     ("loaded_from", "TEXT"), ("heldout_cost", "REAL"), ("heldout_episodes", "INTEGER"),
     ("version", "TEXT"), ("git_commit", "TEXT"), ("git_dirty", "INTEGER"), ("sb3", "TEXT"),
     ("started", "TEXT"), ("ended", "TEXT"), ("wall_s", "REAL"), ("status", "TEXT"),

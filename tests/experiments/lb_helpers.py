@@ -1,0 +1,37 @@
+"""Helpers for the leaderboard tests: plain external agents and store readers.
+
+Imported by test_leaderboard.py and, as ``lb_helpers:paper_policy`` /
+``lb_helpers.PaperPredictor``, by ``quadatt evaluate-agent`` (a unique module name rather than
+a conftest).
+"""
+from __future__ import annotations
+
+import sqlite3
+
+import numpy as np
+
+import quad_att_env
+
+_TASK = quad_att_env.make_task("paper-step")
+#: Table 2 gains in the env's [-1, 1] action coordinates (a constant policy: a fixed tuning)
+PAPER_ACTION = _TASK.space.to_symmetric(_TASK.paper_gains()).astype(np.float32)
+
+
+def paper_policy(obs):
+    """A plain callable obs -> action: the paper's gains, whatever the observation."""
+    return PAPER_ACTION
+
+
+class PaperPredictor:
+    """An SB3-style object: ``predict(obs, deterministic)`` returns ``(action, state)``."""
+
+    def predict(self, obs, deterministic=True):
+        return PAPER_ACTION, None
+
+
+def table(db: str, sql: str) -> list[tuple]:
+    con = sqlite3.connect(db)
+    try:
+        return con.execute(sql).fetchall()
+    finally:
+        con.close()
