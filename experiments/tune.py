@@ -52,7 +52,7 @@ def tune(task_name: str = "paper-step", optimizer: str = "cmaes", budget: int = 
     return {
         "task": task_name, "controller": controller, "optimizer": optimizer, "budget": budget,
         "seed": seed, "gust_seeds": list(task.seeds), "best_cost": float(c_best),
-        "best_gains": dict(zip(task.space.names, map(float, gains))),
+        "best_gains": dict(zip(task.space.names, map(float, gains), strict=True)),
         "paper_gains_cost": paper, "evaluations": int(res.n_evals), "wall_s": wall,
         "history": [float(v) for v in res.history],
     }

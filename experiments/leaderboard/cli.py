@@ -38,6 +38,7 @@ def add_parser(sub):
     a = sub.add_parser("evaluate-agent", help="score an external policy on the held-out bank")
     a.add_argument("--agent", required=True, help="sb3:PPO|sb3:SAC|sb3:TD3|module:callable")
     a.add_argument("--load", help="an SB3 model .zip to load instead of training")
+    a.add_argument("--save", help="write the trained SB3 model to this .zip")
     a.add_argument("--mode", default="gains", help="gains or torque (the env's action_mode)")
     a.add_argument("--timesteps", type=int, default=20000, help="env steps of training, >= 1")
     a.add_argument("--task", default="paper-step", help="a leaderboard task")
@@ -250,8 +251,8 @@ def run_agent_cli(args) -> int:
         if args.load and not os.path.isfile(args.load):
             raise ValueError(f"--load {args.load!r} is not a file")
         kind, obj = agents.resolve_agent(args.agent)
-        if args.load and kind != "sb3":
-            raise ValueError(f"--load needs an sb3:ALGO agent, got {args.agent!r}")
+        if (args.load or args.save) and kind != "sb3":
+            raise ValueError(f"--load/--save need an sb3:ALGO agent, got {args.agent!r}")
         store = Store(args.store)
     except (ValueError, StoreError) as exc:
         return _fail(prog, str(exc))
@@ -275,6 +276,8 @@ def run_agent_cli(args) -> int:
             agent, n_ep, n_steps = agents.train_or_load(kind, obj, spec, args.mode,
                                                         args.timesteps, args.seed,
                                                         args.plan_seed, args.load)
+            if args.save:
+                agent.save(args.save)
             cost, n_held = agents.heldout_cost(agent, spec, args.plan_seed, args.mode)
             row.update(train_episodes=n_ep, train_steps=n_steps, heldout_cost=cost,
                        heldout_episodes=n_held, status="done", error=None)

@@ -15,7 +15,10 @@ priority order) to ``full``, never cutting runs or budget. Every move is written
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from . import tasks as T
 
@@ -23,8 +26,10 @@ from . import tasks as T
 #: ``quadatt tune`` style runs at budget 2000 (10.5-11.8 s per 2000 episodes, 2026-12-16).
 EPISODE_S = 0.0055
 #: Extra seconds per evaluation of optimizers whose own update dominates (SB3 gradient steps);
-#: measured at budget 300 on 2 s episodes (see the report of issue 12). Unknown names: 0.
+#: measured at budget 300 on 2 s episodes (see docs/leaderboard.md). Other names are probed
+#: (:func:`probe_overhead`) when a plan with a time target is built.
 OVERHEAD_S = {"ppo": 0.010, "sac": 0.008, "td3": 0.008}
+PROBE_EVALS = 64
 #: An optimizer whose run takes more than this many times the plan's median run is "too slow".
 SLOW_FACTOR = 1.5
 HELDOUT_SCORES = 9  # ~8 anytime points + the final score (fewer when the incumbent is unchanged)
@@ -141,12 +146,41 @@ def optimizer_params(name: str) -> str:
                        "defaults": s.defaults}, sort_keys=True, default=repr)
 
 
-def estimate_run(task: T.TaskSpec, optimizer: str, budget: int) -> float:
+_PROBED: dict[str, float] = {}
+
+
+def probe_overhead(name: str, dim: int = 12) -> float:
+    """Seconds per evaluation of the optimizer's own ask + tell, from a short run on a
+    trivial objective (so a new, slow peer such as a model-based search is moved to ``full``
+    like the RL baselines). Cached per process; the table :data:`OVERHEAD_S` wins."""
+    import optimizers
+
+    if name in OVERHEAD_S:
+        return OVERHEAD_S[name]
+    if name not in _PROBED:
+        rng = np.random.default_rng(0)
+        try:
+            opt = optimizers.make(name, dim=dim, budget=PROBE_EVALS, seed=0)
+            t0 = time.perf_counter()
+            try:
+                while not opt.stop():
+                    U = opt.ask()
+                    opt.tell(U, rng.random(U.shape[0]))
+            finally:
+                opt.close()
+            _PROBED[name] = (time.perf_counter() - t0) / PROBE_EVALS
+        except Exception:  # a broken optimizer fails in its runs, with its error stored
+            _PROBED[name] = 0.0
+    return _PROBED[name]
+
+
+def estimate_run(task: T.TaskSpec, optimizer: str, budget: int, probe: bool = False) -> float:
     """Estimated seconds of one run on one core (training + held-out scoring)."""
     ep = EPISODE_S * task.horizon / 10.0
     heldout_eps = HELDOUT_SCORES * task.heldout_gusts * max(1, task.heldout_inertia)
-    return budget * (task.episodes_per_eval * ep + OVERHEAD_S.get(optimizer, 0.0)) \
-        + heldout_eps * ep
+    over = probe_overhead(optimizer) if probe else OVERHEAD_S.get(optimizer,
+                                                                  _PROBED.get(optimizer, 0.0))
+    return budget * (task.episodes_per_eval * ep + over) + heldout_eps * ep
 
 
 def estimate_wall(cells, workers: int) -> float:
@@ -215,11 +249,11 @@ def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None,
     target = cfg.time_target_s
 
     def wall(sp, on):
-        return estimate_wall([_est_cell(s, o, budget) for s in sp for o in on
-                              for _ in range(runs)], workers)
+        return estimate_wall([_Est(estimate_run(s, o, budget, probe=True)) for s in sp
+                              for o in on for _ in range(runs)], workers)
 
     if target is not None and not optimizers and wall(specs, opt_names) > target:
-        per = {o: sum(estimate_run(s, o, budget) for s in specs) for o in opt_names}
+        per = {o: sum(estimate_run(s, o, budget, probe=True) for s in specs) for o in opt_names}
         med = sorted(per.values())[len(per) // 2]
         for o in [o for o in opt_names if per[o] > SLOW_FACTOR * med]:
             opt_names.remove(o)
@@ -240,10 +274,6 @@ def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None,
 @dataclass(frozen=True)
 class _Est:
     est_s: float
-
-
-def _est_cell(spec, opt, budget) -> _Est:
-    return _Est(estimate_run(spec, opt, budget))
 
 
 def pending(cells, done_ids: set[str]) -> list[Cell]:

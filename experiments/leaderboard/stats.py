@@ -89,14 +89,14 @@ def nemenyi_cd(k: int, n: int, alpha: float = 0.05) -> float:
 
 
 def cd_groups(names, ranks, cd: float) -> list[list[str]]:
-    """Maximal groups of optimizers (in rank order) whose mean ranks lie within ``cd``
-    of each other: no significant difference inside a group. Singletons are dropped."""
+    """Maximal groups of optimizers (in rank order) whose mean ranks differ by less than
+    ``cd``: no significant difference inside a group (Demsar 2006). Singletons are dropped."""
     order = np.argsort(ranks, kind="stable")
     r = np.asarray(ranks, dtype=float)[order]
     groups: list[tuple[int, int]] = []
     for i in range(len(r)):
         j = i
-        while j + 1 < len(r) and r[j + 1] - r[i] <= cd:
+        while j + 1 < len(r) and r[j + 1] - r[i] < cd:
             j += 1
         if j > i and not any(a <= i and j <= b for a, b in groups):
             groups.append((i, j))

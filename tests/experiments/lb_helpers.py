@@ -35,3 +35,8 @@ def table(db: str, sql: str) -> list[tuple]:
         return con.execute(sql).fetchall()
     finally:
         con.close()
+
+
+def zero_torque(obs):
+    """A torque-mode policy: no torque at all (the gusts and steps go uncorrected)."""
+    return np.zeros(3, dtype=np.float32)

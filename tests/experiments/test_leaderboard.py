@@ -376,16 +376,35 @@ def test_callable_agents_score_the_leaderboard_heldout_bank(e2e, capsys):
         assert status == "done" and n_ep == 32
         assert cost == pytest.approx(expected, rel=1e-12)
         assert cost == pytest.approx(paper_ref, rel=1e-6)   # float32 rounding of the action
+    before = open(os.path.join(out, "runs.csv")).read()
+    n_runs = table(db, "SELECT COUNT(*), MAX(ended) FROM runs")
     assert lb(*E2E, "--store", db, "--out", out, "--report-only") == 0
+    assert table(db, "SELECT COUNT(*), MAX(ended) FROM runs") == n_runs   # nothing ran
+    assert open(os.path.join(out, "runs.csv")).read() == before
     md = open(os.path.join(out, "leaderboard.md")).read()
     assert "## policies" in md and "lb_helpers:paper_policy" in md
+
+
+def test_torque_mode_agent_is_scored_and_worse_than_the_paper_gains(tmp_path):
+    db = str(tmp_path / "t.db")
+    assert main(["evaluate-agent", "--agent", "lb_helpers:zero_torque", "--mode", "torque",
+                 "--task", "paper-step", "--plan", "quick", "--store", db]) == 0
+    (mode, cost, n, status), = table(db, "SELECT mode, heldout_cost, heldout_episodes, status "
+                                         "FROM policies")
+    assert (mode, n, status) == ("torque", 32, "done")
+    # no torque: the error stays at the steps [1, -1, 0.5] rad (plus drift), far above Table 2
+    assert cost > 100 * 0.0069
+    assert main(["evaluate-agent", "--agent", "lb_helpers:zero_torque", "--mode", "bogus",
+                 "--store", db]) == 2
 
 
 def test_sb3_ppo_agent_tiny_budget(tmp_path):
     pytest.importorskip("stable_baselines3")
     db = str(tmp_path / "p.db")
+    model = str(tmp_path / "ppo.zip")
     assert main(["evaluate-agent", "--agent", "sb3:PPO", "--timesteps", "256", "--plan",
-                 "quick", "--task", "paper-step", "--store", db, "--seed", "1"]) == 0
+                 "quick", "--task", "paper-step", "--store", db, "--seed", "1",
+                 "--save", model]) == 0
     (agent, asked, steps, eps, cost, n, status), = table(
         db, "SELECT agent, timesteps, train_steps, train_episodes, heldout_cost, "
             "heldout_episodes, status FROM policies")
@@ -393,3 +412,9 @@ def test_sb3_ppo_agent_tiny_budget(tmp_path):
     # SB3 rounds up to whole rollouts (2048 steps); 2 s episodes are <= 200 env steps
     assert steps == 2048 and eps >= steps // 200
     assert np.isfinite(cost) and cost > 0
+    # the saved model, loaded back, is the same deterministic policy: the same held-out cost
+    assert main(["evaluate-agent", "--agent", "sb3:PPO", "--load", model, "--plan", "quick",
+                 "--task", "paper-step", "--store", db, "--seed", "1"]) == 0
+    loaded = table(db, "SELECT heldout_cost, timesteps, loaded_from FROM policies WHERE "
+                       "loaded_from IS NOT NULL")
+    assert loaded == [(cost, 0, model)]
