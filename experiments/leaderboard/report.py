@@ -249,12 +249,14 @@ def figures(rows, refs, out_dir, plan_seed_of) -> list[str]:
     nt = len(groups)
     written = []
 
-    def panels(name, w=5.0, h=3.6, rows_=1):
+    def panels(name, w=5.0, h=3.6, rows_=1, bottom=0.14, right=0.98, wspace=0.3):
         fig, axes = plt.subplots(rows_, nt, figsize=(w * nt, h * rows_), squeeze=False, dpi=90)
+        # fixed margins: tight_layout costs as much as drawing the figure
+        fig.subplots_adjust(left=0.6 / (w * nt) + 0.04, right=right, bottom=bottom, top=0.9,
+                            wspace=wspace)
         return fig, axes
 
     def save(fig, name):
-        fig.tight_layout()
         fig.savefig(os.path.join(out_dir, name), dpi=90)
         plt.close(fig)
         written.append(name)
@@ -339,7 +341,7 @@ def figures(rows, refs, out_dir, plan_seed_of) -> list[str]:
     save(fig, "cd_diagram.png")
 
     # box plots
-    fig, axes = panels("box", h=4.0)
+    fig, axes = panels("box", h=4.4, bottom=0.3)
     for ax, (task, (_, done)) in zip(axes[0], groups.items(), strict=True):
         opts = sorted({r["optimizer"] for r in done},
                       key=lambda o: np.median([r["heldout_cost"] for r in done
@@ -356,7 +358,7 @@ def figures(rows, refs, out_dir, plan_seed_of) -> list[str]:
     save(fig, "boxplot_heldout.png")
 
     # probability of improvement
-    fig, axes = panels("poi", w=4.8, h=4.4)
+    fig, axes = panels("poi", w=4.8, h=4.6, bottom=0.25, right=0.93, wspace=0.5)
     for ax, (task, (_, done)) in zip(axes[0], groups.items(), strict=True):
         names, runs, M = S.paired_table(done)
         k = len(names)
@@ -374,6 +376,8 @@ def figures(rows, refs, out_dir, plan_seed_of) -> list[str]:
 
     # attitude response of each optimizer's best gains (one episode each)
     fig, axes = plt.subplots(nt, 3, figsize=(13, 3.0 * nt), squeeze=False, dpi=90)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.5 / (3.0 * nt) + 0.04, top=0.93,
+                        hspace=0.5, wspace=0.25)
     for row_axes, (task, (spec, done)) in zip(axes, groups.items(), strict=True):
         held = heldout_scenarios(spec, plan_seed_of[task])
         core = Objective(spec, Scenarios(held.gusts[:1],

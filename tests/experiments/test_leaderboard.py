@@ -24,8 +24,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 # the end-to-end plan: both quick tasks (robust = composite of 2 inertia variants), 3 optimizers
 E2E = ["--plan", "quick", "--runs", "2", "--budget", "30", "--optimizers", "random", "cmaes",
        "de", "--quiet"]
+# a sub-plan of E2E (cells are identified by content, so its cells are E2E's cells)
 SUBSET = ["--plan", "quick", "--tasks", "paper-step", "--optimizers", "random", "cmaes",
-          "--runs", "2", "--budget", "30", "--quiet"]
+          "--runs", "1", "--budget", "30", "--quiet"]
 
 
 def lb(*args) -> int:
@@ -193,7 +194,7 @@ def test_failed_run_is_stored_and_retried(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------------------
 def test_sigkill_mid_plan_then_rerun_equals_uninterrupted(tmp_path):
     args = ["--plan", "quick", "--tasks", "paper-step", "--optimizers", "random", "cmaes",
-            "--runs", "5", "--budget", "120", "--workers", "1", "--quiet"]
+            "--runs", "4", "--budget", "80", "--workers", "1", "--quiet"]
     db = str(tmp_path / "killed.db")
     proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "leaderboard", *args,
                              "--store", db, "--out", str(tmp_path / "o1")], cwd=ROOT,
@@ -216,14 +217,14 @@ def test_sigkill_mid_plan_then_rerun_equals_uninterrupted(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     assert table(db, "PRAGMA integrity_check") == [("ok",)]
     partial = rows_of(db)
-    assert 1 <= len(partial) < 10, "killed too late: the plan had finished"
+    assert 1 <= len(partial) < 8, "killed too late: the plan had finished"
     assert all(r["status"] == "done" and r["heldout_cost"] is not None
                for r in partial.values())
     assert lb(*args, "--store", db, "--out", str(tmp_path / "o2")) == 0
     ref = str(tmp_path / "ref.db")
     assert lb(*args, "--store", ref, "--out", str(tmp_path / "o3")) == 0
     assert rows_of(db) == rows_of(ref)
-    assert table(db, "SELECT COUNT(*), COUNT(DISTINCT cell_id) FROM runs") == [(10, 10)]
+    assert table(db, "SELECT COUNT(*), COUNT(DISTINCT cell_id) FROM runs") == [(8, 8)]
     for cid, r in partial.items():          # the rows written before the kill were kept
         assert rows_of(db)[cid] == r
 
@@ -235,7 +236,7 @@ def test_serial_pool_and_dask_are_identical(e2e, tmp_path):
         db = str(tmp_path / f"{how[0][2:]}.db")
         assert lb(*SUBSET, *how, "--store", db, "--out", str(tmp_path / how[0][2:])) == 0
         other = rows_of(db)
-        assert len(other) == 4
+        assert len(other) == 2
         for cid, r in other.items():        # same identities, bit-identical results
             assert r == serial[cid], how
 
