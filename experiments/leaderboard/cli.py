@@ -74,11 +74,41 @@ def connect_dask(address=None, local=None, timeout: float = 3.0):
                                dashboard_address=None)
         return Client(cluster)
     try:
-        return Client(address, timeout=f"{timeout}s")
+        client = Client(address, timeout=f"{timeout}s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise ValueError(f"Dask scheduler {address!r} is unreachable within {timeout:g} s "
                          f"({type(exc).__name__}: {exc}); give a reachable "
                          f"tcp://host:port") from None
+    try:
+        check_cluster(client)
+    except ValueError as exc:
+        client.close()
+        raise ValueError(f"Dask cluster {address!r}: {exc}") from None
+    return client
+
+
+def check_cluster(client) -> None:
+    """The scheduler (which unpickles the task graph) and every worker must import this
+    leaderboard and the same quad_att_env version; else ValueError."""
+    import quad_att_env
+
+    def probe():  # nested: cloudpickle ships it by value
+        try:
+            import experiments.leaderboard.engine  # noqa: F401
+            import quad_att_env as q
+            return q.__version__
+        except Exception as exc:  # reported, not raised: the check names the failing node
+            return f"error: {type(exc).__name__}: {exc}"
+
+    try:
+        seen = {"scheduler": client.run_on_scheduler(probe), **client.run(probe)}
+    except Exception as exc:
+        raise ValueError(f"cannot probe the cluster ({type(exc).__name__}: {exc})") from None
+    bad = {k: v for k, v in seen.items() if v != quad_att_env.__version__}
+    if bad:
+        raise ValueError(f"nodes {bad} do not run quad_att_env {quad_att_env.__version__} with "
+                         f"experiments.leaderboard importable; start the scheduler and workers "
+                         f"from this checkout (or install it there)")
 
 
 def cell_row(cell, result: dict, prov: dict) -> dict:

@@ -149,7 +149,8 @@ def markdown(rows, summary, refs, header_lines, policies, figures) -> str:
               "IQR held-out | IQM held-out [95% CI] | mean rank | success | wall s | "
               "episodes |", "|" + "---|" * 12]
         for s in sm:
-            L.append(f"| {s['optimizer']} | {s['runs']} | {s['failed']} | "
+            name = s["optimizer"] + (" *(reference)*" if s["optimizer"] == "random" else "")
+            L.append(f"| {name} | {s['runs']} | {s['failed']} | "
                      f"{_g(s.get('median_final'))} | {_g(s.get('iqr_final'))} | "
                      f"{_g(s.get('median_heldout'))} | {_g(s.get('iqr_heldout'))} | "
                      f"{_g(s.get('iqm_heldout'))} [{_g(s.get('iqm_ci_low'))}, "

@@ -99,9 +99,9 @@ def test_quick_plan_end_to_end_outputs_agree_with_store(e2e):
     # per task the optimizers appear sorted by median held-out cost
     for task in ("paper-step", "robust"):
         sec = md.split(f"## {task}")[1].split("###")[0]
-        order = [line.split("|")[1].strip() for line in sec.splitlines()
-                 if line.startswith("| ") and line.split("|")[1].strip() in ("random", "cmaes",
-                                                                              "de")]
+        names = [line.split("|")[1].split("*")[0].strip() for line in sec.splitlines()
+                 if line.startswith("| ")]
+        order = [n for n in names if n in ("random", "cmaes", "de")]
         med = {s["optimizer"]: float(s["median_heldout"]) for s in summary if s["task"] == task}
         assert order == sorted(med, key=med.get)
 
