@@ -157,7 +157,7 @@ def markdown(rows, summary, refs, header_lines, policies, figures) -> str:
                      f"{_g(s.get('iqm_ci_high'))}] | {_g(s.get('mean_rank'), '.2f')} | "
                      f"{_g(s.get('success_rate'), '.0%')} | {_g(s.get('median_wall_s'), '.1f')}"
                      f" | {_g(s.get('median_episodes'), '.0f')} |")
-        L.append(f"| *paper gains (Table 2), reference* | - | - | - | - | "
+        L.append(f"| *paper's published gains, reference* | - | - | - | - | "
                  f"{_g(refs.get(task))} | - | - | - | - | - | - |")
         L.append("")
         if not done:
@@ -184,7 +184,9 @@ def _stats_section(spec, done, paper) -> list[str]:
     names, runs, M = S.paired_table(done)
     k, n = len(names), len(runs)
     L += [f"### comparison ({n} paired runs x {k} optimizers, held-out cost)", ""]
-    if n >= 2 and k >= 2:
+    if n < 2 or k < 2:
+        L += ["Fewer than 2 paired runs or 2 optimizers: no tests.", ""]
+    else:
         ranks = S.mean_ranks(M)
         fr = S.friedman(M)
         if fr is not None:
