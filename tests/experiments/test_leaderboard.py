@@ -317,11 +317,13 @@ def test_checkpoints_are_log_spaced_and_end_at_budget():
     (["--workers", "0"], "--workers"),
     (["--dask-local", "0"], "--dask-local"),
     (["--store", "/nonexistent-dir/x.db"], "/nonexistent-dir"),
+    (["--store", "TMPDIR"], "cannot be opened"),           # a directory, not a file
     (["--dask", "tcp://127.0.0.1:9"], "tcp://127.0.0.1:9"),
 ])
 def test_bad_input_exits_2_before_running(tmp_path, capsys, args, needle):
     base = ["--plan", "quick", "--runs", "1", "--budget", "5", "--quiet",
             "--store", str(tmp_path / "s.db"), "--out", str(tmp_path / "o")]
+    args = [a.replace("TMPDIR", str(tmp_path)) for a in args]
     assert lb(*base, *args) == 2
     err = capsys.readouterr().err
     assert "error" in err and needle in err
