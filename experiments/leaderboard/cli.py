@@ -207,7 +207,11 @@ def run_plan(args, out=sys.stdout) -> int:
                   file=out)
             _execute(todo, store, prov, workers, client, quiet=args.quiet)
         rows = store.runs({c.id for c in plan.cells})
-        res = write_report(rows, refs, args.out, header(plan, prov), _policies(store, plan),
+        stored = sorted({(r["version"], r["git_commit"] or "n/a", "dirty" if r["git_dirty"]
+                          else "clean") for r in rows})
+        lines = header(plan, prov) + [
+            "runs recorded with: " + ("; ".join(" ".join(x) for x in stored) or "none")]
+        res = write_report(rows, refs, args.out, lines, _policies(store, plan),
                            {s.name: plan.seed for s in plan.tasks})
         n_done = sum(r["status"] == "done" for r in rows)
         n_failed = sum(r["status"] == "failed" for r in rows)
