@@ -1,4 +1,4 @@
-"""The `quadatt` command: simulate, tune, bench."""
+"""The `quadatt` command: simulate, tune, bench, leaderboard, evaluate-agent."""
 from __future__ import annotations
 
 import argparse
@@ -7,12 +7,14 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     from . import bench, simulate, tune
+    from .leaderboard import cli as leaderboard_cli
 
     p = argparse.ArgumentParser(prog="quadatt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     simulate.add_parser(sub)
     tune.add_parser(sub)
     bench.add_parser(sub)
+    leaderboard_cli.add_parser(sub)
     return p
 
 
