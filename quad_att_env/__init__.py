@@ -5,7 +5,7 @@ Public API::
     task = quad_att_env.make_task("paper-step")        # or "paper-cosine", with overrides
     costs = task.evaluate(gains)                        # gains (B, 12) -> costs (B,)
     result = task.simulate(quad_att_env.paper_gains("nftsmc-leso"))
-    env = gymnasium.make("QuadAttitude-v0")             # after `import quad_att_env`
+    env = gymnasium.make("QuadAttitude-v1")             # after `import quad_att_env`
 """
 from ._version import __version__
 from .gusts import GUST_LAWS, GustSpec
@@ -26,16 +26,21 @@ __all__ = [
 def _register() -> None:
     from gymnasium.envs.registration import register, registry
 
-    if "QuadAttitude-v0" in registry:
-        return
     # Time limit = horizon / control period of the defaults (10 s / 10 ms); the env also
     # truncates itself at its own horizon, whatever its arguments.
-    register(
-        id="QuadAttitude-v0",
-        entry_point="quad_att_env.env:QuadAttitudeEnv",
-        vector_entry_point="quad_att_env.env:QuadAttitudeVectorEnv",
-        max_episode_steps=1000,
-    )
+    # v1: the loss-of-control rule and the bounded ITSE penalty (the defaults, docs/model.md
+    # #26); v0: the 1e9 rank penalty and no loss rule, kept for reproducibility.
+    for env_id, kwargs in (("QuadAttitude-v0", {"failure": "rank"}),
+                           ("QuadAttitude-v1", {"failure": "bounded"})):
+        if env_id in registry:
+            continue
+        register(
+            id=env_id,
+            entry_point="quad_att_env.env:QuadAttitudeEnv",
+            vector_entry_point="quad_att_env.env:QuadAttitudeVectorEnv",
+            max_episode_steps=1000,
+            kwargs=kwargs,
+        )
 
 
 _register()

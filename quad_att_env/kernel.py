@@ -12,8 +12,9 @@ Layouts (all float64 unless noted)
 ``uh``     (B, 3)    held torque [N m] (sampled law or external torque modes).
 ``acc``    (B, NACC) online metrics: per channel ``c`` at ``c * NA`` the integrals
                      (ITSE, ISE, IE, IAE, int f, int fhat, int f^2, int fhat^2, int f fhat), then
-                     max|e|, max|u|, total variation of u; then u_prev[3], t_div.
-``k``      (B,) int64 step index reached; ``status`` (B,) int64: RUNNING, DONE, DIVERGED.
+                     max|e|, max|u|, total variation of u; then u_prev[3], t_div (the
+                     time the run ended: T, or t_k of a DIVERGED or LOST step).
+``k``      (B,) int64 step index reached; ``status`` (B,) int64: RUNNING, DONE, DIVERGED, LOST.
 ``gains``  (B, 3, 4) per-channel gain slots (see ``params.GainLayout.to_kernel``).
 ``ref``    (N, 3, 3, 3) reference [step, point, channel, (r, r_dot, r_ddot)], points being the
            step start (right limit), the midpoint, and the step end (left limit), so jumps on
@@ -44,12 +45,16 @@ NQ = 9  # integrands per channel: laid out as the first NQ accumulators (A_ITSE 
 R_T, R_REF, R_ANGLE, R_RATE, R_Z, R_F, R_U = 0, 1, 4, 7, 10, 19, 22
 NREC = 25
 
-RUNNING, DONE, DIVERGED = 0, 1, 2
+# status: DIVERGED is the numerical guard (exploding or non-finite state), LOST the
+# loss-of-control rule (a channel's tracking error or its rate beyond its bound, docs/model.md #26)
+RUNNING, DONE, DIVERGED, LOST = 0, 1, 2, 3
 
-# cfg indices
+# cfg indices; C_E_MAX, C_EDOT_MAX: per-channel loss-of-control bounds on |e| [rad] and
+# |e_dot| [rad/s] (inf: no such rule)
 C_DT, C_B0, C_I0, C_LIM0, C_GAMMA, C_P, C_ALPHA1, C_ALPHA2, C_DELTA, C_ANGLE_MAX, C_RATE_MAX = (
     0, 1, 4, 7, 10, 11, 12, 13, 14, 15, 16)
-NCFG = 17
+C_E_MAX, C_EDOT_MAX = 17, 20
+NCFG = 23
 # icfg indices
 I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD = range(8)
 NICFG = 8
@@ -260,6 +265,31 @@ def _held_law(x, ref, kk, pt, G, P, F, uh):
                      P[P_INV_B + c], P[P_GAMMA], P[P_P], F[F_SIG], F[F_FAST] == 1)
 
 
+@njit(inline="always", **_JIT)
+def _state_status(x, ref, kk, cfg):
+    """Status after step kk, from the state x at its end t_(kk+1).
+
+    DIVERGED (numerical guard, checked first): an angle beyond C_ANGLE_MAX, a rate beyond
+    C_RATE_MAX, or an observer state beyond 1e200 or non-finite (NaN fails every comparison).
+    LOST (loss of control, docs/model.md #26): some channel's tracking error e = r - angle or its
+    rate e_dot = r_dot - angle_dot beyond C_E_MAX + c or C_EDOT_MAX + c, with r, r_dot the step
+    end's left limits. Else RUNNING.
+    """
+    amax = cfg[C_ANGLE_MAX]
+    rmax = cfg[C_RATE_MAX]
+    for c in range(3):
+        if not (abs(x[X_ANGLE + c]) <= amax and abs(x[X_RATE + c]) <= rmax):
+            return DIVERGED
+    for i in range(X_Z, NX):
+        if not (abs(x[i]) < 1e200):
+            return DIVERGED
+    for c in range(3):
+        if not (abs(ref[kk, 2, c, 0] - x[X_ANGLE + c]) <= cfg[C_E_MAX + c]
+                and abs(ref[kk, 2, c, 1] - x[X_RATE + c]) <= cfg[C_EDOT_MAX + c]):
+            return LOST
+    return RUNNING
+
+
 @njit(**_JIT)
 def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, recording, work):
     """Advance one episode by up to nsteps steps; returns (status, step index reached)."""
@@ -287,8 +317,6 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
     q4 = work[8]
     uo = work[9]
     fo = work[10]
-    amax = cfg[C_ANGLE_MAX]
-    rmax = cfg[C_RATE_MAX]
     h2 = 0.5 * dt
     w = dt / 6.0
     k = kst
@@ -325,17 +353,11 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
                 for j in range(NQ):
                     acc[NA * c + j] += dt * q1[NQ * c + j]
         k += 1
-        # divergence: non-finite or exploding states end the run (NaN fails every comparison)
-        ok = True
-        for c in range(3):
-            if not (abs(x[X_ANGLE + c]) <= amax and abs(x[X_RATE + c]) <= rmax):
-                ok = False
-        for i in range(X_Z, NX):
-            if not (abs(x[i]) < 1e200):
-                ok = False
-        if not ok:
+        # numerical guard, then the loss-of-control rule: either ends the run at t_k
+        st = _state_status(x, ref, k - 1, cfg)
+        if st != RUNNING:
             acc[A_TDIV] = k * dt
-            return DIVERGED, k
+            return st, k
     if k >= n:
         # final grid point t_N: one more evaluation for max|e|, max|u|, TV(u) and the trace
         if mode == MODE_SAMPLED and n % hold == 0:

@@ -83,8 +83,11 @@ def plant(angles, rates, torque, gust, inertia):
 class Reference:
     """The closed loop of one configuration, stepped in plain Python."""
 
-    def __init__(self, config: SimConfig, gains, seed: int = 0):
+    def __init__(self, config: SimConfig, gains, seed: int = 0, weights=(1.0, 1.0, 1.0)):
         self.c = config
+        self.weights = [float(w) for w in weights]
+        self.e_max = [float(v) for v in np.broadcast_to(config.error_bound, (3,))]
+        self.edot_max = [float(v) for v in np.broadcast_to(config.error_rate_bound, (3,))]
         sim = Simulator(config)  # only for its validated input tables
         self.ref = reference_table(config.reference, config.n_steps, config.dt).tolist()
         self.gust = sim.gust_for(seed).tolist()
@@ -95,6 +98,26 @@ class Reference:
         g = [float(v) for v in np.asarray(gains, dtype=float)]
         n = sim.layout.per_channel
         self.gains = [g[n * c: n * (c + 1)] for c in range(3)]
+
+    def lost_control(self, state, refs) -> bool:
+        """Loss of control (docs/model.md #26): |r - angle| > E or |r_dot - rate| > Edot on some
+        channel, with the reference's left limits at the step end; never under 'rank'."""
+        if self.c.failure == "rank":
+            return False
+        angles, rates, _ = state
+        return any(abs(refs[c][0] - angles[c]) > self.e_max[c]
+                   or abs(refs[c][1] - rates[c]) > self.edot_max[c] for c in range(3))
+
+    def failure_cost(self, t_end, itse):
+        """Cost of a run that failed at t_end: 'rank' PENALTY (2 - t/T); 'bounded' the ITSE had
+        every error stayed at its bound until T (itse None: the guard, priced as at t = 0)."""
+        T = self.c.horizon
+        if self.c.failure == "rank":
+            return PENALTY * (2 - t_end / T)
+        so_far = 0.0 if itse is None else sum(w * i for w, i in zip(self.weights, itse))
+        t0 = 0.0 if itse is None else t_end
+        return so_far + sum(w * e * e * (T * T - t0 * t0) / 2
+                            for w, e in zip(self.weights, self.e_max))
 
     def control(self, c, z, ref):
         cfg = self.c
@@ -178,19 +201,23 @@ class Reference:
                 for c in range(3):
                     for j in range(9):
                         integ[c][j] += dt * q1[c][j]
+            t_end = (k + 1) * dt
             finite = all(math.isfinite(v) for v in state[0] + state[1] + sum(state[2], []))
             if (not finite or any(abs(a) > ANGLE_MAX for a in state[0])
-                    or any(abs(w) > RATE_MAX for w in state[1])):
-                t_div = (k + 1) * dt
-                return {"diverged": True, "t_div": t_div,
-                        "cost": PENALTY * (2 - t_div / cfg.horizon)}
+                    or any(abs(w) > RATE_MAX for w in state[1])
+                    or any(abs(v) >= 1e200 for v in sum(state[2], []))):
+                return {"diverged": True, "lost": False, "t_div": t_end,
+                        "cost": self.failure_cost(t_end, None)}
+            if self.lost_control(state, self.ref[k][2]):
+                return {"diverged": False, "lost": True, "t_div": t_end,
+                        "cost": self.failure_cost(t_end, [integ[c][0] for c in range(3)])}
         if cfg.control == "sampled" and n % hold == 0:
             held = [self.control(c, state[2][c], self.ref[n - 1][2][c]) for c in range(3)]
         _, _, uN, fN = self.derivative(state, n * dt, n - 1, 2, held)
         sample(n - 1, 2, state, uN)
         trace.append((n * dt, state, uN, fN))
         T = cfg.horizon
-        out = {"diverged": False, "t_div": None, "channels": []}
+        out = {"diverged": False, "lost": False, "t_div": None, "channels": []}
         for c in range(3):
             itse, ise, ie, iae, sf, sfh, sff, sfhfh, sffh = integ[c]
             mf, mh = sf / T, sfh / T
@@ -212,6 +239,6 @@ def _combine(d1, d2, d3, d4):
             [mix(a, b, c, d) for a, b, c, d in zip(d1[2], d2[2], d3[2], d4[2])])
 
 
-def simulate(config: SimConfig, gains, seed: int = 0) -> dict:
-    """Run the plain-Python reference for one episode."""
-    return Reference(config, gains, seed).run()
+def simulate(config: SimConfig, gains, seed: int = 0, weights=(1.0, 1.0, 1.0)) -> dict:
+    """Run the plain-Python reference for one episode (``weights`` price a failed run)."""
+    return Reference(config, gains, seed, weights).run()

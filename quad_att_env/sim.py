@@ -59,6 +59,10 @@ class SimConfig:
     torque_limit   None (as printed), 'paper' (Table-1-derived, docs/model.md #7) or N m (1 or 3)
     inertia_scale  plant inertia = scale x Table 1; observers/laws keep the nominal b = 1/I
     sig            'tanh' (eq. 25) or 'sign' (docs/model.md #11 option); gamma, p: Remark 8
+    failure        'bounded' (default) or 'rank': how a failed run is priced and whether the
+                   loss-of-control rule applies (:mod:`quad_att_env.metrics`, docs/model.md #26)
+    error_bound    E [rad] (1 or 3): a run whose |e| passes it has lost control ('bounded')
+    error_rate_bound  Edot [rad/s] (1 or 3): the same for |e_dot| ('bounded')
     """
 
     controller: str = "nftsmc-leso"
@@ -79,6 +83,9 @@ class SimConfig:
     eso_alpha1: float = 0.5
     eso_alpha2: float = 0.25
     eso_delta: float = 0.01
+    failure: str = "bounded"
+    error_bound: Any = M.ERROR_BOUND
+    error_rate_bound: Any = M.ERROR_RATE_BOUND
     params: QuadParams = field(default=PAPER_PARAMS)
 
     def __post_init__(self) -> None:
@@ -122,6 +129,8 @@ class SimConfig:
                              f"alpha2={self.eso_alpha2!r}")
         self.torque_limits()
         _vec3("inertia_scale", self.inertia_scale)
+        _choice("failure rule", self.failure, M.FAILURE_RULES)
+        self.loss_bounds()
 
     # --- derived -----------------------------------------------------------------------------
     @property
@@ -149,6 +158,14 @@ class SimConfig:
                 raise ValueError(f"torque_limit must be None, 'paper' or > 0 N m, got {tl!r}")
             return self.params.paper_torque_limit
         return _vec3("torque_limit", tl, allow_inf=True)
+
+    def loss_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Loss-of-control bounds (E [rad], Edot [rad/s]), (3,) each; inf under 'rank'."""
+        e = _vec3("error_bound", self.error_bound)
+        ed = _vec3("error_rate_bound", self.error_rate_bound)
+        if self.failure == "rank":
+            return np.full(3, np.inf), np.full(3, np.inf)
+        return e, ed
 
     def with_(self, **changes) -> "SimConfig":
         names = {f.name for f in fields(self)}
@@ -179,13 +196,15 @@ class BatchState:
 
 @dataclass
 class EpisodeResult:
-    """One episode: traces on the step grid, per-channel metrics, cost and divergence."""
+    """One episode: traces on the step grid, per-channel metrics, cost, divergence (the
+    numerical guard) or loss of control, and the time ``t_div`` the run ended if either."""
 
     traces: dict[str, np.ndarray]
     metrics: dict[str, dict[str, float]]
     cost: float
     diverged: bool
     t_div: float | None
+    lost: bool = False  # loss of control (status LOST); t_div is then t_loss
 
     def to_json(self) -> dict:
         def clean(v):
@@ -193,7 +212,7 @@ class EpisodeResult:
         return {"metrics": {ch: {k: clean(self.metrics[ch][k]) for k in M.METRIC_NAMES}
                             for ch in CHANNELS},
                 "cost": float(self.cost), "diverged": bool(self.diverged),
-                "t_div": self.t_div}
+                "lost": bool(self.lost), "t_div": self.t_div}
 
 
 class Simulator:
@@ -222,6 +241,16 @@ class Simulator:
         cfg[K.C_DELTA] = config.eso_delta
         cfg[K.C_ANGLE_MAX] = M.ANGLE_MAX
         cfg[K.C_RATE_MAX] = M.RATE_MAX
+        e_max, edot_max = config.loss_bounds()
+        cfg[K.C_E_MAX:K.C_E_MAX + 3] = e_max
+        cfg[K.C_EDOT_MAX:K.C_EDOT_MAX + 3] = edot_max
+        # a reference jump (the start from rest included) as large as E loses control at once
+        jump = np.abs(np.concatenate([self.ref[:1, 0, :, 0],
+                                      self.ref[1:, 0, :, 0] - self.ref[:-1, 2, :, 0]])).max(0)
+        if np.any(jump >= e_max):
+            raise ValueError(f"reference jumps {jump.tolist()} rad reach error_bound "
+                             f"{e_max.tolist()} rad: the run would lose control at once; "
+                             f"give a larger error_bound or failure='rank'")
         self.cfg = cfg
         self.icfg = self._icfg(K.MODE_CONTINUOUS if config.control == "continuous"
                                else K.MODE_SAMPLED)
@@ -341,7 +370,8 @@ class Simulator:
                      self.cfg, self.icfg, rec)
         kk = int(st.k[0])
         diverged = bool(st.status[0] == K.DIVERGED)
-        rec = rec[: kk + 1] if not diverged else rec[:kk]
+        lost = bool(st.status[0] == K.LOST)
+        rec = rec[: kk + 1] if not (diverged or lost) else rec[:kk]
         traces = {
             "t": rec[:, 0], "reference": rec[:, 1:4], "angle": rec[:, 4:7],
             "rate": rec[:, 7:10], "observer": rec[:, 10:19].reshape(-1, 3, 3),
@@ -349,9 +379,15 @@ class Simulator:
         }
         mets = M.from_accumulators(st.acc)
         metrics = {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS}
-        c = float(M.cost(st.acc, st.status, weights, self.config.horizon)[0])
+        c = float(self.cost(st.acc, st.status, weights)[0])
         return EpisodeResult(traces, metrics, c, diverged,
-                             float(st.acc[0, K.A_TDIV]) if diverged else None)
+                             float(st.acc[0, K.A_TDIV]) if diverged or lost else None, lost)
+
+    def cost(self, acc, status, weights) -> np.ndarray:
+        """:func:`metrics.cost` of runs of this configuration (its failure rule and bounds)."""
+        c = self.config
+        return M.cost(acc, status, weights, c.horizon, c.failure, _vec3("error_bound",
+                                                                        c.error_bound))
 
 
 def check_seed(seed) -> int:

@@ -8,8 +8,9 @@
 
 Overrides (keyword arguments): any :class:`~quad_att_env.sim.SimConfig` field (controller,
 observer, reference, gust, amplitude, horizon, dt, integrator, control, control_period,
-torque_limit, inertia_scale, sig, gamma, p, ...), plus ``seed`` (one gust seed), ``seeds`` (a
-bank: the cost is averaged over it) and ``weights`` (per-channel ITSE weights).
+torque_limit, inertia_scale, sig, gamma, p, failure, error_bound, error_rate_bound, ...), plus
+``seed`` (one gust seed), ``seeds`` (a bank: the cost is averaged over it) and ``weights``
+(per-channel ITSE weights).
 """
 from __future__ import annotations
 
@@ -32,10 +33,15 @@ TASKS = {
 class Task:
     """A tuning problem. ``evaluate(gains (B, d)) -> costs (B,)``, finite for every input.
 
-    The cost of a gain vector is the weighted ITSE averaged over the gust bank ``seeds``. If any
-    scenario diverges the cost is ``PENALTY * (2 - mean(t_end / T))`` (t_end = T for scenarios
-    that did not diverge): in [1e9, 2e9], below every run that did not diverge (see
-    :mod:`quad_att_env.metrics`).
+    The cost of a gain vector is the mean over the gust bank ``seeds`` of the per-scenario
+    costs, each a weighted ITSE priced on failure by the config's ``failure`` rule
+    (:func:`quad_att_env.metrics.cost`, docs/model.md #26):
+
+    * ``"bounded"`` (default): a scenario that loses control at t costs the ITSE it would have
+      accrued had its errors stayed at their bounds until T; the bank cost is the plain mean;
+    * ``"rank"`` (v0): if any scenario diverges the cost is ``PENALTY * (2 - mean(t_end / T))``
+      (t_end = T for scenarios that did not diverge): in [1e9, 2e9], below every run that did
+      not diverge.
     """
 
     def __init__(self, name: str, config: SimConfig, seeds: tuple[int, ...], weights):
@@ -74,7 +80,9 @@ class Task:
         seeds = self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
         b, s = g.shape[0], len(seeds)
         st = self.simulator.run_batch(np.repeat(g, s, axis=0), list(seeds) * b, parallel)
-        c = M.cost(st.acc, st.status, self.weights, self.horizon).reshape(b, s)
+        c = self.simulator.cost(st.acc, st.status, self.weights).reshape(b, s)
+        if self.config.failure == "bounded":
+            return c.mean(axis=1)
         div = (st.status == K.DIVERGED).reshape(b, s)
         t_end = st.acc[:, K.A_TDIV].reshape(b, s)
         pen = M.PENALTY * (2.0 - t_end.mean(axis=1) / self.horizon)

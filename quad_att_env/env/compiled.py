@@ -25,15 +25,18 @@ from .layout import (
     OBS_DIM,
     OBS_PER_CH,
     OBS_T,
+    PAR_BOUNDED,
     PAR_HORIZON,
     PAR_INV_N,
     PAR_PENALTY,
+    PAR_TAIL_W,
     PAR_W,
     R0_R,
     R0_RD,
 )
 
-# step_single's return codes (>= 0: index of the first invalid action value)
+# step_single's return codes (>= 0: index of the first invalid action value); STEP_DIVERGED:
+# the numerical guard or the loss-of-control rule ended the episode (status DIVERGED or LOST)
 STEP_RUNNING, STEP_HORIZON, STEP_DIVERGED, STEP_NOT_RUNNING = -1, -2, -3, -4
 
 
@@ -69,12 +72,16 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
 def observe(x, acc, k, status, rows, r0, lohi, par, obs, out):
     """Observations (float32) of ``rows`` and their ``out`` entries (layout ``O_*``).
 
-    The reward is the decrease of the running weighted ITSE since the last call; on divergence
-    it makes the return exactly the task's penalty ``-PENALTY (2 - t_div / T)``.
+    The reward is the decrease of the running weighted ITSE since the last call; on a failure
+    it makes the return exactly minus the task's cost of the run (:func:`metrics.cost`):
+    'bounded' rule, LOST: ITSE + tail_w (T^2 - t_loss^2), DIVERGED: tail_w T^2; 'rank' rule:
+    ``PENALTY (2 - t_div / T)``.
     """
     inv_n = par[PAR_INV_N]
     penalty = par[PAR_PENALTY]
     horizon = par[PAR_HORIZON]
+    bounded = par[PAR_BOUNDED] > 0.0
+    tail_w = par[PAR_TAIL_W]
     for i in range(rows.shape[0]):
         b = rows[i]
         kb = k[b]
@@ -99,8 +106,16 @@ def observe(x, acc, k, status, rows, r0, lohi, par, obs, out):
         obs[b, OBS_T] = kb * inv_n
         cnow = (par[PAR_W] * acc[b, K.A_ITSE] + par[PAR_W + 1] * acc[b, K.NA + K.A_ITSE]
                 + par[PAR_W + 2] * acc[b, 2 * K.NA + K.A_ITSE])
-        if status[b] == K.DIVERGED:
-            out[b, O_REWARD] = -(penalty * (2.0 - acc[b, K.A_TDIV] / horizon) - out[b, O_COST])
+        st = status[b]
+        if st == K.DIVERGED or st == K.LOST:
+            te = acc[b, K.A_TDIV]
+            if not bounded:
+                final = penalty * (2.0 - te / horizon)
+            elif st == K.LOST:
+                final = cnow + tail_w * (horizon * horizon - te * te)
+            else:
+                final = tail_w * horizon * horizon
+            out[b, O_REWARD] = -(final - out[b, O_COST])
         else:
             out[b, O_REWARD] = -(cnow - out[b, O_COST])
         out[b, O_COST] = cnow

@@ -21,9 +21,12 @@ OBS_T = 3 * OBS_PER_CH
 # rows of ``amap``: gain lower and upper bounds, log flags (gains mode), torque limits
 AM_LOWER, AM_UPPER, AM_LOG, AM_TORQUE = range(4)
 NAMAP = 4
-# ``par``: 1/N, divergence penalty, horizon T, channel weights (3)
+# ``par``: 1/N, divergence penalty of the 'rank' rule, horizon T, channel weights (3), then
+# 1.0 for the 'bounded' failure rule (0.0: 'rank') and its tail weight sum_c w_c E_c^2 / 2
 PAR_INV_N, PAR_PENALTY, PAR_HORIZON, PAR_W = range(4)
-NPAR = PAR_W + 3
+PAR_BOUNDED = PAR_W + 3
+PAR_TAIL_W = PAR_BOUNDED + 1
+NPAR = PAR_TAIL_W + 1
 # ``out`` (B, NOUT): the step's reward, running weighted ITSE, ITSE (3), running max|e| (3)
 O_REWARD, O_COST, O_ITSE, O_ME = 0, 1, 2, 5
 NOUT = O_ME + 3

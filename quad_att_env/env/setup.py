@@ -33,9 +33,11 @@ from .layout import (
     OBS_PER_CH,
     OBS_R,
     OBS_T,
+    PAR_BOUNDED,
     PAR_HORIZON,
     PAR_INV_N,
     PAR_PENALTY,
+    PAR_TAIL_W,
     PAR_W,
 )
 
@@ -112,6 +114,10 @@ class EnvSetup:
         par[PAR_PENALTY] = self.penalty
         par[PAR_HORIZON] = self.horizon
         par[PAR_W: PAR_W + 3] = self.weights
+        self.failure = cfg.failure
+        self.error_bound = np.broadcast_to(np.asarray(cfg.error_bound, dtype=float), (3,))
+        par[PAR_BOUNDED] = float(cfg.failure == "bounded")
+        par[PAR_TAIL_W] = M.tail_weight(self.weights, self.error_bound)
         self.par = par
 
         # reference at every control instant: step start (right limit), t_N as the left limit
@@ -122,11 +128,19 @@ class EnvSetup:
         self.r0 = r0
         r_max = np.maximum(np.abs(ref[..., 0]).max(axis=(0, 1)), 1.0)
         rd_max = np.abs(ref[..., 1]).max(axis=(0, 1))
+        e_max, edot_max = cfg.loss_bounds()
         hi = np.empty(OBS_DIM)
         for c in range(3):
             o = OBS_PER_CH * c
-            hi[o + OBS_E] = M.ANGLE_MAX + r_max[c]
-            hi[o + OBS_EDOT] = M.RATE_MAX + rd_max[c]
+            if cfg.failure == "bounded":
+                # a running episode has |e| <= E and |e_dot| <= Edot, checked at every kernel
+                # step dt; the step that loses control adds about Edot dt to |e| (0.5 rad at
+                # the defaults); the observed rate is the LESO's estimate, given 2x room
+                hi[o + OBS_E] = e_max[c] + edot_max[c] * cfg.dt
+                hi[o + OBS_EDOT] = 2.0 * edot_max[c]
+            else:  # 'rank' (v0): only the numerical guard bounds the state
+                hi[o + OBS_E] = M.ANGLE_MAX + r_max[c]
+                hi[o + OBS_EDOT] = M.RATE_MAX + rd_max[c]
             hi[o + OBS_FHAT] = F_HAT_MAX
             hi[o + OBS_R] = r_max[c]
         hi[OBS_T] = 1.0
@@ -177,11 +191,14 @@ class EnvSetup:
     def final_info(self, acc_row: np.ndarray, status: int) -> dict:
         with np.errstate(all="ignore"):
             mets = M.from_accumulators(acc_row[None, :])
-            cost = float(M.cost(acc_row[None, :], np.array([status]), self.weights,
-                                self.horizon)[0])
+            cost = float(self.cost(acc_row[None, :], np.array([status]))[0])
         return {"metrics": {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS},
                 "episode_cost": cost, "diverged": bool(status == K.DIVERGED),
-                "t_end": float(acc_row[K.A_TDIV])}
+                "lost_control": bool(status == K.LOST), "t_end": float(acc_row[K.A_TDIV])}
+
+    def cost(self, acc: np.ndarray, status: np.ndarray) -> np.ndarray:
+        """The task's cost of runs (rows of ``acc``), its failure rule included."""
+        return self.sim.cost(acc, status, self.weights)
 
 
 def resolve_task(task, overrides: dict, action_mode: str, control_period: float) -> Task:

@@ -135,7 +135,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
                     self._out)
         self._steps[rows] += 1
         status = st.status
-        terminated = run & (status == K.DIVERGED)
+        terminated = run & ((status == K.DIVERGED) | (status == K.LOST))
         truncated = run & ~terminated & ((status == K.DONE) |
                                          (self._steps >= self.max_episode_steps))
         ended = terminated | truncated
@@ -156,14 +156,16 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if ended.any():  # rows that ended now were not reset above: their accumulators stand
             with np.errstate(all="ignore"):
                 mets = M.from_accumulators(st.acc)
-                cost = M.cost(st.acc, status, s.weights, s.horizon)
+                cost = s.cost(st.acc, status)
             infos["metrics"] = {ch: {k: np.where(ended, v, 0.0) for k, v in mets[ch].items()}
                                 for ch in CHANNELS}
             infos["_metrics"] = ended.copy()
             infos["episode_cost"] = np.where(ended, cost, 0.0)
             infos["_episode_cost"] = ended.copy()
-            infos["diverged"] = terminated.copy()
+            infos["diverged"] = run & (status == K.DIVERGED)
             infos["_diverged"] = ended.copy()
+            infos["lost_control"] = run & (status == K.LOST)
+            infos["_lost_control"] = ended.copy()
             infos["t_end"] = np.where(ended, st.acc[:, K.A_TDIV], 0.0)
             infos["_t_end"] = ended.copy()
         self._autoreset = ended

@@ -1,5 +1,6 @@
 """The `quadatt` command line: JSON contract, exit code 2 on bad input, plots, tuning."""
 import json
+import math
 import subprocess
 import sys
 
@@ -43,7 +44,10 @@ def test_simulate_reports_divergence(capsys):
     upper = make_task("paper-step").space.upper.tolist()
     assert main(["simulate", "--json", "--gains", json.dumps(upper)]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["diverged"] is True and 1e9 <= out["cost"] <= 2e9
+    # the bounded failure rule (the default): the numerical guard's run costs C_max, the ITSE
+    # of errors at pi/2 on all three channels over the whole 10 s, sum_c (pi/2)^2 T^2 / 2
+    assert out["diverged"] is True
+    assert out["cost"] == pytest.approx(3 * (math.pi / 2) ** 2 * 10.0 ** 2 / 2, rel=1e-15)
 
 
 @pytest.mark.parametrize("argv, match", [

@@ -56,7 +56,7 @@ def test_simulate_metrics_equal_evaluate_and_trace_metrics():
 
 
 def test_diverging_gains_give_the_finite_penalty_and_no_nan():
-    task = make_task("paper-step")
+    task = make_task("paper-step", failure="rank")  # v0's rule
     bad = task.space.upper
     costs = task.evaluate(np.stack([bad, paper_gains()]))
     assert np.all(np.isfinite(costs))
@@ -70,7 +70,7 @@ def test_diverging_gains_give_the_finite_penalty_and_no_nan():
     # later than the RK4 upper corner but still diverges
     g = paper_gains().copy()
     g[[0, 4, 8]] = 2000.0
-    late = make_task("paper-step", integrator="euler").evaluate(g)[0]
+    late = make_task("paper-step", integrator="euler", failure="rank").evaluate(g)[0]
     assert PENALTY <= late <= 2 * PENALTY
 
 

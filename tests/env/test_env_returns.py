@@ -92,7 +92,7 @@ def _diverging_corner(task):
 
 
 def test_diverging_constant_gains_terminate_with_the_penalty_return():
-    env = QuadAttitudeEnv("paper-step")
+    env = QuadAttitudeEnv("paper-step", failure="rank")  # v0's rule
     task = env.task
     a = _diverging_corner(task)
     ret, n, term, trunc, infos = episode(env, lambda o: a, options={"gust_seed": 0})
@@ -107,7 +107,7 @@ def test_diverging_constant_gains_terminate_with_the_penalty_return():
 
 
 def test_torque_full_push_diverges_with_the_penalty_return():
-    env = QuadAttitudeEnv("paper-step", action_mode="torque")
+    env = QuadAttitudeEnv("paper-step", action_mode="torque", failure="rank")  # v0's rule
     ret, n, term, trunc, infos = episode(env, lambda o: np.ones(3, np.float32))
     assert term and not trunc
     t_div = infos[-1]["t_end"]
@@ -122,7 +122,8 @@ def test_torque_full_push_diverges_with_the_penalty_return():
 
 
 def test_torque_mode_zero_torque_is_finite_and_observer_runs():
-    env = QuadAttitudeEnv("paper-cosine", action_mode="torque", horizon=1.0)
+    # v0's rule: with zero torque the x10 gust would take yaw past pi/2 within the second
+    env = QuadAttitudeEnv("paper-cosine", action_mode="torque", horizon=1.0, failure="rank")
     ret, n, term, trunc, infos = episode(env, lambda o: np.zeros(3, np.float32), seed=2)
     assert trunc and not term and n == 100 and ret < 0
     m = infos[-1]["metrics"]

@@ -12,7 +12,7 @@ from quad_att_env.env import QuadAttitudeEnv, QuadAttitudeVectorEnv
 def test_make_vec_uses_the_native_vector_env():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        venv = gym.make_vec("QuadAttitude-v0", num_envs=4,
+        venv = gym.make_vec("QuadAttitude-v1", num_envs=4,
                             vectorization_mode="vector_entry_point")
     assert [str(w.message) for w in caught] == []
     assert isinstance(venv.unwrapped, QuadAttitudeVectorEnv)
@@ -56,7 +56,7 @@ def test_vector_equals_single_envs_across_autoreset(mode):
         actions[:, 0] = 1.0  # env 0 diverges at once, every episode: terminations + autoresets
     else:
         actions[:, 1:] *= 0.1
-        actions[:, 0] = 1.0  # full torque: diverges after ~3 s, i.e. truncated at 0.3 s
+        actions[:, 0] = 1.0  # full torque: pitch (r = -1) loses control at ~0.24 s
     obs0, ref = single_envs_like_vector(n, seed, actions, **kw)
     venv = QuadAttitudeVectorEnv(num_envs=n, **kw)
     obs, _ = venv.reset(seed=seed)
@@ -71,9 +71,8 @@ def test_vector_equals_single_envs_across_autoreset(mode):
         np.testing.assert_array_equal(trunc, tr, err_msg=f"step {t}")
         n_term += term.sum()
         n_trunc += trunc.sum()
-    assert n_trunc >= 2 * (n - 1) if mode == "gains" else n_trunc >= 2 * n
-    if mode == "gains":
-        assert n_term >= 10
+    assert n_trunc >= 2 * (n - 1)
+    assert n_term >= (10 if mode == "gains" else 2)
 
 
 def test_vector_constant_gains_return_equals_task_cost():
