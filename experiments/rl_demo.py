@@ -63,32 +63,52 @@ def tune(budget: int = 600, seed: int = 0) -> tuple[np.ndarray, float, float]:
     return task.space.from_unit(np.asarray(res.u)), float(res.cost), time.perf_counter() - t0
 
 
-def make_env(reward_scale: float = REWARD_SCALE):
-    """The training env: QuadAttitude-v1 in torque mode, reward scaled by ``reward_scale``."""
+# Training curriculum: env i follows the paper-step reference scaled by STEP_SCALES[i]. Case 1
+# starts 1 rad (roll, pitch) from a loss bound of pi/2: an untrained policy's exploration noise
+# loses control within ~1 s there, and learns little. Smaller steps start far from the bound,
+# and the error observation lets what is learnt there carry over to the full steps.
+STEP_SCALES = (0.0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0, 1.0)
+PAPER_STEPS = (1.0, -1.0, 0.5)  # rad, Case 1
+
+
+def make_env(step_scale: float = 1.0, reward_scale: float = REWARD_SCALE):
+    """A training env: QuadAttitude-v1 in torque mode on the demo's task with its reference
+    steps scaled by ``step_scale``, reward scaled by ``reward_scale`` (``TransformReward``)."""
     import gymnasium as gym
 
     import quad_att_env  # noqa: F401  (registers QuadAttitude-v1)
 
-    env = gym.make("QuadAttitude-v1", action_mode="torque", **TASK)
+    kw = dict(TASK)
+    if step_scale != 1.0:
+        kw["reference"] = tuple(step_scale * r for r in PAPER_STEPS)
+    env = gym.make("QuadAttitude-v1", action_mode="torque", **kw)
     return gym.wrappers.TransformReward(env, lambda r: reward_scale * r)
 
 
 def train(algo: str = "ppo", steps: int = 200_000, seed: int = 0, n_envs: int = 8,
-          verbose: int = 0, gamma: float = 0.99, n_steps: int = 256):
+          verbose: int = 0, gamma: float = 0.99, n_steps: int = 256, curriculum: bool = True,
+          log_std_init: float = -1.5, learning_rate: float = 3e-4, sde: bool = False):
     """Train an SB3 agent; returns (model, VecNormalize wrapper, wall time [s])."""
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     if algo not in ("ppo", "sac"):
         raise ValueError(f"unknown algo {algo!r}; allowed: ['ppo', 'sac']")
-    venv = make_vec_env(make_env, n_envs=n_envs if algo == "ppo" else 1, seed=seed)
+    from functools import partial
+
+    n = n_envs if algo == "ppo" else 1
+    scales = [STEP_SCALES[i % len(STEP_SCALES)] for i in range(n)] if curriculum else [1.0] * n
+    fns = [partial(make_env, sc) for sc in scales]
+    venv = DummyVecEnv([(lambda f=f: Monitor(f())) for f in fns])
+    venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=gamma)
     t0 = time.perf_counter()
     if algo == "ppo":
         model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=10,
-                    gamma=gamma, gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0,
-                    policy_kwargs=dict(log_std_init=-1.0, net_arch=[64, 64]),
+                    gamma=gamma, gae_lambda=0.95, learning_rate=learning_rate, ent_coef=0.0,
+                    use_sde=sde, sde_sample_freq=4 if sde else -1,
+                    policy_kwargs=dict(log_std_init=log_std_init, net_arch=[64, 64]),
                     seed=seed, device="cpu", verbose=verbose)
     else:
         model = SAC("MlpPolicy", venv, learning_rate=3e-4, buffer_size=200_000,
@@ -137,6 +157,10 @@ def main(argv=None) -> int:
     ap.add_argument("--tune-budget", type=int, default=600)
     ap.add_argument("--gamma", type=float, default=0.99)
     ap.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
+    ap.add_argument("--log-std-init", type=float, default=-1.5)
+    ap.add_argument("--no-curriculum", action="store_true")
+    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--sde", action="store_true", help="PPO: state-dependent exploration")
     ap.add_argument("--save", default=None, help="path prefix to save the model and VecNormalize")
     ap.add_argument("--verbose", type=int, default=0)
     args = ap.parse_args(argv)
@@ -154,7 +178,8 @@ def main(argv=None) -> int:
     rows.append(_summary(f"CMA-ES tuned gains ({args.tune_budget} evals, gust seed 0, "
                          f"{tune_wall:.0f} s)", gains_results(tuned)))
     model, vecnorm, wall = train(args.algo, args.steps, args.seed, args.n_envs, args.verbose,
-                                args.gamma, args.n_steps)
+                                args.gamma, args.n_steps, not args.no_curriculum,
+                                args.log_std_init, args.lr, args.sde)
     vecnorm.training = False
     res = evaluate_policy(model, vecnorm)
     rows.append(_summary(f"{args.algo.upper()} torque policy ({args.steps} steps, {wall:.0f} s)",

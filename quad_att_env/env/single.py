@@ -1,4 +1,4 @@
-"""The single Gymnasium env ``QuadAttitude-v0``: one episode of a task's compiled closed loop."""
+"""The single Gymnasium env ``QuadAttitude-v1`` (and v0): one episode of a task's compiled loop."""
 from __future__ import annotations
 
 import gymnasium as gym
@@ -66,33 +66,51 @@ class QuadAttitudeEnv(gym.Env):
 
     ``Box(13,) float32``. Per channel c (roll, pitch, yaw), indices 4c..4c+3, then time:
 
-    | Num    | Observation                                   | Bound (+-)          | Unit     |
-    |--------|-----------------------------------------------|---------------------|----------|
-    | 4c + 0 | tracking error e = r - angle                  | 100 + r_b           | rad      |
-    | 4c + 1 | estimated error rate r_dot - x2_hat           | 1e4 + max abs r_dot | rad/s    |
-    | 4c + 2 | LESO disturbance estimate x3_hat              | 1e6                 | rad/s^2  |
-    | 4c + 3 | reference r                                   | r_b                 | rad      |
-    | 12     | normalised time t / T                         | [0, 1]              | -        |
+    | Num    | Observation                         | Bound +-, v1 | Bound +-, v0        | Unit    |
+    |--------|-------------------------------------|--------------|---------------------|---------|
+    | 4c + 0 | tracking error e = r - angle        | E + Edot dt  | 100 + r_b           | rad     |
+    | 4c + 1 | estimated error rate r_dot - x2_hat | 2 Edot       | 1e4 + max abs r_dot | rad/s   |
+    | 4c + 2 | LESO disturbance estimate x3_hat    | 1e6          | 1e6                 | rad/s^2 |
+    | 4c + 3 | reference r                         | r_b          | r_b                 | rad     |
+    | 12     | normalised time t / T               | [0, 1]       | [0, 1]              | -       |
 
+    E, Edot: the loss-of-control bounds (``error_bound`` = pi/2 rad, ``error_rate_bound`` =
+    500 rad/s): a running episode has |e| <= E, and the step that loses control adds about
+    Edot dt (0.5 rad at dt = 1 ms); the rate observed is the LESO's estimate, given 2x room.
     r_b = max(1, max abs r of the channel in the task's reference table). Values are clipped to
-    the bounds (only a diverging state can reach them: angles beyond 100 rad or rates beyond
-    1e4 rad/s end the episode) and NaN is reported as 0. Time is observed because ITSE weights
-    the error by t: without it the reward is not stationary and the problem is not Markov.
+    the bounds (only the step that ends an episode can reach them) and NaN is reported as 0.
+    Time is observed because ITSE weights the error by t: without it the reward is not
+    stationary and the problem is not Markov.
 
     ## Rewards
 
     Minus the task-weighted ITSE accrued over the step, ``-(w . (ITSE(t_k+1) - ITSE(t_k)))``,
     integrated online by the kernel with RK4's own quadrature. The undiscounted return of an
-    episode is therefore minus its task cost (exactly ``-task.evaluate`` for a constant
-    ``gains`` action and the same gust seed). On divergence the terminating step's reward is
-    ``-(PENALTY * (2 - t_div / T) - cost so far)``, so the return is the task's finite penalty
-    ``-1e9 * (2 - t_div / T)``.
+    episode is minus its task cost (exactly ``-task.evaluate`` for a constant ``gains`` action
+    and the same gust seed), failures included (``failure`` rule, :mod:`quad_att_env.metrics`,
+    docs/model.md #26). The terminating step's reward is ``-(final cost - cost so far)``:
+
+    * v1 (``failure="bounded"``): losing control at t adds the ITSE the errors would have
+      accrued at their bounds until T, ``sum_c w_c E_c^2 (T^2 - t^2) / 2``, so the return is
+      ``-(ITSE(t) + sum_c w_c E_c^2 (T^2 - t^2) / 2)``, >= -C_max = -sum_c w_c E_c^2 T^2 / 2
+      (-370.1 on paper-step, -123.4 on paper-cosine), and earlier losses return less. The
+      numerical guard returns -C_max.
+    * v0 (``failure="rank"``): no loss rule; divergence returns ``-1e9 * (2 - t_div / T)``.
+
+    Magnitudes (v1, 20 seeds, default 10 s): paper-step, Table 2's gains 7e-3 unlimited and 4.1
+    (median) under ``torque_limit="paper"``; torque mode at zero or random torque loses control
+    after ~1.2-1.3 s and returns ~-366; non-terminal step rewards are 1e-8 .. 5e-2. paper-cosine:
+    Table 2's gains 2e-3; torque mode loses yaw to the x10 gust within 0.4 s (-123). For
+    learning, scale the reward (e.g. ``gymnasium.wrappers.TransformReward(env, lambda r: r /
+    370.1)`` puts returns in [-1, 0]) and normalise observations (SB3 ``VecNormalize``):
+    ``python -m experiments.rl_demo``.
 
     ``info`` of every step: ``t`` [s], ``itse`` (3,) running per-channel ITSE, ``me`` (3,)
     running max abs e [rad], ``cost`` (running weighted ITSE), ``gust_seed``. The last step's
     ``info`` adds the episode's full metric set ``metrics`` (per channel: itse, rmse, me,
     mean_e, mae, robustness, max_abs_u, tv_u; :func:`metrics.from_accumulators`),
-    ``episode_cost`` (the task cost, penalty included), ``diverged`` and ``t_end``.
+    ``episode_cost`` (the task cost, failure price included), ``diverged`` (numerical guard),
+    ``lost_control`` (loss-of-control rule) and ``t_end``.
 
     ## Starting State
 
@@ -104,8 +122,11 @@ class QuadAttitudeEnv(gym.Env):
 
     ## Episode End
 
-    * Termination: divergence (an angle beyond +-100 rad, a rate beyond +-1e4 rad/s or a
-      non-finite state), with the penalty return above.
+    * Termination (v1): loss of control, some channel's |e| beyond E = pi/2 rad or |e_dot|
+      beyond Edot = 500 rad/s (checked at every 1 ms kernel step, zero-weight channels
+      included: beyond pi/2 the attitude model itself no longer holds); or the numerical guard
+      (an angle beyond +-100 rad, a rate beyond +-1e4 rad/s, a non-finite state). v0: the guard
+      only. Either with the failure return above.
     * Truncation: the task horizon T (10 s by default; ``ceil(T / control_period)`` steps, 1000
       by default). ``gym.make`` also applies a ``TimeLimit`` of 1000 steps (the defaults'
       horizon); with a longer episode pass ``max_episode_steps=env.unwrapped.max_episode_steps``.
@@ -113,7 +134,7 @@ class QuadAttitudeEnv(gym.Env):
     ## Arguments
 
     ```python
-    gym.make("QuadAttitude-v0", task="paper-step", action_mode="gains", control_period=0.01,
+    gym.make("QuadAttitude-v1", task="paper-step", action_mode="gains", control_period=0.01,
              render_mode=None, leso_gains=None, **overrides)
     ```
 
@@ -126,12 +147,16 @@ class QuadAttitudeEnv(gym.Env):
     * ``leso_gains``: torque mode only, 1 or 3 LESO bandwidths w_o [rad/s].
     * ``**overrides``: task overrides, i.e. any ``SimConfig`` field (``gust``, ``amplitude``,
       ``torque_limit``, ``reference``, ``horizon``, ``dt``, ``integrator``, ``control``,
-      ``controller``, ``inertia_scale``, ...) and ``seed``/``seeds``/``weights``. Unknown
-      names raise ``TypeError``.
+      ``controller``, ``inertia_scale``, ``failure``, ``error_bound``, ``error_rate_bound``,
+      ...) and ``seed``/``seeds``/``weights``. Unknown names raise ``TypeError``. The class
+      itself defaults to ``failure="bounded"`` (v1); the registrations pass ``failure``.
 
     ## Version History
 
-    * v0: initial version (quad-att-env 0.1.0).
+    * v1: loss-of-control termination (|e| > pi/2 rad or |e_dot| > 500 rad/s) and the bounded
+      ITSE failure return; observation bounds follow the loss bounds; ``info["lost_control"]``.
+    * v0: initial version (quad-att-env 0.1.0): 1e9 divergence penalty, no loss rule. Still
+      registered (``failure="rank"``) for reproducibility; Gymnasium warns it is out of date.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
