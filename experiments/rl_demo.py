@@ -1,14 +1,27 @@
 """Learning demonstration: an SB3 agent as the attitude controller (torque mode) of QuadAttitude-v1.
 
-    python -m experiments.rl_demo [--algo ppo|sac] [--steps 200000] [--seed 0] [--tune-budget 600]
+    python -m experiments.rl_demo        # PPO, 200k env steps, then the held-out comparison
 
 Task ``paper-step`` (Case 1: steps of [1, -1, 0.5] rad, zoh gust, cost = ITSE of the three
 channels) with the Table-1-derived torque limits (``torque_limit="paper"``, docs/model.md #7):
 1.88 N m on roll and pitch, 0.30 N m on yaw, against a yaw gust of mean 0.2 N m that exceeds the
-yaw limit ~10 % of the time. The control period stays 10 ms. The agent sees the env's observation
-(error, estimated error rate, LESO disturbance estimate, reference, t / T), normalised by SB3's
-``VecNormalize``; the reward is scaled by Gymnasium's ``TransformReward`` (``REWARD_SCALE``:
-a loss of control at t = 0 then returns ~ -10, a good episode ~ -0.1).
+yaw limit ~10 % of the time. The control period stays 10 ms.
+
+What it takes to learn within 200k steps (each tried here; PPO, 8 envs x 256-step rollouts):
+
+* observation normalisation (SB3 ``VecNormalize``) and a reward scale (Gymnasium
+  ``TransformReward``, ``REWARD_SCALE`` = 10 / C_max: a loss of control at t = 0 returns -10,
+  a good episode ~ -0.1);
+* a curriculum over the reference (``STEP_SCALES``): Case 1 starts roll and pitch 1 rad from
+  the loss bound of pi/2, where an untrained policy's exploration loses control within ~1 s;
+  envs whose steps are scaled by 0 .. 0.75 start far from it, and since the policy observes the
+  error, what it learns there carries over to the full steps;
+* smooth exploration (gSDE, ``use_sde=True``), learning rate 1e-3, gamma 0.99. Without gSDE
+  (log_std -1 or -1.5, lr 3e-4) PPO still lost control on 20/20 held-out seeds after 200k
+  steps, with or without the curriculum; with gSDE, gamma 0.98 lost 2/20 (scale 10 / C_max)
+  and 11/20 (scale 1 / C_max), and 0/20 (median ITSE 28.7) with the scale 1 / C_max and a
+  learning rate decaying to 0 (``--lr-decay``). SAC ran at ~30 steps/s on the shared cores
+  (200k steps: > 1 h): not used.
 
 The learnt policy is run deterministically on ``HELD_OUT`` gust seeds (training episodes draw
 their seeds from the env's generator over [0, 2^31 - 1): a collision has probability ~1e-8 per
@@ -22,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import partial
 
 import numpy as np
 
@@ -87,7 +101,8 @@ def make_env(step_scale: float = 1.0, reward_scale: float = REWARD_SCALE):
 
 def train(algo: str = "ppo", steps: int = 200_000, seed: int = 0, n_envs: int = 8,
           verbose: int = 0, gamma: float = 0.99, n_steps: int = 256, curriculum: bool = True,
-          log_std_init: float = -1.5, learning_rate: float = 3e-4, sde: bool = False):
+          log_std_init: float = -1.5, learning_rate: float = 1e-3, sde: bool = True,
+          reward_scale: float = REWARD_SCALE, lr_decay: bool = False):
     """Train an SB3 agent; returns (model, VecNormalize wrapper, wall time [s])."""
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.monitor import Monitor
@@ -95,18 +110,17 @@ def train(algo: str = "ppo", steps: int = 200_000, seed: int = 0, n_envs: int = 
 
     if algo not in ("ppo", "sac"):
         raise ValueError(f"unknown algo {algo!r}; allowed: ['ppo', 'sac']")
-    from functools import partial
-
     n = n_envs if algo == "ppo" else 1
     scales = [STEP_SCALES[i % len(STEP_SCALES)] for i in range(n)] if curriculum else [1.0] * n
-    fns = [partial(make_env, sc) for sc in scales]
+    fns = [partial(make_env, sc, reward_scale) for sc in scales]
     venv = DummyVecEnv([(lambda f=f: Monitor(f())) for f in fns])
     venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=gamma)
     t0 = time.perf_counter()
     if algo == "ppo":
         model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=10,
-                    gamma=gamma, gae_lambda=0.95, learning_rate=learning_rate, ent_coef=0.0,
+                    gamma=gamma, gae_lambda=0.95, ent_coef=0.0,
+                    learning_rate=(lambda f: learning_rate * f) if lr_decay else learning_rate,
                     use_sde=sde, sde_sample_freq=4 if sde else -1,
                     policy_kwargs=dict(log_std_init=log_std_init, net_arch=[64, 64]),
                     seed=seed, device="cpu", verbose=verbose)
@@ -159,8 +173,11 @@ def main(argv=None) -> int:
     ap.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
     ap.add_argument("--log-std-init", type=float, default=-1.5)
     ap.add_argument("--no-curriculum", action="store_true")
-    ap.add_argument("--lr", type=float, default=3e-4)
-    ap.add_argument("--sde", action="store_true", help="PPO: state-dependent exploration")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--no-sde", action="store_true",
+                    help="PPO: independent Gaussian exploration instead of gSDE")
+    ap.add_argument("--reward-scale", type=float, default=REWARD_SCALE)
+    ap.add_argument("--lr-decay", action="store_true", help="PPO: learning rate decays to 0")
     ap.add_argument("--save", default=None, help="path prefix to save the model and VecNormalize")
     ap.add_argument("--verbose", type=int, default=0)
     args = ap.parse_args(argv)
@@ -179,7 +196,8 @@ def main(argv=None) -> int:
                          f"{tune_wall:.0f} s)", gains_results(tuned)))
     model, vecnorm, wall = train(args.algo, args.steps, args.seed, args.n_envs, args.verbose,
                                 args.gamma, args.n_steps, not args.no_curriculum,
-                                args.log_std_init, args.lr, args.sde)
+                                args.log_std_init, args.lr, not args.no_sde,
+                                args.reward_scale, args.lr_decay)
     vecnorm.training = False
     res = evaluate_policy(model, vecnorm)
     rows.append(_summary(f"{args.algo.upper()} torque policy ({args.steps} steps, {wall:.0f} s)",
