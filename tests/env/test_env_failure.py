@@ -150,3 +150,9 @@ def test_sb3_ppo_runs_on_v1_torque_with_normalisation():
     model.learn(total_timesteps=256)
     assert model.num_timesteps >= 256
     assert np.all(np.isfinite(venv.obs_rms.mean)) and venv.obs_rms.mean.shape == (13,)
+
+
+def test_unknown_failure_rule_is_a_value_error():
+    with pytest.raises(ValueError, match=r"unknown failure rule 'strict'; allowed: "
+                                         r"\['bounded', 'rank'\]"):
+        gym.make("QuadAttitude-v1", failure="strict")
