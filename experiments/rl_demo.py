@@ -29,6 +29,11 @@ episode) and reported beside Table 2's NFTSMC-LESO gains and CMA-ES-tuned gains 
 limits (``optimizers.make("cmaes", dim=12, budget=600, seed=0)`` on
 ``make_task("paper-step", torque_limit="paper")``, gust seed 0). Nothing is saved unless
 ``--save`` is given (model zips do not belong in git).
+
+Measured here (2 cores shared with other jobs; seed 0, bit-reproducible): training 105-237 s,
+the whole script 2 min 17 s. Held-out seeds, cost = ITSE (bounded rule), median [max]:
+PPO 0/20 lost, 18.7 [24.8] (seed 1: 0/20, 25.6); Table 2's gains 3/20 lost, 5.5 [363];
+CMA-ES-tuned gains 0/20 lost, 0.095 [0.86].
 """
 from __future__ import annotations
 
