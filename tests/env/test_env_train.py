@@ -3,7 +3,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
+import quad_att_env  # noqa: F401  (registers QuadAttitude-v1)
 
 
 @pytest.mark.rl
@@ -11,7 +11,7 @@ import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
 def test_sb3_ppo_trains(mode):
     from stable_baselines3 import PPO
 
-    env = gym.make("QuadAttitude-v0", action_mode=mode)  # defaults: 1000-step episodes
+    env = gym.make("QuadAttitude-v1", action_mode=mode)  # defaults: 1000-step episodes
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=2, seed=0, device="cpu",
                 verbose=0)
     model.learn(total_timesteps=2048)
@@ -28,7 +28,7 @@ def test_sb3_ppo_with_sb3_vec_env():
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    venv = make_vec_env("QuadAttitude-v0", n_envs=2, seed=0,
+    venv = make_vec_env("QuadAttitude-v1", n_envs=2, seed=0,
                         env_kwargs=dict(horizon=0.5))
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0,
                 device="cpu")
@@ -39,7 +39,7 @@ def test_sb3_ppo_with_sb3_vec_env():
 
 
 def test_external_agent_loop():
-    env = gym.make("QuadAttitude-v0", task="paper-cosine", horizon=2.0)
+    env = gym.make("QuadAttitude-v1", task="paper-cosine", horizon=2.0)
     task = env.unwrapped.task
     tuned = task.space.to_symmetric(task.paper_gains()).astype(np.float32)
 
@@ -62,10 +62,15 @@ def test_external_agent_loop():
 def test_bench_rows_shape():
     from experiments.bench.env import env_rows
 
-    rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2)
-    assert [r["unit"] for r in rows] == ["steps/s", "s/env step"]
+    rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2, memory_sizes=(64,))
+    assert [r["unit"] for r in rows] == ["steps/s", "s/env step", "MB"]
     assert "CartPole-v1" in rows[0]["name"] and "4 envs" in rows[1]["name"]
-    for r in rows:
+    mem = rows[2]
+    assert "64 envs" in mem["name"] and mem["target"] is None
+    # the earlier layout: 64 tables of 10000 x 3 x 3 float64 (44 MiB); the nodes: 64 x 2.4 kB
+    assert mem["baseline"] == pytest.approx(64 * 10000 * 72 / 2**20, rel=0.1)
+    assert mem["value"] < mem["baseline"] / 5
+    for r in rows[:2]:
         assert set(r) == {"name", "value", "unit", "baseline", "ratio", "target", "ok"}
         assert r["ok"] == (r["ratio"] >= r["target"] if r["unit"] == "steps/s"
                            else r["ratio"] <= r["target"])
