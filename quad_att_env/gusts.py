@@ -44,6 +44,10 @@ import numpy as np
 from .params import PAPER_PARAMS, QuadParams
 
 GUST_LAWS = ("zoh", "filtered", "sine", "none")
+#: readings of eq. (7)'s yaw term (``GustSpec.yaw``): the four drag moments summed as printed,
+#: or signed with eq. (1)'s rotor pattern U4 = k_M (W2^2 + W4^2 - W1^2 - W3^2)
+GUST_YAW = ("printed", "signed")
+YAW_SIGNS = (-1.0, 1.0, -1.0, 1.0)  # rotors 1..4, eq. (1)
 HOLD_EPS = 1e-9  # hold boundaries that fall on the step grid are taken exactly
 _EPS = HOLD_EPS
 # how the kernel samples a realization's nodes (icfg I_GUST): held values, linear
@@ -63,10 +67,13 @@ class GustSpec:
     tau: float = 0.5  # s, filtered correlation time
     filter_dt: float = 0.01  # s, filtered law's own grid
     sine_freq: float = 0.5  # Hz
+    yaw: str = "printed"  # eq. (7) yaw term: "printed" (docs/model.md #5) or "signed" (eq. 1)
 
     def __post_init__(self) -> None:
         if self.law not in GUST_LAWS:
             raise ValueError(f"unknown gust law {self.law!r}; allowed: {list(GUST_LAWS)}")
+        if self.yaw not in GUST_YAW:
+            raise ValueError(f"unknown gust yaw reading {self.yaw!r}; allowed: {list(GUST_YAW)}")
         if not (math.isfinite(self.amplitude) and self.amplitude >= 0):
             raise ValueError(f"gust amplitude must be finite and >= 0, got {self.amplitude!r}")
         for name in ("vw_std", "vp_std", "vp_min_frac"):
@@ -79,13 +86,18 @@ class GustSpec:
                 raise ValueError(f"gust {name} must be finite and > 0, got {v!r}")
 
 
-def gust_torque(vw: np.ndarray, vp: np.ndarray, params: QuadParams = PAPER_PARAMS) -> np.ndarray:
+def gust_torque(vw: np.ndarray, vp: np.ndarray, params: QuadParams = PAPER_PARAMS,
+                yaw: str = "printed") -> np.ndarray:
     """Torques (roll, pitch, yaw) in N m from rotor crosswind speeds vw (..., 4) and V_p (...).
 
     eq. (5) with f_m,i = 2 rho A V_p^2 (docs/model.md #2), in the cancellation-free form
     f_w,i = 2 rho A V_w^2 / (sqrt(1 + V_w^2/V_p^2) + 1); eq. (6) m_drag = rho A V_w^2 / 2;
-    eq. (7) roll (f_w4 - f_w2) l, pitch (f_w3 - f_w1) l, yaw sum of m_drag (docs/model.md #5).
+    eq. (7) roll (f_w4 - f_w2) l, pitch (f_w3 - f_w1) l, yaw sum of m_drag (``yaw="printed"``,
+    docs/model.md #5). ``yaw="signed"`` (our reading, not the print) gives the drag moments
+    eq. (1)'s rotor signs: yaw = -m_1 + m_2 - m_3 + m_4, zero mean for identical rotor winds.
     """
+    if yaw not in GUST_YAW:
+        raise ValueError(f"unknown gust yaw reading {yaw!r}; allowed: {list(GUST_YAW)}")
     vw = np.asarray(vw, dtype=float)
     vp = np.asarray(vp, dtype=float)[..., None]
     w2 = vw * vw
@@ -94,7 +106,10 @@ def gust_torque(vw: np.ndarray, vp: np.ndarray, params: QuadParams = PAPER_PARAM
     out = np.empty(vw.shape[:-1] + (3,))
     out[..., 0] = (fw[..., 3] - fw[..., 1]) * params.l
     out[..., 1] = (fw[..., 2] - fw[..., 0]) * params.l
-    out[..., 2] = drag.sum(axis=-1)
+    if yaw == "signed":
+        out[..., 2] = drag @ np.asarray(YAW_SIGNS)  # eq. (1) rotor pattern
+    else:
+        out[..., 2] = drag.sum(axis=-1)  # eq. (7) as printed
     return out
 
 
@@ -130,13 +145,13 @@ def gust_table(spec: GustSpec, seed: int, n_steps: int, dt: float,
         for j, t in enumerate((t0, tm, t1)):
             ph = 2.0 * math.pi * spec.sine_freq * t[:, None] + np.arange(4) * math.pi / 2.0
             vw = spec.vw_mean + math.sqrt(2.0) * spec.vw_std * np.sin(ph)
-            out[:, j] = gust_torque(vw, np.full(n_steps, params.v_hover), params)
+            out[:, j] = gust_torque(vw, np.full(n_steps, params.v_hover), params, spec.yaw)
         return spec.amplitude * out
     rng = np.random.default_rng(seed)
     if spec.law == "zoh":
         nseg = int(math.ceil(horizon / spec.hold - _EPS)) + 1
         vw, vp = _draw_speeds(spec, rng, nseg, params)
-        seg = gust_torque(vw, vp, params)
+        seg = gust_torque(vw, vp, params, spec.yaw)
         # right limit at the step start, value at the midpoint, left limit at the step end
         i0 = np.floor(t0 / spec.hold + _EPS).astype(int)
         im = np.floor(tm / spec.hold + _EPS).astype(int)
@@ -147,7 +162,7 @@ def gust_table(spec: GustSpec, seed: int, n_steps: int, dt: float,
     # filtered: continuous, linear interpolation of the torque on the law's own grid
     ng = int(math.ceil(horizon / spec.filter_dt - _EPS)) + 1
     vw, vp = _draw_speeds(spec, rng, ng, params)
-    tor = gust_torque(vw, vp, params)
+    tor = gust_torque(vw, vp, params, spec.yaw)
     grid = np.arange(ng) * spec.filter_dt
     for j, t in enumerate((t0, tm, t1)):
         for c in range(3):
@@ -181,7 +196,7 @@ def gust_nodes(spec: GustSpec, seed: int, n_steps: int, dt: float,
     if spec.law == "zoh":
         nseg = int(math.ceil(horizon / spec.hold - _EPS)) + 1
         vw, vp = _draw_speeds(spec, rng, nseg, params)
-        return GUST_HOLD, spec.hold, spec.amplitude * gust_torque(vw, vp, params)
+        return GUST_HOLD, spec.hold, spec.amplitude * gust_torque(vw, vp, params, spec.yaw)
     ng = int(math.ceil(horizon / spec.filter_dt - _EPS)) + 1
     vw, vp = _draw_speeds(spec, rng, ng, params)
-    return GUST_LINEAR, spec.filter_dt, spec.amplitude * gust_torque(vw, vp, params)
+    return GUST_LINEAR, spec.filter_dt, spec.amplitude * gust_torque(vw, vp, params, spec.yaw)
