@@ -1,4 +1,4 @@
-"""The `quadatt` command: simulate, tune, bench, leaderboard, evaluate-agent."""
+"""The `quadatt` command: simulate, tune, bench, leaderboard, evaluate-agent, paper."""
 from __future__ import annotations
 
 import argparse
@@ -8,6 +8,7 @@ import sys
 def build_parser() -> argparse.ArgumentParser:
     from . import bench, simulate, tune
     from .leaderboard import cli as leaderboard_cli
+    from .paper import cli as paper_cli
 
     p = argparse.ArgumentParser(prog="quadatt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -15,6 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_parser(sub)
     bench.add_parser(sub)
     leaderboard_cli.add_parser(sub)
+    paper_cli.add_parser(sub)
     return p
 
 
