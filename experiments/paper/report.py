@@ -414,7 +414,7 @@ MODEL_LINKS = [
 def markdown(ctx) -> str:
     cfg = ctx["cfg"]
     L = [f"# Ding & Li (2020) rerun: `quadatt paper`{' (QUICK)' if cfg.name == 'quick' else ''}",
-         "", f"**{cfg.label}.**", ""]
+         "", f"**{cfg.label.rstrip('.')}.**", ""]
     L += [f"Command: `{ctx['command']}`. " + ctx["provenance"], ""]
     L += ["Verdict rules (`experiments/paper/verdict.py`): a number of the paper is *reproduced* "
           f"when it lies within the tolerance of our median (max of {V.REL_TOL:.0%} relative and "
@@ -428,8 +428,11 @@ def markdown(ctx) -> str:
           "runs count as worse than any finite one.", ""]
     L += ["## Summary", "",
           "Settings as printed (no torque limits, tanh in sig, zoh gust, eq. (7)'s yaw as "
-          "printed, continuous robustness). Where a verdict changes under other settings, the "
-          "last column says so (details in [Sensitivity](#sensitivity)).", ""]
+          "printed, continuous robustness). Case 1 costs are put beside the paper's "
+          "\"normalized\" values as the channel mean of the three ITSEs (the task cost / 3) of "
+          "the final training cost; the sum and the cost relative to the Table 2 gains are in "
+          "the Case 1 section. Where a verdict changes under other settings, the last column "
+          "says so (details in [Sensitivity](#sensitivity)).", ""]
     L += table(["claim", "paper", "ours", "verdict", "changes under"],
                [[c["claim"], c["paper"], c["ours"], c["verdict"], ctx["flips"].get(c["id"], "")]
                 for c in ctx["summary"]])
@@ -798,7 +801,7 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
             rows.append([f"`{s.key}`", _short(cl["fig8-eso-low"]["v"]),
                          _short(cl["fig8-leso-high"]["v"]), _short(cl["fig8-decrease"]["v"]),
                          ", ".join(f"{c:.3g}" for c in an["cross"]) or "none",
-                         f"{an['me'][-1] - an['ml'][-1]:+.2f}", str(nd)])
+                         _g(an['me'][-1] - an['ml'][-1], "+.2f"), str(nd)])
         L += table(["setting", "ESO > LESO on [0.01, 1]", "LESO > ESO on [10, 100]",
                     "decreasing", "crossings", "ESO - LESO at 100 [pp]", "diverged episodes"],
                    rows)
