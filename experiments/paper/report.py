@@ -641,7 +641,7 @@ def write_report(store, cfg, cells_by, specs, refs, out_dir, command, prov) -> l
             sens_rows.append({"setting": k, **_flat(o)})
             if k != base and o["v"] != c["v"]:
                 flips.setdefault(cid, []).append(f"{k} ({o['v']})")
-    ctx["flips"] = {k: "; ".join(v) for k, v in flips.items()}
+    ctx["flips"] = {k: _group_flips(v) for k, v in flips.items()}
     ctx["sens_md"] = _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files,
                               missing)
     ctx["csv"]["claims.csv"] = [{**_flat(c), "changes_under": ctx["flips"].get(c["id"], "")}
@@ -654,6 +654,22 @@ def write_report(store, cfg, cells_by, specs, refs, out_dir, command, prov) -> l
     with open(os.path.join(out_dir, "REPORT.md"), "w") as f:
         f.write(markdown(ctx))
     return ["REPORT.md"] + files
+
+
+def _cell1(c) -> str:
+    """A compact Case 1 sensitivity cell: our median and the verdict."""
+    if c["id"] == "fig3-superior":
+        return f"**{c['verdict']}** ({c['ours']})"
+    return f"{c['ours'].split(' [')[0]}: {c['verdict']}"
+
+
+def _group_flips(items: list[str]) -> str:
+    """["a (x)", "b (x)", "c (y)"] -> "x: a, b; y: c" (settings grouped by the new verdict)."""
+    by: dict[str, list[str]] = {}
+    for it in items:
+        name, v = it.rsplit(" (", 1)
+        by.setdefault(v.rstrip(")"), []).append(name)
+    return "; ".join(f"{v} under {', '.join(names)}" for v, names in by.items())
 
 
 def _flat(c) -> dict:
@@ -758,13 +774,13 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
               "divided by 3) and the Table-1-derived torque limits (leaderboard task "
               "`paper-step-limited`).", ""]
         L += table(["variant"] + [sens1[0]["claims"][k]["claim"] for k in ids],
-                   [[row["label"]] + [f"{row['claims'][k]['ours']}: {row['claims'][k]['verdict']}"
-                                      if k in row["claims"] else "n/a" for k in ids]
-                    for row in sens1])
+                   [[row["label"]] + [_cell1(row["claims"][k]) if k in row["claims"] else "n/a"
+                                      for k in ids] for row in sens1])
     if sens3:
         L += ["### Case 3", "",
-              "Per setting: seeds diverged (NFTSMC / SMC / LADRC), roll RMSE medians, the "
-              "ordering claims, the robustness claim, the two RMSE ratios (66.67 %, 81.16 %) "
+              "Per setting: seeds diverged (NFTSMC / SMC / LADRC), roll RMSE medians and their "
+              "ranking (the paper's: NFTSMC < LADRC < SMC), the ordering claims, the robustness "
+              "claim, the two RMSE ratios (66.67 %, 81.16 %) "
               "and how many of the 12 Table 3 numbers are reproduced.", ""]
         rows = []
         for s in sets:
@@ -776,12 +792,15 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
             rm = " / ".join(_g(an["numbers"][("rmse", c)].ours.median, ".3g")
                             for c in C.CONTROLLERS)
             nrep = sum(v.verdict == V.REPRODUCED for v in an["numbers"].values())
-            rows.append([f"`{s.key}`: {s.label}", nd, rm, _short(cl["t3-order-rmse"]["v"]),
+            med = {SHORT[c]: an["numbers"][("rmse", c)].ours.median for c in C.CONTROLLERS}
+            rank = (" < ".join(sorted(med, key=lambda k: med[k]))
+                    if all(np.isfinite(list(med.values()))) else "n/a")
+            rows.append([f"`{s.key}`: {s.label}", nd, rm, rank, _short(cl["t3-order-rmse"]["v"]),
                          _short(cl["t3-order-me"]["v"]), _short(cl["t3-order-mean_e"]["v"]),
                          _short(cl["t3-robust"]["v"]),
                          f"{_short(cl['t3-ratio-smc-leso']['v'])}, "
                          f"{_short(cl['t3-ratio-ladrc']['v'])}", f"{nrep}/12"])
-        L += table(["setting", "diverged", "RMSE N / S / L", "RMSE order", "ME order",
+        L += table(["setting", "diverged", "RMSE N / S / L", "ranking", "RMSE order", "ME order",
                     "|MeanE| order", "robustness N < L", "ratios", "Table 3 reproduced"], rows)
         lim = [u for u in cfg.uniform_limits if f"uniform-{u:g}" in sens3]
         if len(lim) >= 2:
