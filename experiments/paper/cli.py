@@ -180,7 +180,8 @@ def run_paper(args, out=sys.stdout) -> int:
                       f"{res['status']} ({res['wall_s']:.1f} s)", file=out, flush=True)
         refs = ensure_refs(store, specs, cells_by, args.seed)
         argv = ["quadatt paper"] + (["--quick"] if args.quick else []) + \
-            ([f"--runs {args.runs}"] if args.runs else []) + [f"--out {args.out}"]
+            ([f"--runs {args.runs}"] if args.runs else []) + \
+            ([f"--store {args.store}"] if args.store else []) + [f"--out {args.out}"]
         files = R.write_report(store, cfg, cells_by, specs, refs, args.out, " ".join(argv),
                                provenance())
         print(f"report in {args.out}/ ({', '.join(files)}); {time.perf_counter() - t_start:.0f} s",

@@ -368,11 +368,12 @@ def fig_limits(sens3, limits, path):
         ax.axhline(float(p), lw=0.6, ls=":", color="k")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.set_xticks(limits, [f"{u:g}" for u in limits])
     ax.set_xlabel("uniform torque limit on all channels [N m]")
     ax.set_ylabel("Case 3 roll RMSE [rad]")
     ax.set_title("Case 3 roll RMSE vs torque limit (NaN: diverged); dotted: Table 3", fontsize=8)
     ax.legend(fontsize=7)
-    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.15, top=0.9)
+    fig.subplots_adjust(left=0.17, right=0.97, bottom=0.15, top=0.9)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
@@ -589,6 +590,7 @@ def write_report(store, cfg, cells_by, specs, refs, out_dir, command, prov) -> l
     n_done = sum(r["status"] == "done" for rs in rows_by.values() for r in rs)
     if n_done < n_cells:
         ctx["provenance"] += f" Case 1: {n_done} of {n_cells} cells in the store."
+    ctx["provenance"] += " " + _timing(store, rows_by)
     summary: list[dict] = []
     # ---- Case 1
     sens1 = []
@@ -661,6 +663,25 @@ def _cell1(c) -> str:
     if c["id"] == "fig3-superior":
         return f"**{c['verdict']}** ({c['ours']})"
     return f"{c['ours'].split(' [')[0]}: {c['verdict']}"
+
+
+def _timing(store, rows_by) -> str:
+    """Wall time of the stored work: Case 1 from the first cell's start to the last one's end
+    (and the sum of cell times), Cases 2-3 as the sum of their blocks."""
+    from datetime import datetime
+
+    rs = [r for rows in rows_by.values() for r in rows if r.get("started") and r.get("ended")]
+    out = []
+    if rs:
+        t0 = min(datetime.fromisoformat(r["started"]) for r in rs)
+        t1 = max(datetime.fromisoformat(r["ended"]) for r in rs)
+        out.append(f"Case 1: {len(rs)} cells, {(t1 - t0).total_seconds() / 60:.1f} min from the "
+                   f"first start to the last end (cell times sum to "
+                   f"{sum(r['wall_s'] for r in rs) / 3600:.2f} h; 2 shared cores).")
+    w = store.db.execute("SELECT COUNT(*), SUM(wall_s) FROM paper_evals").fetchone()
+    if w[0]:
+        out.append(f"Cases 2-3: {w[0]} stored blocks, {w[1] / 60:.1f} min of simulation.")
+    return " ".join(out)
 
 
 def _group_flips(items: list[str]) -> str:
@@ -817,10 +838,12 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
                 continue
             cl = {c["id"]: c for c in an["claims"]}
             nd = sum(int(an["arr"][o][1].sum()) for o in C.OBSERVERS)
+            anyd = np.any([an["arr"][o][1].any(axis=1) for o in C.OBSERVERS], axis=0)
+            nd = f"{nd} (from amplitude {an['amps'][int(np.argmax(anyd))]:.3g})" if nd else "0"
             rows.append([f"`{s.key}`", _short(cl["fig8-eso-low"]["v"]),
                          _short(cl["fig8-leso-high"]["v"]), _short(cl["fig8-decrease"]["v"]),
                          ", ".join(f"{c:.3g}" for c in an["cross"]) or "none",
-                         _g(an['me'][-1] - an['ml'][-1], "+.2f"), str(nd)])
+                         _g(an['me'][-1] - an['ml'][-1], "+.2f"), nd])
         L += table(["setting", "ESO > LESO on [0.01, 1]", "LESO > ESO on [10, 100]",
                     "decreasing", "crossings", "ESO - LESO at 100 [pp]", "diverged episodes"],
                    rows)
