@@ -24,19 +24,30 @@ __all__ = ["available", "make", "register", "minimize", "Box", "Optimizer", "rep
            "Result", "CallbackInfo"]
 
 # ---- the registered, configured optimizers -------------------------------------------------
+# FOA grid {Pan encoding, direct} x {fixed, adaptive step}: each pair changes one thing.
 register("foa", SmellFOA, step="fixed",
          description="Pan's FOA (2012), eq. (44)-(47), S = 1/Dist encoding, fixed step R = 1")
-register("foa-direct", DirectFOA, step="fixed",
-         description="FOA, direct encoding, radius shrinking geometrically 0.25 -> 1e-3")
 register("afoa", SmellFOA, step="adaptive",
-         description="AFOA (Ding & Li 2020), eq. (48)-(49), S = 1/Dist encoding")
+         description="AFOA (Ding & Li 2020), eq. (48)-(49) as printed (raw cost), "
+                     "S = 1/Dist encoding")
+register("foa-direct", DirectFOA, step="fixed",
+         description="FOA, direct encoding, constant radius h_unit * R = 0.02")
 register("afoa-direct", DirectFOA, step="adaptive",
-         description="AFOA step law eq. (48) on the direct encoding (h_unit = 0.02)")
-register("iga", IGA, description="real-coded GA, SBX + polynomial mutation, bounded "
-                                 "Srinivas-Patnaik adaptive probabilities, elitism")
+         description="AFOA step law eq. (48) on the direct encoding, radius h_unit * h")
+register("afoa-scaled", SmellFOA, step="adaptive", scale="first",
+         description="AFOA, eq. (48) on costs / first iteration's best (scale-free), "
+                     "S = 1/Dist encoding")
+register("afoa-direct-scaled", DirectFOA, step="adaptive", scale="first",
+         description="scale-free eq. (48) on the direct encoding")
+register("foa-direct-shrink", DirectFOA, step="shrink",
+         description="FOA, direct encoding, radius shrinking geometrically 0.25 -> 1e-3")
+register("iga", IGA, description="our reconstructed GA: SBX + polynomial mutation, rank-based "
+                                 "adaptive probabilities, no re-evaluation, safe elitism")
 register("random", RandomSearch, description="uniform random search")
 register("sobol", SobolSearch, description="scrambled Sobol' sequence")
-register("cmaes", CMAES, description="pycma CMA-ES in the unit cube with restarts")
+register("cmaes", CMAES, description="pycma CMA-ES in the unit cube, value-free restarts")
+register("cmaes-ipop", CMAES, incpopsize=2.0,
+         description="IPOP-CMA-ES: population doubled at each restart")
 register("de", DifferentialEvolution, description="DE/rand/1/bin, bounce-back")
 register("one-plus-one-es", OnePlusOneES, description="(1+1)-ES, 1/5th rule, restarts")
 register("nelder-mead", NelderMead, description="Nelder-Mead (adaptive coefficients), restarts")

@@ -172,6 +172,11 @@ class Optimizer:
 
     #: True when the optimizer can be pickled mid-run (else use :func:`replay`).
     picklable: bool = True
+    #: Invariance of the asks to the cost scale (tested for every registered name):
+    #: ``"monotone"`` -- the same asks when the costs go through any strictly increasing map
+    #: (only comparisons of costs are used); ``"scale"`` -- the same asks when the costs are
+    #: multiplied by a positive constant; ``"none"`` -- cost values enter the search.
+    invariance: str = "none"
 
     def __init__(self, dim, budget: int, seed=None):
         if isinstance(dim, Box):
@@ -221,7 +226,10 @@ class Optimizer:
         if self.stop():
             raise RuntimeError(f"optimizer has stopped ({self.stop()!r}); no more asks")
         U = np.asarray(self._ask(), dtype=float)
-        assert U.ndim == 2 and U.shape[1] == self.dim and U.shape[0] >= 1, U.shape
+        if U.ndim != 2 or U.shape[1] != self.dim or U.shape[0] < 1:
+            # a subclass contract, not user input, but it must survive python -O
+            raise RuntimeError(f"{type(self).__name__}._ask() must return shape (k >= 1, "
+                               f"{self.dim}), got {U.shape}")
         self._pending_full = U.shape[0]
         U = np.clip(U[: self.budget - self.n_evals], 0.0, 1.0)
         U.setflags(write=False)

@@ -25,6 +25,8 @@ class RandomParams:
 class RandomSearch(Optimizer):
     """Uniform i.i.d. points in the unit cube (``rng.random``), ``batch`` per ask."""
 
+    invariance = "monotone"
+
     def __init__(self, dim, budget, seed=None, **params):
         p = RandomParams(**params)
         super().__init__(dim, budget, seed)
@@ -56,6 +58,8 @@ class SobolSearch(Optimizer):
     The first ``2^m >= budget`` points are drawn at the first ask (``random_base2``, so no
     balance warning) and served ``batch`` at a time in sequence order.
     """
+
+    invariance = "monotone"
 
     def __init__(self, dim, budget, seed=None, **params):
         p = SobolParams(**params)
@@ -100,6 +104,8 @@ class DifferentialEvolution(Optimizer):
     greedy one-to-one selection (the trial wins ties). Batch: the initial population, then one
     trial per target.
     """
+
+    invariance = "monotone"
 
     def __init__(self, dim, budget, seed=None, **params):
         p = DEParams(**params)
@@ -167,6 +173,8 @@ class OnePlusOneES(Optimizer):
     strict improvement. The first ask of each restart evaluates the new start point.
     """
 
+    invariance = "monotone"
+
     def __init__(self, dim, budget, seed=None, **params):
         p = ESParams(**params)
         super().__init__(dim, budget, seed)
@@ -214,7 +222,9 @@ class OnePlusOneES(Optimizer):
 class NMParams:
     step: float = 0.25           # initial simplex edge, unit-cube units
     xtol: float = 1e-10          # restart when the simplex diameter falls below this
-    ftol: float = 1e-14          # ... or the cost spread of the simplex falls below this
+    ftol: float = 0.0            # ... or the cost spread of the simplex is <= this; 0 (default)
+                                 # restarts only on an exactly flat simplex, which keeps the
+                                 # asks invariant to increasing cost transforms; > 0 does not
 
     def __post_init__(self):
         check_range("step", self.step, 0, 1, lo_open=True)
@@ -229,13 +239,18 @@ class NelderMead(Optimizer):
     shrink ``delta = 1 - 1/d`` (for ``d = 1``: 1, 2, 0.5, 0.5); trial points are clipped to the
     cube. The batch is ``d + 1`` (initial simplex), 1 (reflection / expansion / contraction) or
     ``d`` (shrink). Restart from a uniform start point when the simplex diameter < ``xtol`` or
-    its cost spread <= ``ftol``.
+    its cost spread <= ``ftol`` (default 0: all vertices equal). Only cost comparisons are used,
+    so the asks are invariant to increasing transforms of the cost unless ``ftol > 0``.
     """
+
+    invariance = "monotone"
 
     def __init__(self, dim, budget, seed=None, **params):
         p = NMParams(**params)
         super().__init__(dim, budget, seed)
         self.params = p
+        if p.ftol > 0.0:
+            self.invariance = "none"     # a cost-spread threshold depends on the cost's units
         d = self.dim
         if d == 1:
             self.coef = (1.0, 2.0, 0.5, 0.5)

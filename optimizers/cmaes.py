@@ -5,8 +5,17 @@
 * pycma's normal draws are injected via the ``randn`` option (a picklable callable over
   ``self.rng``) and ``seed`` is NaN, so pycma never calls ``np.random.seed`` (its seed 0 would
   mean "from time") -- a test checks ``np.random.get_state()`` is unchanged by a run;
-* restarts (same population size, new ``x0`` from ``self.rng``) when pycma's own termination
-  criteria fire (``tolx``, ``tolfun``, ...) -- the budget is the only stop reason;
+* restarts (new ``x0`` from ``self.rng``) when pycma's own termination criteria fire -- the
+  budget is the only stop reason. ``incpopsize`` multiplies the population size at each restart
+  as pycma's ``fmin2(..., restarts=, incpopsize=2)`` does (``int(popsize * incpopsize + 1/2)``):
+  ``incpopsize=2`` is IPOP-CMA-ES (Auger & Hansen 2005), registered as ``cmaes-ipop``;
+* value-free termination, so the asks depend only on the ranking of the costs (invariance
+  ``"monotone"``, tested): pycma's value-based criteria ``tolfun``, ``tolfunhist``,
+  ``tolfunrel`` (cost ranges) and ``tolstagnation`` (medians of cost histories, which average two
+  values for even counts) are disabled, ``tolflatfitness`` is set out of reach; the restarts fire
+  on the step-size / coordinate criteria (``tolx``, ``tolupsigma``, ``tolconditioncov``,
+  ``noeffectaxis``, ``noeffectcoord``, ``tolfacupx``, ``tolxstagnation``). The CMA update itself
+  only uses the ranking;
 * the budget is exact: the last batch is cut to the remaining evaluations and not told to
   pycma (which needs a full population).
 """
@@ -17,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Optimizer, check_range
+from .base import Optimizer, check_int, check_range
 
 __all__ = ["CMAParams", "CMAES"]
 
@@ -37,9 +46,13 @@ class CMAParams:
     sigma0: float = 0.3          # initial step, unit-cube units
     popsize: int = 0             # 0 -> pycma default 4 + floor(3 ln d)
     x0: tuple | None = None      # start point in the cube; None -> uniform from the rng
+    incpopsize: float = 1.0      # population factor per restart (2 = IPOP), in [1, 4]
+    max_popsize: int = 4096      # IPOP stops growing the population here
 
     def __post_init__(self):
         check_range("sigma0", self.sigma0, 0, 1, lo_open=True)
+        check_range("incpopsize", self.incpopsize, 1, 4)
+        check_int("max_popsize", self.max_popsize, 2)
         if isinstance(self.popsize, bool) or not isinstance(self.popsize, (int, np.integer)) \
                 or self.popsize < 0 or self.popsize == 1:
             raise ValueError(f"popsize must be 0 (default) or an int >= 2, got {self.popsize!r}")
@@ -50,7 +63,10 @@ class CMAParams:
 
 
 class CMAES(Optimizer):
-    """pycma CMA-ES in ``[0, 1]^d`` with restarts; see the module docstring."""
+    """pycma CMA-ES in ``[0, 1]^d`` with restarts (IPOP if ``incpopsize > 1``); see the module
+    docstring."""
+
+    invariance = "monotone"
 
     def __init__(self, dim, budget, seed=None, **params):
         p = CMAParams(**params)
@@ -83,6 +99,11 @@ class CMAES(Optimizer):
             "verb_disp": 0,
             "maxfevals": np.inf,
             "tolflatfitness": 10**9,   # a flat batch is no reason to stop: the budget is
+            # value-free termination (invariance to increasing transforms of the cost)
+            "tolfun": 0.0,
+            "tolfunhist": 0.0,
+            "tolfunrel": 0.0,
+            "tolstagnation": 0,
         }
         self.es = cma.CMAEvolutionStrategy(x0, self.params.sigma0, opts)
 
@@ -100,3 +121,6 @@ class CMAES(Optimizer):
         if self.es.stop():
             self.restarts += 1
             self.es = None
+            if self.params.incpopsize > 1.0:                  # IPOP, as pycma's fmin2
+                self.popsize = min(int(self.popsize * self.params.incpopsize + 0.5),
+                                   self.params.max_popsize)

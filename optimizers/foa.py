@@ -29,19 +29,39 @@ Two encodings (so that the effect of the encoding and of the step law can be tol
     ``Dist = 1.2`` for ``h = 1``.
 
 ``DirectFOA`` (registry ``foa-direct``, ``afoa-direct``) -- the swarm location is the candidate
-    in the unit cube, flies ``u_i = reflect(u_axis + r (2 rand - 1))``. ``foa-direct`` shrinks
-    the radius geometrically over the budget ``r = r0 (r_min / r0)^(n_evals / budget)``;
-    ``afoa-direct`` uses eq. (48) with ``r = h_unit * h`` (``h_unit`` = unit-cube length of one
-    step unit; default 0.02 so ``h_min = 1`` is 2% of each side).
+    in the unit cube, flies ``u_i = reflect(u_axis + r (2 rand - 1))`` with ``r = h_unit * step``
+    (``h_unit`` = unit-cube length of one step unit, default 0.02): ``foa-direct`` uses the
+    fixed step ``R`` (``r = 0.02``), ``afoa-direct`` the eq. (48) step ``h`` (``r = 0.02 h``,
+    ``h >= h_min = 1``), so the pair differs only by the step law. ``step="shrink"`` (registry
+    ``foa-direct-shrink``, the earlier ``foa-direct``) shrinks the radius geometrically over the
+    budget, ``r = r0 (r_min / r0)^(n_evals / budget)``: a schedule, not a step law of FOA.
+
+The grid {Pan, direct} x {fixed, adaptive} -- ``foa``, ``afoa``, ``foa-direct``,
+``afoa-direct`` -- changes one thing per pair: ``foa`` vs ``foa-direct`` and ``afoa`` vs
+``afoa-direct`` isolate the encoding, ``foa`` vs ``afoa`` and ``foa-direct`` vs ``afoa-direct``
+isolate eq. (48).
 
 BestSmell reading in (48). We minimise a cost ``c``. Default ``smell="inverse"``: smell is
 ``1/c`` (maximised, as in (46)), so ``w_m / BestSmell = w_m |c_best|`` and the step shrinks
 towards ``h_min`` as the cost falls -- the behaviour the paper describes (large early steps,
 small late steps). ``smell="cost"``: BestSmell is the best cost itself, as printed, so a small
-cost gives a large step ``w_m / |c_best|``; it is capped at ``h_max``. ``BestSmell_{i-1}`` is the
-kept best (``Smell_best`` of (47)) after the previous iteration; before the first iteration
+cost gives a large step ``w_m / |c_best|``. Either way ``h`` is capped at ``h_max``.
+``best_smell`` says which cost is ``BestSmell_{i-1}``: ``"kept"`` (default) the kept best
+(``Smell_best`` of (47)) after the previous iteration; ``"iteration"`` the best smell among the
+previous iteration's flies, whether or not the swarm moved. Before the first iteration
 BestSmell is taken as 1 (so ``h = w_m + h_min``). ``T`` counts iterations from 1; ``T_max``
 (default 100 = 2000 evaluations / 20 flies) is not a stopping rule, the budget is.
+
+Cost scale. With the as-printed reading ``h`` depends on the raw cost: for costs ~1e-2 the
+adaptive term is ~0.01 and AFOA is FOA with ``h = h_min``; for costs >= ~1e3 (poor or diverged
+gains) ``h`` sits at ``h_max`` and Pan's flies land where ``S`` clips to ``u = 0``, so the swarm
+stops moving. ``scale="first"`` (registry ``afoa-scaled``, ``afoa-direct-scaled``) reads (48)
+on costs divided by the first iteration's best cost ``c_ref`` (the ratio rounded to 10
+significant digits, so a rescaled objective, whose ratio differs in the last bit, gives the
+same step): ``h = w_m (c_best / c_ref) exp(...) + h_min`` starts at ``w_m + h_min`` whatever
+the units and falls to ``h_min`` as the cost improves by orders of magnitude. Its asks are
+invariant to multiplying the costs by a positive constant (tested). Costs are assumed >= 0
+(``c_ref = 0`` gives the ratio 0 if ``c = 0``, else 1).
 """
 
 from __future__ import annotations
@@ -58,7 +78,7 @@ __all__ = ["FOAParams", "SmellFOA", "DirectFOA", "afoa_step"]
 @dataclass(frozen=True)
 class FOAParams:
     pop_size: int = 20          # G_s, flies per iteration (paper: 20)
-    step: str = "fixed"         # "fixed" (Pan, R or the shrinking radius) | "adaptive" (eq. 48)
+    step: str = "fixed"         # "fixed" (R) | "adaptive" (eq. 48) | "shrink" (DirectFOA only)
     R: float = 1.0              # fixed step of (44), (X, Y) units (SmellFOA)
     loc_lo: float = 1.0         # initial swarm location square [loc_lo, loc_hi]^2, (X, Y) units
     loc_hi: float = 10.0
@@ -72,13 +92,16 @@ class FOAParams:
     smell: str = "inverse"      # BestSmell reading: "inverse" (smell = 1/cost) | "cost"
     h_max: float = 1e3          # cap on h (only bites with smell="cost" and a tiny cost)
     h_unit: float = 0.02        # DirectFOA: unit-cube length of one step unit
+    best_smell: str = "kept"    # BestSmell_{i-1} of (48): "kept" best | best of last "iteration"
+    scale: str = "raw"          # (48) on "raw" costs | costs / first iteration's best ("first")
 
     def __post_init__(self):
         check_int("pop_size", self.pop_size, 1)
-        if self.step not in ("fixed", "adaptive"):
-            raise ValueError(f"step must be 'fixed' or 'adaptive', got {self.step!r}")
-        if self.smell not in ("inverse", "cost"):
-            raise ValueError(f"smell must be 'inverse' or 'cost', got {self.smell!r}")
+        for k, allowed in (("step", ("fixed", "adaptive", "shrink")),
+                           ("smell", ("inverse", "cost")), ("best_smell", ("kept", "iteration")),
+                           ("scale", ("raw", "first"))):
+            if getattr(self, k) not in allowed:
+                raise ValueError(f"{k} must be one of {allowed}, got {getattr(self, k)!r}")
         check_range("R", self.R, 0, None, lo_open=True)
         check_range("loc_lo", self.loc_lo, 0, None, lo_open=True)
         check_range("loc_hi", self.loc_hi, self.loc_lo, None, lo_open=True)
@@ -95,17 +118,31 @@ class FOAParams:
             raise ValueError(f"t_max must be an int >= 1, got {self.t_max!r}")
 
 
-def afoa_step(p: FOAParams, best_cost: float, T: int) -> float:
-    """Eq. (48): ``h = w_m / BestSmell * exp(-tau (T/T_max)^mu) + h_min`` (see module doc)."""
+def afoa_step(p: FOAParams, best_cost: float, T: int, ref_cost: float = np.nan) -> float:
+    """Eq. (48): ``h = w_m / BestSmell * exp(-tau (T/T_max)^mu) + h_min`` (see module doc).
+
+    ``best_cost`` is ``BestSmell_{i-1}`` as a cost (``inf`` before the first iteration);
+    ``ref_cost`` (the first iteration's best) is used only with ``p.scale == "first"``.
+    """
     if not np.isfinite(best_cost):
         inv_smell = 1.0                              # before the first iteration: BestSmell = 1
-    elif p.smell == "inverse":
-        inv_smell = abs(best_cost)                   # smell = 1/cost -> 1/BestSmell = |cost|
     else:
         c = abs(best_cost)
-        inv_smell = np.inf if c == 0.0 else 1.0 / c  # BestSmell = cost, as printed
+        if p.scale == "first":
+            r = abs(ref_cost)
+            c = (0.0 if c == 0.0 else 1.0) if r == 0.0 else float(f"{c / r:.9e}")
+        if p.smell == "inverse":
+            inv_smell = c                            # smell = 1/cost -> 1/BestSmell = |cost|
+        else:
+            inv_smell = np.inf if c == 0.0 else 1.0 / c  # BestSmell = cost, as printed
     h = p.w_m * inv_smell * np.exp(-p.tau * (T / p.t_max) ** p.mu) + p.h_min  # eq. (48)
     return float(min(h, p.h_max))
+
+
+def _invariance(p: FOAParams) -> str:
+    if p.step != "adaptive":
+        return "monotone"              # (46)-(47) only compare costs
+    return "scale" if p.scale == "first" else "none"
 
 
 class _FOABase(Optimizer):
@@ -115,7 +152,10 @@ class _FOABase(Optimizer):
         self.params = p
         self.T = 0                      # iterations completed
         self.swarm_cost = np.inf        # Smell_best of (47), as a cost (kept best)
+        self.iter_cost = np.inf         # best cost among the last iteration's flies
+        self.ref_cost = np.nan          # best cost of the first iteration (scale="first")
         self.h = np.nan                 # last step used (for inspection)
+        self.invariance = _invariance(p)
 
     @property
     def batch_size(self) -> int:
@@ -124,8 +164,21 @@ class _FOABase(Optimizer):
     def _step(self) -> float:
         p = self.params
         if p.step == "adaptive":
-            return afoa_step(p, self.swarm_cost, self.T + 1)
+            c = self.swarm_cost if p.best_smell == "kept" else self.iter_cost
+            return afoa_step(p, c, self.T + 1, self.ref_cost)
         return self._fixed_step()
+
+    def _move(self, costs) -> int | None:
+        """Best fly of (46); returns its index if it beats the kept best (47), else None."""
+        i = int(np.argmin(costs))                                    # eq. (46)
+        self.iter_cost = float(costs[i])
+        if self.T == 0:
+            self.ref_cost = self.iter_cost
+        self.T += 1
+        if costs[i] < self.swarm_cost:                               # eq. (47) + step 6
+            self.swarm_cost = float(costs[i])
+            return i
+        return None
 
 
 class SmellFOA(_FOABase):
@@ -138,6 +191,9 @@ class SmellFOA(_FOABase):
     def __init__(self, dim, budget, seed=None, **params):
         super().__init__(dim, budget, seed, **params)
         p = self.params
+        if p.step == "shrink":
+            raise ValueError("step='shrink' is a DirectFOA schedule; SmellFOA allows "
+                             "'fixed' or 'adaptive'")
         d = self.dim
         self.s_lo = 1.0 / (np.sqrt(2.0) * p.loc_hi)
         self.s_hi = 1.0 / (np.sqrt(2.0) * p.loc_lo)
@@ -161,22 +217,19 @@ class SmellFOA(_FOABase):
         return self.to_unit(self._X, self._Y)
 
     def _tell(self, U, costs) -> None:
-        # ---- best fly, eq. (46) -------------------------------------------------------
-        i = int(np.argmin(costs))
-        # ---- fly towards it if it beats the kept best, eq. (47) + step 6 -------------
-        if costs[i] < self.swarm_cost:
-            self.swarm_cost = float(costs[i])
+        # ---- best fly (46); fly there if it beats the kept best (47) -------------------
+        i = self._move(costs)
+        if i is not None:
             self.X_axis = self._X[i].copy()
             self.Y_axis = self._Y[i].copy()
-        self.T += 1
 
 
 class DirectFOA(_FOABase):
     """FOA with the direct encoding: the swarm location is the candidate in the unit cube.
 
-    ``step="fixed"``: radius shrinks geometrically from ``r0`` to ``r_min`` over the budget;
-    ``step="adaptive"``: radius ``h_unit * h`` with ``h`` from eq. (48).
-    Flies are reflected into the cube.
+    ``step="fixed"``: radius ``h_unit * R``; ``step="adaptive"``: radius ``h_unit * h`` with
+    ``h`` from eq. (48); ``step="shrink"``: radius shrinking geometrically from ``r0`` to
+    ``r_min`` over the budget. Flies are reflected into the cube.
     """
 
     def __init__(self, dim, budget, seed=None, **params):
@@ -186,21 +239,20 @@ class DirectFOA(_FOABase):
 
     def _fixed_step(self) -> float:
         p = self.params
-        return p.r0 * (p.r_min / p.r0) ** (self.n_evals / self.budget)
+        if p.step == "shrink":           # returned in unit-cube units, see _ask
+            return p.r0 * (p.r_min / p.r0) ** (self.n_evals / self.budget)
+        return p.R
 
     def _ask(self) -> np.ndarray:
         p = self.params
         n, d = p.pop_size, self.dim
         h = self._step()
-        self.h = r = h * p.h_unit if p.step == "adaptive" else h
+        self.h = r = h if p.step == "shrink" else h * p.h_unit
         self._U = reflect(self.u_axis + r * (2.0 * self.rng.random((n, d)) - 1.0))  # eq. (49)
         return self._U
 
     def _tell(self, U, costs) -> None:
-        # ---- best fly, eq. (46) -------------------------------------------------------
-        i = int(np.argmin(costs))
-        # ---- fly towards it if it beats the kept best, eq. (47) ----------------------
-        if costs[i] < self.swarm_cost:
-            self.swarm_cost = float(costs[i])
+        # ---- best fly (46); fly there if it beats the kept best (47) -------------------
+        i = self._move(costs)
+        if i is not None:
             self.u_axis = self._U[i].copy()
-        self.T += 1
