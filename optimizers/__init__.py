@@ -17,7 +17,8 @@ from .baselines import (DifferentialEvolution, NelderMead, OnePlusOneES, RandomS
 from .cmaes import CMAES
 from .foa import DirectFOA, SmellFOA
 from .ga import IGA
-from .registry import available, make, register
+from .peers import NevergradOptimizer, OptunaOptimizer, have
+from .registry import Spec, available, make, register, register_prefix
 from .rl import SB3Bandit
 
 __all__ = ["available", "make", "register", "minimize", "Box", "Optimizer", "replay",
@@ -54,3 +55,27 @@ register("nelder-mead", NelderMead, description="Nelder-Mead (adaptive coefficie
 register("ppo", SB3Bandit, algo="ppo", description="SB3 PPO on a one-step bandit")
 register("sac", SB3Bandit, algo="sac", description="SB3 SAC on a one-step bandit")
 register("td3", SB3Bandit, algo="td3", description="SB3 TD3 on a one-step bandit")
+
+# ---- peers (optional extra `peers`): listed only when the library is installed --------------
+if have("nevergrad"):
+    for _n, _d in (("NGOpt", "Nevergrad's algorithm selector (NGOpt)"),
+                   ("TwoPointsDE", "Nevergrad TwoPointsDE (DE, two-point crossover)"),
+                   ("PSO", "Nevergrad particle swarm")):
+        register(f"ng:{_n}", NevergradOptimizer, optimizer=_n, description=_d)
+
+
+def _ng_spec(rest: str) -> Spec:
+    """``ng:<Name>`` for any name in Nevergrad's registry (checked when built)."""
+    return Spec(f"ng:{rest}", NevergradOptimizer, {"optimizer": rest}, f"Nevergrad {rest}")
+
+
+register_prefix("ng:", _ng_spec)
+if have("optuna"):
+    register("optuna:tpe", OptunaOptimizer, sampler="tpe",
+             description="Optuna multivariate TPE (constant liar within a batch)")
+    if have("cmaes"):                      # Optuna's CmaEsSampler needs CyberAgent's cmaes
+        register("optuna:cmaes", OptunaOptimizer, sampler="cmaes",
+                 description="Optuna CMA-ES sampler")
+    if have("torch") and have("scipy"):
+        register("optuna:gp", OptunaOptimizer, sampler="gp",
+                 description="Optuna Gaussian-process sampler")

@@ -7,7 +7,7 @@ from typing import Any, Callable
 
 from .base import Optimizer
 
-__all__ = ["register", "make", "available", "spec"]
+__all__ = ["register", "register_prefix", "make", "available", "spec"]
 
 
 @dataclass(frozen=True)
@@ -19,6 +19,9 @@ class Spec:
 
 
 _REGISTRY: dict[str, Spec] = {}
+#: ``prefix -> resolver(rest) -> Spec``: names ``prefix + rest`` that are not registered are
+#: built on demand (e.g. ``ng:<any Nevergrad registry name>``); not listed by ``available()``.
+_PREFIXES: dict[str, Callable[[str], Spec]] = {}
 
 
 def register(name: str, factory: Callable[..., Optimizer], *, description: str = "",
@@ -35,16 +38,28 @@ def register(name: str, factory: Callable[..., Optimizer], *, description: str =
     _REGISTRY[name] = Spec(name, factory, dict(defaults), description)
 
 
+def register_prefix(prefix: str, resolver: Callable[[str], Spec]) -> None:
+    """Resolve unregistered names ``prefix + rest`` with ``resolver(rest) -> Spec`` (which
+    raises ValueError for an unknown ``rest``). Duplicate prefixes raise ValueError."""
+    if not isinstance(prefix, str) or not prefix.endswith(":"):
+        raise ValueError(f"prefix must be a str ending with ':', got {prefix!r}")
+    if prefix in _PREFIXES:
+        raise ValueError(f"prefix {prefix!r} is already registered")
+    _PREFIXES[prefix] = resolver
+
+
 def available() -> list[str]:
     """Registered names, in registration order."""
     return list(_REGISTRY)
 
 
 def spec(name: str) -> Spec:
-    try:
+    if name in _REGISTRY:
         return _REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown optimizer {name!r}; available: {available()}") from None
+    for prefix, resolver in _PREFIXES.items():
+        if isinstance(name, str) and name.startswith(prefix):
+            return resolver(name[len(prefix):])
+    raise ValueError(f"unknown optimizer {name!r}; available: {available()}")
 
 
 def make(name: str, dim=None, budget: int | None = None, seed=None, *, box=None,
