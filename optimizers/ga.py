@@ -25,8 +25,9 @@ so the best individual gets ``p_min`` (never 0, the original's stall), the media
 ``p_max``. ``p_c`` uses the better rank of the two parents of a pair, ``p_m`` the rank of the
 parent in the child's slot, as expected mutated variables per child (rate ``p_m / d``).
 Defaults ``pc`` in ``[0.6, 0.9]``, ``pm`` in ``[0.5, 2] / d``. Ranks make the probabilities robust
-to penalised members (one cost of 1e9 no longer drags the mean above every other member, which
-gave everyone ``p_max``) and make the whole IGA invariant to increasing transforms of the cost
+to penalised members (with costs, one member at 1e9 drags the mean far above every other
+member, so all of them get almost exactly ``p_min`` and the adaptivity vanishes) and make the
+whole IGA invariant to increasing transforms of the cost
 (tested). ``adapt="mean"`` keeps the value-based form on costs (minimisation; ``c_min``,
 ``c_mean`` of the population; ``c'`` the lower parent cost):
 

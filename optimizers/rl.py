@@ -45,9 +45,12 @@ action distribution and a scalar value), ``lr = 1e-3``, ``gamma = 0``. PPO: roll
 ``n_steps = 32`` evaluations (4 vector steps of 8; SB3's default 2048 would exceed the budget),
 minibatch 16, 4 epochs -> ~60 policy updates per 2000 evaluations; ``log_std_init = -1`` (std
 0.37 in action units, so the first rollouts do not pile on the faces of the cube). SAC/TD3:
-``learning_starts = min(100, budget // 10)`` uniform points, then one gradient step per 4
-evaluations (``train_freq = 1`` vector step of 8, ``gradient_steps = 2``; the replay buffer
-holds every evaluation, so more steps refit the same data), minibatch 64; SAC's entropy
+``learning_starts = min(100, budget // 10)`` uniform points, then one gradient step per
+evaluation (``train_freq = 1`` vector step of 8, ``gradient_steps = 8``), minibatch 64. Fewer
+steps are cheaper but learn less: on 4 x the 12-D shifted sphere at budget 2000 (median of 5
+seeds) SAC reached 0.67 / 0.24 / 0.017 and TD3 0.67 / 0.31 / 0.039 with 2 / 4 / 8 steps per
+vector step (random search 1.16), so the gradient steps are the learning and stay; what was
+cut is the per-point overhead around them (batched asks). SAC's entropy
 coefficient starts at 0.05 (SB3's 1.0 keeps the policy near maximum entropy -- random search --
 for the whole budget, since ``log alpha`` moves ~``lr`` per step); TD3 exploration noise std 0.1.
 """
@@ -186,7 +189,8 @@ class RLParams:
     n_epochs: int = 4             # PPO epochs per rollout
     log_std_init: float = -1.0    # PPO initial log std (action units)
     learning_starts: int = -1     # SAC/TD3; -1 -> min(100, budget // 10)
-    gradient_steps: int = 2       # SAC/TD3 gradient steps per vector step (n_envs evaluations)
+    gradient_steps: int = 0       # SAC/TD3 gradient steps per vector step; 0 -> n_envs (one
+                                  # per evaluation)
     ent_coef_init: float = 0.05   # SAC initial entropy coefficient (auto-tuned from there)
     action_noise: float = 0.1     # TD3 Gaussian exploration noise std (action units)
     reward: str = "log"           # "log" (standardised -log cost) | "raw" (-cost, for comparison)
@@ -199,7 +203,7 @@ class RLParams:
             raise ValueError(f"hidden must be a non-empty tuple of ints >= 1, got {self.hidden!r}")
         check_range("learning_rate", self.learning_rate, 0, None, lo_open=True)
         for k, lo in (("n_envs", 1), ("n_steps", 2), ("batch_size", 0), ("n_epochs", 1),
-                      ("learning_starts", -1), ("gradient_steps", 1)):
+                      ("learning_starts", -1), ("gradient_steps", 0)):
             check_int(k, getattr(self, k), lo)
         check_range("log_std_init", self.log_std_init, -20, 2)
         check_range("ent_coef_init", self.ent_coef_init, 0, None, lo_open=True)
@@ -302,7 +306,7 @@ class SB3Bandit(Optimizer):
             starts = p.learning_starts if p.learning_starts >= 0 else min(100, self.budget // 10)
             kw = dict(buffer_size=self.budget + n + 1, learning_starts=starts,
                       batch_size=p.batch_size or 64, train_freq=1,
-                      gradient_steps=p.gradient_steps, gamma=0.0,
+                      gradient_steps=p.gradient_steps or n, gamma=0.0,
                       policy_kwargs=dict(net_arch=net), **common)
             if p.algo == "sac":
                 model = sb3.SAC("MlpPolicy", env, ent_coef=f"auto_{p.ent_coef_init!r}", **kw)

@@ -9,6 +9,8 @@ import numpy as np
 
 DIM = 12
 RL_NAMES = {"ppo", "sac", "td3"}
+#: slow per evaluation (a learner or a surrogate model per ask): small test budgets
+SLOW_NAMES = RL_NAMES | {"ng:NGOpt", "optuna:tpe", "optuna:cmaes"}
 SHIFT = np.linspace(0.2, 0.8, DIM)   # optimum of the shifted sphere, spread over the cube
 
 
@@ -29,8 +31,16 @@ FUNCTIONS = {"sphere": sphere, "shifted_sphere": shifted_sphere, "rosenbrock": r
 
 
 def budget_for(name: str) -> int:
-    """Not a multiple of any natural batch; small for the (slow) RL agents."""
-    return 67 if name in RL_NAMES else 301
+    """Not a multiple of any natural batch; small for the slow ones (RL agents, surrogate
+    models); the Gaussian process refits on every ask (~2 s each), so its budget covers the
+    random start-up trials and one model-based trial."""
+    if name == "optuna:gp":
+        return 11
+    return 67 if name in SLOW_NAMES else 301
+
+
+def is_peer(name: str) -> bool:
+    return name.startswith(("ng:", "optuna:"))
 
 
 def run(opt, f, n_evals_max=None):

@@ -7,7 +7,7 @@ import pickle
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, FUNCTIONS, RL_NAMES, budget_for, run, shifted_sphere
+from opt_helpers import DIM, FUNCTIONS, RL_NAMES, SLOW_NAMES, budget_for, run, shifted_sphere
 
 import optimizers
 
@@ -16,23 +16,34 @@ NAMES = optimizers.available()
 # one out-of-range static parameter per registered optimizer (a new one must add its own)
 BAD_PARAM = {
     "foa": {"R": -1.0},
-    "foa-direct": {"r0": 0.0},
+    "foa-direct": {"R": 0.0},
     "afoa": {"w_m": 1.5},
     "afoa-direct": {"tau": 0.0},
+    "afoa-scaled": {"scale": "median"},
+    "afoa-direct-scaled": {"best_smell": "mean"},
+    "foa-direct-shrink": {"r0": 0.0},
     "iga": {"eta_c": -1.0},
     "random": {"batch": 0},
     "sobol": {"batch": 0},
     "cmaes": {"sigma0": 0.0},
+    "cmaes-ipop": {"incpopsize": 0.5},
     "de": {"F": 3.0},
     "one-plus-one-es": {"sigma0": -1.0},
     "nelder-mead": {"step": 2.0},
     "ppo": {"learning_rate": -1.0},
     "sac": {"hidden": ()},
     "td3": {"n_epochs": 0},
+    "ng:NGOpt": {"batch": 0},
+    "ng:TwoPointsDE": {"batch": 0},
+    "ng:PSO": {"batch": 0},
+    "optuna:tpe": {"batch": 0},
+    "optuna:cmaes": {"batch": 0},
+    "optuna:gp": {"batch": 0},
 }
 
 
 HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
+PICKLABLE = [n for n in NAMES if optimizers.registry.spec(n).factory.picklable]
 
 
 def make(name, seed=0, budget=None, **kw):
@@ -42,7 +53,7 @@ def make(name, seed=0, budget=None, **kw):
 
 
 def test_every_optimizer_has_a_bad_param_case():
-    assert set(BAD_PARAM) == set(NAMES)
+    assert set(NAMES) <= set(BAD_PARAM)
 
 
 @pytest.mark.parametrize("fname", sorted(FUNCTIONS))
@@ -111,7 +122,7 @@ def test_replay_refuses_a_diverging_log():
         optimizers.replay(lambda: make("de", seed=1), log)
 
 
-@pytest.mark.parametrize("name", [n for n in NAMES if n not in RL_NAMES])
+@pytest.mark.parametrize("name", PICKLABLE)
 def test_pickle_mid_run_continues_exactly(name):
     opt = make(name, seed=8)
     run(opt, shifted_sphere, n_evals_max=budget_for(name) // 2)
@@ -128,8 +139,8 @@ def test_pickle_mid_run_continues_exactly(name):
     assert np.array_equal(opt.recommend()[0], copy.recommend()[0])
 
 
-@pytest.mark.parametrize("name", sorted(RL_NAMES & set(NAMES)))
-def test_rl_refuses_pickle_and_points_to_replay(name):
+@pytest.mark.parametrize("name", [n for n in NAMES if n not in PICKLABLE])
+def test_unpicklable_refuse_pickle_and_point_to_replay(name):
     with make(name, seed=0) as opt:
         opt.tell(U := opt.ask(), shifted_sphere(U))
         with pytest.raises(TypeError, match="replay"):
@@ -211,7 +222,7 @@ def test_minimize_calls_objective_once_per_ask(name):
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("name", NAMES)
 def test_plateaus_and_ties_run_to_budget_without_warnings(name):
-    budget = 40 if name in RL_NAMES else 500
+    budget = 40 if name in SLOW_NAMES else 11 if name == "optuna:gp" else 500
     for f in (lambda X: np.ones(len(X)), lambda X: np.round(3.0 * np.sum(X, axis=1))):
         with make(name, seed=0, budget=budget) as opt:
             res = optimizers.minimize(f, opt)

@@ -29,10 +29,13 @@ def test_cmaes_solves_sphere_to_1e8_within_4000_and_leaves_global_rng_alone():
 
 
 # Thresholds on the 12-D shifted sphere (optimum linspace(0.2, 0.8, 12)), budget 2000, seeds
-# 0-2, every seed must pass. Measured (5 seeds, budget 2000): cmaes 1e-12..3e-11, de
-# 6e-4..4e-3, afoa-direct 3e-4..6e-4, afoa 0.22..1.1, random 0.21..0.31.
-THRESHOLDS = {"cmaes": 1e-9, "de": 1e-2, "afoa-direct": 2e-3, "iga": 1e-2,
-              "foa-direct": 1e-4, "one-plus-one-es": 1e-12, "nelder-mead": 1e-10}
+# 0-2, every seed must pass. Measured (5 seeds, budget 2000): cmaes 1e-12..3e-11, cmaes-ipop
+# 1e-12..2.5e-11, de 6e-4..4e-3, foa-direct 2.5e-4..6.8e-4, afoa-direct 2.6e-4..5.7e-4,
+# afoa-direct-scaled 3.5e-4..5.6e-4, foa-direct-shrink 2.6e-6..4.5e-6, iga 5.4e-4..2.4e-3,
+# afoa 0.22..1.1, afoa-scaled 0.23..0.75, random 0.21..0.31.
+THRESHOLDS = {"cmaes": 1e-9, "cmaes-ipop": 1e-9, "de": 1e-2, "afoa-direct": 2e-3,
+              "foa-direct": 2e-3, "afoa-direct-scaled": 2e-3, "iga": 1e-2,
+              "foa-direct-shrink": 1e-4, "one-plus-one-es": 1e-12, "nelder-mead": 1e-10}
 
 
 @pytest.mark.parametrize("name", sorted(THRESHOLDS))

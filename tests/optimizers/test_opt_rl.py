@@ -14,6 +14,7 @@ import optimizers
 RL = [n for n in ("ppo", "sac", "td3") if n in optimizers.available()]
 
 pytest.importorskip("stable_baselines3")  # skipped only if SB3 is truly missing
+pytestmark = pytest.mark.rl
 
 
 def _global_states():
@@ -81,14 +82,47 @@ def test_same_seed_same_asks_despite_caller_global_draws():
     assert all(np.array_equal(x, y) for x, y in zip(A, B)) and len(A) == len(B) == 30
 
 
-def test_ppo_rollout_is_scaled_to_the_budget():
+def test_ppo_rollout_is_scaled_to_the_budget_and_asks_batches():
     opt = optimizers.make("ppo", dim=DIM, budget=2000, seed=0)
     try:
         opt.tell(U := opt.ask(), shifted_sphere(U))
-        assert opt.model.n_steps == 32 and opt.model.n_steps < 2000
+        assert U.shape == (8, DIM) and opt.model.n_envs == 8
+        assert opt.model.n_steps * opt.model.n_envs == 32          # evaluations per rollout
         assert opt.model.batch_size == 16
     finally:
         opt.close()
+
+
+def test_reward_is_standardised_log_cost_of_the_first_batch():
+    from optimizers.rl import log_reward
+
+    assert log_reward([np.e, 1.0], 0.5, 2.0) == pytest.approx([-0.25, 0.25])
+    opt = optimizers.make("sac", dim=3, budget=100, seed=0)
+    try:
+        U = opt.ask()
+        c = np.exp(np.arange(len(U), dtype=float))                 # log costs 0..7
+        opt.tell(U, c)
+        assert opt.reward_m == pytest.approx(3.5) and opt.reward_s == pytest.approx(np.std(
+            np.arange(8.0)))
+        U = opt.ask()
+        opt.tell(U, np.full(len(U), 1e9))                          # penalised: reward ~ -5
+        assert opt.reward_m == pytest.approx(3.5)                  # frozen after the first batch
+    finally:
+        opt.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", RL)
+def test_beats_random_search_on_a_smooth_12d_problem(name):
+    # median of 5 seeds at budget 2000 on 4 x the shifted sphere (costs ~1e-2..10)
+    def f(X):
+        return 4.0 * shifted_sphere(X)
+
+    def med(n):
+        return np.median([optimizers.minimize(f, optimizers.make(
+            n, dim=DIM, budget=2000, seed=s)).cost for s in range(5)])
+
+    assert med(name) < 0.8 * med("random")
 
 
 @pytest.mark.parametrize("name", RL)

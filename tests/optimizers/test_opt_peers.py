@@ -1,0 +1,89 @@
+"""Nevergrad and Optuna peers (optional extra `peers`): threads, global RNGs, names, budget."""
+
+from __future__ import annotations
+
+import random
+import threading
+
+import numpy as np
+import pytest
+from opt_helpers import DIM, budget_for, run, shifted_sphere
+
+import optimizers
+from optimizers.registry import _REGISTRY
+
+PEERS = [n for n in optimizers.available() if n.startswith(("ng:", "optuna:"))]
+
+
+def _globals():
+    return random.getstate(), np.random.get_state()
+
+
+def _same(a, b):
+    return a[0] == b[0] and np.array_equal(a[1][1], b[1][1]) and a[1][2:] == b[1][2:]
+
+
+@pytest.mark.parametrize("name", PEERS)
+def test_no_thread_and_no_global_rng_change_left_behind(name):
+    n0 = threading.active_count()
+    before = _globals()
+    with optimizers.make(name, dim=DIM, budget=budget_for(name), seed=1) as opt:
+        np.random.seed(99)                      # a hostile caller between asks
+        U = opt.ask()
+        opt.tell(U, shifted_sphere(U))
+        before = _globals()
+        run(opt, shifted_sphere)
+        assert opt.n_evals == budget_for(name)
+        assert _same(before, _globals())
+    assert threading.active_count() == n0
+
+
+def test_nevergrad_any_registry_name_and_unknown_names():
+    pytest.importorskip("nevergrad")
+    assert "ng:NGOpt" in optimizers.available()
+    assert "ng:OnePlusOne" not in optimizers.available()      # built on demand, not listed
+    n0 = threading.active_count()
+    for name in ("ng:OnePlusOne", "ng:Cobyla"):                # Cobyla: scipy in a thread
+        with optimizers.make(name, dim=4, budget=30, seed=0) as opt:
+            res = optimizers.minimize(shifted_sphere_4, opt)
+        assert res.n_evals == 30 and threading.active_count() == n0
+    assert optimizers.make("ng:Cobyla", dim=4, budget=5, seed=0).batch_size == 1
+    with pytest.raises(ValueError, match="unknown nevergrad optimizer 'NoSuchThing'"):
+        optimizers.make("ng:NoSuchThing", dim=4, budget=30, seed=0)
+    with pytest.raises(ValueError, match="already registered"):
+        optimizers.register("ng:NGOpt", optimizers.NevergradOptimizer)
+    with pytest.raises(ValueError, match="prefix 'ng:' is already registered"):
+        optimizers.register_prefix("ng:", lambda rest: None)
+    assert "ng:NGOpt" in _REGISTRY
+
+
+def shifted_sphere_4(X):
+    return np.sum((np.asarray(X) - 0.3) ** 2, axis=1)
+
+
+def test_nevergrad_recommendation_is_the_best_evaluated_point():
+    pytest.importorskip("nevergrad")
+    with optimizers.make("ng:NGOpt", dim=DIM, budget=60, seed=2) as opt:
+        asks = run(opt, shifted_sphere)
+        allU = np.concatenate(asks)
+        u, c = opt.recommend()
+    assert any(np.array_equal(u, r) for r in allU) and c == shifted_sphere(allU).min()
+
+
+def test_optuna_logging_is_restored():
+    optuna = pytest.importorskip("optuna")
+    level = optuna.logging.get_verbosity()
+    with optimizers.make("optuna:tpe", dim=3, budget=12, seed=0) as opt:
+        optimizers.minimize(shifted_sphere_4, opt)
+    assert optuna.logging.get_verbosity() == level
+
+
+def test_missing_library_names_the_extra(monkeypatch):
+    import optimizers.peers as peers
+
+    real = peers.importlib.util.find_spec
+    monkeypatch.setattr(peers.importlib.util, "find_spec",
+                        lambda n, *a: None if n in ("nevergrad", "optuna") else real(n, *a))
+    for cls, kw in ((optimizers.NevergradOptimizer, {}), (optimizers.OptunaOptimizer, {})):
+        with pytest.raises(ImportError, match=r"pip install 'quad-att-env\[peers\]'"):
+            cls(3, 10, 0, **kw)
