@@ -12,8 +12,7 @@ Knows nothing of quadrotors: never imports ``quad_att_env`` or ``experiments``.
 from __future__ import annotations
 
 from .base import Box, CallbackInfo, Optimizer, Result, minimize, replay
-from .baselines import (DifferentialEvolution, NelderMead, OnePlusOneES, RandomSearch,
-                        SobolSearch)
+from .baselines import DifferentialEvolution, NelderMead, OnePlusOneES, RandomSearch, SobolSearch
 from .cmaes import CMAES
 from .foa import DirectFOA, SmellFOA
 from .ga import IGA

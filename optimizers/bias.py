@@ -40,7 +40,7 @@ def structural_bias(name: str, dim: int = 12, budget: int = 1000,
     for s in seeds:
         noise = np.random.default_rng([int(s), 0x5EED])     # separate from the optimizer's
         opt = make(name, dim=dim, budget=budget, seed=int(s), **params)
-        res = minimize(lambda X: noise.random(X.shape[0]), opt)
+        res = minimize(lambda X, noise=noise: noise.random(X.shape[0]), opt)
         best.append(res.u)
     pooled = np.concatenate(best)
     ks = stats.kstest(pooled, "uniform")

@@ -24,7 +24,8 @@ Two encodings (so that the effect of the encoding and of the step law can be tol
     random locations in the square give ``Dist ~ 8``, ``u ~ 0.08``. The search therefore
     clusters near the ``u = 0`` corner: on a pure-noise objective its best points sit at mean
     normalised position ~0.12 (unbiased: 0.5; the notes report 0.087 for another
-    implementation); see ``optimizers.bias`` and ``docs/structural_bias.md``. Steps ``R`` and ``h`` are in ``(X, Y)`` units: one step moves
+    implementation); see ``optimizers.bias`` and ``docs/structural_bias.md``. Steps ``R`` and
+    ``h`` are in ``(X, Y)`` units: one step moves
     ``u`` by about ``h / (Dist^2 (s_hi - s_lo))``, i.e. ~0.02 at ``Dist = 8`` and ~1 at
     ``Dist = 1.2`` for ``h = 1``.
 

@@ -187,7 +187,7 @@ class NevergradOptimizer(_Peer):
     def _tell(self, U, costs) -> None:
         with self._own_globals(), warnings.catch_warnings():
             warnings.simplefilter("ignore")     # e.g. "budget exhausted" from portfolios
-            for cand, c in zip(self._pending_cands, costs):
+            for cand, c in zip(self._pending_cands, costs, strict=True):
                 self.ng.tell(cand, float(c))
         self._pending_cands = []
 
@@ -256,7 +256,7 @@ class OptunaOptimizer(_Peer):
 
     def _tell(self, U, costs) -> None:
         with self._own_globals(), _quiet_optuna(self._optuna):
-            for t, c in zip(self._pending_cands, costs):
+            for t, c in zip(self._pending_cands, costs, strict=True):
                 self.study.tell(t, float(c))
         self._pending_cands = []
 

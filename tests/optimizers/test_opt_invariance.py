@@ -27,7 +27,7 @@ def asks(name, f, dim=DIM, budget=None, **kw):
 
 
 def same(A, B):
-    return len(A) == len(B) and all(np.array_equal(a, b) for a, b in zip(A, B))
+    return len(A) == len(B) and all(np.array_equal(a, b) for a, b in zip(A, B, strict=True))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -94,7 +94,7 @@ def test_direct_fixed_and_adaptive_differ_only_by_eq48():
     fixed = optimizers.make("foa-direct", dim=DIM, budget=40, seed=3)
     adapt = optimizers.make("afoa-direct", dim=DIM, budget=40, seed=3)
     assert np.array_equal(fixed.u_axis, adapt.u_axis)
-    U = fixed.ask()
+    fixed.ask()
     assert fixed.h == 0.02                                      # h_unit * R
     assert adapt.ask() is not None and adapt.h == pytest.approx(0.02 * (0.8 * 1.0 + 1.0))
 

@@ -80,12 +80,12 @@ def test_exact_budget_and_points_in_cube(name, fname):
 def test_same_seed_same_asks_different_seed_different(name):
     with make(name, seed=11) as a, make(name, seed=11) as b, make(name, seed=12) as c:
         A, B, C = run(a, shifted_sphere), run(b, shifted_sphere), run(c, shifted_sphere)
-    assert len(A) == len(B) and all(np.array_equal(x, y) for x, y in zip(A, B))
+    assert len(A) == len(B) and all(np.array_equal(x, y) for x, y in zip(A, B, strict=True))
     assert not np.array_equal(np.concatenate(A), np.concatenate(C))
     gen = np.random.default_rng(11)
     with make(name, seed=gen) as d:                    # a Generator is accepted as the seed
         D = run(d, shifted_sphere)
-    assert all(np.array_equal(x, y) for x, y in zip(A, D))
+    assert all(np.array_equal(x, y) for x, y in zip(A, D, strict=True))
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -106,9 +106,10 @@ def test_replay_restores_exactly(name):
         best = resumed.recommend()
     asks = [U for U, _ in log] + rest
     assert len(part.log) == len(log) and all(
-        np.array_equal(a, b) and np.array_equal(c, d) for (a, c), (b, d) in zip(part.log, log))
+        np.array_equal(a, b) and np.array_equal(c, d)
+        for (a, c), (b, d) in zip(part.log, log, strict=True))
     assert len(asks) == len(full_asks)
-    assert all(np.array_equal(x, y) for x, y in zip(asks, full_asks))
+    assert all(np.array_equal(x, y) for x, y in zip(asks, full_asks, strict=True))
     assert np.array_equal(best[0], full_best[0]) and best[1] == full_best[1]
 
 
@@ -134,7 +135,8 @@ def test_pickle_mid_run_continues_exactly(name):
         o.tell(U, shifted_sphere(U))
     ra, rb, rc = run(opt, shifted_sphere), run(copy, shifted_sphere), run(state, shifted_sphere)
     assert len(ra) == len(rb) == len(rc) > 0
-    assert all(np.array_equal(x, y) and np.array_equal(x, z) for x, y, z in zip(ra, rb, rc))
+    assert all(np.array_equal(x, y) and np.array_equal(x, z)
+               for x, y, z in zip(ra, rb, rc, strict=True))
     assert opt.recommend()[1] == copy.recommend()[1] == state.recommend()[1]
     assert np.array_equal(opt.recommend()[0], copy.recommend()[0])
 

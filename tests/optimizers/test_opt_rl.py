@@ -79,7 +79,8 @@ def test_same_seed_same_asks_despite_caller_global_draws():
         U = b.ask()
         B.append(U.copy())
         b.tell(U, shifted_sphere(np.tile(U, 3)))
-    assert all(np.array_equal(x, y) for x, y in zip(A, B)) and len(A) == len(B) == 30
+    assert all(np.array_equal(x, y) for x, y in zip(A, B, strict=True)) and len(A) == len(B) == 4
+    assert sum(len(U) for U in A) == 30                # batches of 8, the last one cut to 6
 
 
 def test_ppo_rollout_is_scaled_to_the_budget_and_asks_batches():
@@ -130,4 +131,4 @@ def test_tiny_budgets_are_exact(name):
     for budget in (1, 2, 5, 20):
         res = optimizers.minimize(lambda X: np.sum(X**2, axis=1),
                                   optimizers.make(name, dim=3, budget=budget, seed=0))
-        assert res.n_evals == res.n_calls == budget
+        assert res.n_evals == budget and res.n_calls == -(-budget // 8)
