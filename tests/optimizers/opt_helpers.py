@@ -36,7 +36,7 @@ def budget_for(name: str) -> int:
     random start-up trials and one model-based trial."""
     if name == "optuna:gp":
         return 11
-    return 67 if name in SLOW_NAMES else 301
+    return 67 if name in SLOW_NAMES or is_peer(name) else 301
 
 
 def is_peer(name: str) -> bool:

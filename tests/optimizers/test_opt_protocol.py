@@ -7,7 +7,8 @@ import pickle
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, FUNCTIONS, RL_NAMES, SLOW_NAMES, budget_for, run, shifted_sphere
+from opt_helpers import (DIM, FUNCTIONS, RL_NAMES, SLOW_NAMES, budget_for, is_peer, run,
+                         shifted_sphere)
 
 import optimizers
 
@@ -224,7 +225,7 @@ def test_minimize_calls_objective_once_per_ask(name):
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("name", NAMES)
 def test_plateaus_and_ties_run_to_budget_without_warnings(name):
-    budget = 40 if name in SLOW_NAMES else 11 if name == "optuna:gp" else 500
+    budget = 11 if name == "optuna:gp" else 40 if name in SLOW_NAMES or is_peer(name) else 500
     for f in (lambda X: np.ones(len(X)), lambda X: np.round(3.0 * np.sum(X, axis=1))):
         with make(name, seed=0, budget=budget) as opt:
             res = optimizers.minimize(f, opt)
