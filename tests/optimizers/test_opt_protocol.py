@@ -7,8 +7,16 @@ import pickle
 
 import numpy as np
 import pytest
-from opt_helpers import (DIM, FUNCTIONS, RL_NAMES, SLOW_NAMES, budget_for, is_peer, run,
-                         shifted_sphere)
+from opt_helpers import (
+    DIM,
+    FUNCTIONS,
+    RL_NAMES,
+    SLOW_NAMES,
+    budget_for,
+    is_peer,
+    run,
+    shifted_sphere,
+)
 
 import optimizers
 
