@@ -127,10 +127,13 @@ def sbx(rng: np.random.Generator, y1: np.ndarray, y2: np.ndarray, eta: float,
 
 
 def polynomial_mutation(rng: np.random.Generator, y: np.ndarray, rate: np.ndarray, eta: float,
-                        lo: float = 0.0, hi: float = 1.0) -> np.ndarray:
-    """Bounded polynomial mutation of ``y (n, d)`` with per-row variable rate ``rate (n,)``."""
+                        lo: float = 0.0, hi: float = 1.0, force=None) -> np.ndarray:
+    """Bounded polynomial mutation of ``y (n, d)`` with per-row variable rate ``rate (n,)``;
+    ``force`` (``(n,)`` column indices, optional) names one variable per row always mutated."""
     n, d = y.shape
     mut = rng.random((n, d)) < rate[:, None]
+    if force is not None:
+        mut[np.arange(n), force] = True
     u = rng.random((n, d))
     d1 = (y - lo) / (hi - lo)
     d2 = (hi - y) / (hi - lo)
@@ -182,10 +185,9 @@ class IGA(Optimizer):
                     x = self.rng.random(d)
                     self.n_uniform += 1
                     continue
-                y = polynomial_mutation(self.rng, x[None], np.array([1.0 / d]), p.eta_m)[0]
-                k = int(self.rng.integers(d))          # force one coordinate to move
-                y[k] = polynomial_mutation(self.rng, x[None, k:k + 1], np.ones(1), p.eta_m)[0, 0]
-                x = y
+                k = self.rng.integers(d, size=1)       # force one coordinate to move
+                x = polynomial_mutation(self.rng, x[None], np.array([1.0 / d]), p.eta_m,
+                                        force=k)[0]
                 tries += 1
                 self.n_remutated += tries == 1
             children[j] = x
