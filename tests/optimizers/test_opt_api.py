@@ -160,3 +160,27 @@ def test_missing_sb3_names_the_extra(monkeypatch):
                         lambda n, *a: None if n == "stable_baselines3" else real(n, *a))
     with pytest.raises(ImportError, match=r"pip install 'quad-att-env\[rl\]'"):
         optimizers.make("ppo", dim=3, budget=10, seed=0)
+
+
+def test_wrong_ask_shape_of_a_subclass_is_a_runtime_error_not_an_assert():
+    class Bad(optimizers.Optimizer):
+        batch_size = 1
+
+        def _ask(self):
+            return np.zeros((2, self.dim + 1))
+
+    with pytest.raises(RuntimeError, match=r"Bad\._ask\(\) must return shape \(k >= 1, 3\), "
+                                           r"got \(2, 4\)"):
+        Bad(3, 10, 0).ask()
+
+
+def test_make_builds_any_prefixed_name_without_listing_it():
+    from optimizers.registry import _PREFIXES, Spec
+
+    _PREFIXES["test:"] = lambda rest: Spec(f"test:{rest}", optimizers.registry.spec(
+        "random").factory, {"batch": int(rest)})
+    try:
+        assert optimizers.make("test:3", dim=2, budget=9, seed=0).ask().shape == (3, 2)
+        assert "test:3" not in optimizers.available()
+    finally:
+        _PREFIXES.pop("test:")
