@@ -37,6 +37,7 @@ from __future__ import annotations
 import importlib.util
 import logging
 import random
+import threading
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -170,6 +171,7 @@ class NevergradOptimizer(_Peer):
         cls = ng.optimizers.registry[name]
         # sequential-only optimizers (Cobyla, Powell, BO, ...) refuse num_workers > 1
         self._batch = 1 if getattr(cls, "no_parallelization", False) else self.params.batch
+        self._threads: set = set()      # every messaging thread a library call started
         with self._own_globals():
             param = ng.p.Array(shape=(self.dim,), lower=0.0, upper=1.0)
             param.random_state = np.random.RandomState(self.lib_seed)
@@ -179,13 +181,28 @@ class NevergradOptimizer(_Peer):
     def batch_size(self) -> int:
         return self._batch
 
+    @contextmanager
+    def _library_call(self):
+        """Own globals, and remember the messaging threads started meanwhile: some are not
+        reachable from the optimizer afterwards (e.g. those of a metamodel's inner optimizer
+        when the call raised), and a live one would keep the interpreter from exiting."""
+        from nevergrad.optimization.recaster import _MessagingThread  # noqa: PLC0415
+
+        before = set(threading.enumerate())
+        try:
+            with self._own_globals():
+                yield
+        finally:
+            self._threads.update(t for t in threading.enumerate()
+                                 if t not in before and isinstance(t, _MessagingThread))
+
     def _ask(self) -> np.ndarray:
-        with self._own_globals():
+        with self._library_call():
             self._pending_cands = [self.ng.ask() for _ in range(self._batch)]
         return np.array([c.value for c in self._pending_cands], dtype=float)
 
     def _tell(self, U, costs) -> None:
-        with self._own_globals(), warnings.catch_warnings():
+        with self._library_call(), warnings.catch_warnings():
             warnings.simplefilter("ignore")     # e.g. "budget exhausted" from portfolios
             for cand, c in zip(self._pending_cands, costs, strict=True):
                 self.ng.tell(cand, float(c))
@@ -200,6 +217,11 @@ class NevergradOptimizer(_Peer):
                 mt.stop()
                 mt._thread.join(timeout=10.0)
                 o._messaging_thread = None
+        for t in list(getattr(self, "_threads", ())):
+            if t.is_alive():
+                t.stop()
+                t.join(timeout=10.0)
+            self._threads.discard(t)
 
 
 # ================================================================================================

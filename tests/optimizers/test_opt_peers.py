@@ -87,3 +87,16 @@ def test_missing_library_names_the_extra(monkeypatch):
     for cls, kw in ((optimizers.NevergradOptimizer, {}), (optimizers.OptunaOptimizer, {})):
         with pytest.raises(ImportError, match=r"pip install 'quad-att-env\[peers\]'"):
             cls(3, 10, 0, **kw)
+
+
+def test_a_crash_inside_nevergrad_leaves_no_thread():
+    # nevergrad 1.0.12 + numpy 2.x: NGOpt's metamodel raises TypeError inside ask once it
+    # fits (budget 500, 12-D); its inner optimizer's thread is then unreachable from NGOpt
+    pytest.importorskip("nevergrad")
+    n0 = threading.active_count()
+    opt = optimizers.make("ng:NGOpt", dim=DIM, budget=500, seed=0)
+    try:
+        optimizers.minimize(shifted_sphere, opt)
+    except TypeError:
+        pass
+    assert threading.active_count() == n0
