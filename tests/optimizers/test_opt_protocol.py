@@ -7,7 +7,16 @@ import pickle
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, FUNCTIONS, RL_NAMES, budget_for, run, shifted_sphere
+from opt_helpers import (
+    DIM,
+    FUNCTIONS,
+    RL_NAMES,
+    SLOW_NAMES,
+    budget_for,
+    is_peer,
+    run,
+    shifted_sphere,
+)
 
 import optimizers
 
@@ -16,23 +25,34 @@ NAMES = optimizers.available()
 # one out-of-range static parameter per registered optimizer (a new one must add its own)
 BAD_PARAM = {
     "foa": {"R": -1.0},
-    "foa-direct": {"r0": 0.0},
+    "foa-direct": {"R": 0.0},
     "afoa": {"w_m": 1.5},
     "afoa-direct": {"tau": 0.0},
+    "afoa-scaled": {"scale": "median"},
+    "afoa-direct-scaled": {"best_smell": "mean"},
+    "foa-direct-shrink": {"r0": 0.0},
     "iga": {"eta_c": -1.0},
     "random": {"batch": 0},
     "sobol": {"batch": 0},
     "cmaes": {"sigma0": 0.0},
+    "cmaes-ipop": {"incpopsize": 0.5},
     "de": {"F": 3.0},
     "one-plus-one-es": {"sigma0": -1.0},
     "nelder-mead": {"step": 2.0},
     "ppo": {"learning_rate": -1.0},
     "sac": {"hidden": ()},
     "td3": {"n_epochs": 0},
+    "ng:NGOpt": {"batch": 0},
+    "ng:TwoPointsDE": {"batch": 0},
+    "ng:PSO": {"batch": 0},
+    "optuna:tpe": {"batch": 0},
+    "optuna:cmaes": {"batch": 0},
+    "optuna:gp": {"batch": 0},
 }
 
 
 HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
+PICKLABLE = [n for n in NAMES if optimizers.registry.spec(n).factory.picklable]
 
 
 def make(name, seed=0, budget=None, **kw):
@@ -42,7 +62,7 @@ def make(name, seed=0, budget=None, **kw):
 
 
 def test_every_optimizer_has_a_bad_param_case():
-    assert set(BAD_PARAM) == set(NAMES)
+    assert set(NAMES) <= set(BAD_PARAM)
 
 
 @pytest.mark.parametrize("fname", sorted(FUNCTIONS))
@@ -69,12 +89,12 @@ def test_exact_budget_and_points_in_cube(name, fname):
 def test_same_seed_same_asks_different_seed_different(name):
     with make(name, seed=11) as a, make(name, seed=11) as b, make(name, seed=12) as c:
         A, B, C = run(a, shifted_sphere), run(b, shifted_sphere), run(c, shifted_sphere)
-    assert len(A) == len(B) and all(np.array_equal(x, y) for x, y in zip(A, B))
+    assert len(A) == len(B) and all(np.array_equal(x, y) for x, y in zip(A, B, strict=True))
     assert not np.array_equal(np.concatenate(A), np.concatenate(C))
     gen = np.random.default_rng(11)
     with make(name, seed=gen) as d:                    # a Generator is accepted as the seed
         D = run(d, shifted_sphere)
-    assert all(np.array_equal(x, y) for x, y in zip(A, D))
+    assert all(np.array_equal(x, y) for x, y in zip(A, D, strict=True))
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -95,9 +115,10 @@ def test_replay_restores_exactly(name):
         best = resumed.recommend()
     asks = [U for U, _ in log] + rest
     assert len(part.log) == len(log) and all(
-        np.array_equal(a, b) and np.array_equal(c, d) for (a, c), (b, d) in zip(part.log, log))
+        np.array_equal(a, b) and np.array_equal(c, d)
+        for (a, c), (b, d) in zip(part.log, log, strict=True))
     assert len(asks) == len(full_asks)
-    assert all(np.array_equal(x, y) for x, y in zip(asks, full_asks))
+    assert all(np.array_equal(x, y) for x, y in zip(asks, full_asks, strict=True))
     assert np.array_equal(best[0], full_best[0]) and best[1] == full_best[1]
 
 
@@ -111,7 +132,7 @@ def test_replay_refuses_a_diverging_log():
         optimizers.replay(lambda: make("de", seed=1), log)
 
 
-@pytest.mark.parametrize("name", [n for n in NAMES if n not in RL_NAMES])
+@pytest.mark.parametrize("name", PICKLABLE)
 def test_pickle_mid_run_continues_exactly(name):
     opt = make(name, seed=8)
     run(opt, shifted_sphere, n_evals_max=budget_for(name) // 2)
@@ -123,13 +144,14 @@ def test_pickle_mid_run_continues_exactly(name):
         o.tell(U, shifted_sphere(U))
     ra, rb, rc = run(opt, shifted_sphere), run(copy, shifted_sphere), run(state, shifted_sphere)
     assert len(ra) == len(rb) == len(rc) > 0
-    assert all(np.array_equal(x, y) and np.array_equal(x, z) for x, y, z in zip(ra, rb, rc))
+    assert all(np.array_equal(x, y) and np.array_equal(x, z)
+               for x, y, z in zip(ra, rb, rc, strict=True))
     assert opt.recommend()[1] == copy.recommend()[1] == state.recommend()[1]
     assert np.array_equal(opt.recommend()[0], copy.recommend()[0])
 
 
-@pytest.mark.parametrize("name", sorted(RL_NAMES & set(NAMES)))
-def test_rl_refuses_pickle_and_points_to_replay(name):
+@pytest.mark.parametrize("name", [n for n in NAMES if n not in PICKLABLE])
+def test_unpicklable_refuse_pickle_and_point_to_replay(name):
     with make(name, seed=0) as opt:
         opt.tell(U := opt.ask(), shifted_sphere(U))
         with pytest.raises(TypeError, match="replay"):
@@ -211,7 +233,7 @@ def test_minimize_calls_objective_once_per_ask(name):
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("name", NAMES)
 def test_plateaus_and_ties_run_to_budget_without_warnings(name):
-    budget = 40 if name in RL_NAMES else 500
+    budget = 11 if name == "optuna:gp" else 40 if name in SLOW_NAMES or is_peer(name) else 500
     for f in (lambda X: np.ones(len(X)), lambda X: np.round(3.0 * np.sum(X, axis=1))):
         with make(name, seed=0, budget=budget) as opt:
             res = optimizers.minimize(f, opt)
