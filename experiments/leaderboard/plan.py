@@ -30,6 +30,7 @@ EPISODE_S = 0.0055
 #: (:func:`probe_overhead`) when a plan with a time target is built.
 OVERHEAD_S = {"ppo": 0.010, "sac": 0.008, "td3": 0.008}
 PROBE_EVALS = 64
+PROBE_WARMUP = 8  # evaluations of the uncounted warm-up run of a probe
 #: An optimizer whose run takes more than this many times the plan's median run is "too slow".
 SLOW_FACTOR = 1.5
 HELDOUT_SCORES = 9  # ~8 anytime points + the final score (fewer when the incumbent is unchanged)
@@ -152,23 +153,28 @@ _PROBED: dict[str, float] = {}
 def probe_overhead(name: str, dim: int = 12) -> float:
     """Seconds per evaluation of the optimizer's own ask + tell, from a short run on a
     trivial objective (so a new, slow peer such as a model-based search is moved to ``full``
-    like the RL baselines). Cached per process; the table :data:`OVERHEAD_S` wins."""
+    like the RL baselines). Cached per process; the table :data:`OVERHEAD_S` wins.
+
+    A first, tiny run pays the one-off costs (lazy imports such as pycma's, first-call set-up)
+    and is not counted; the measured run is timed in process CPU time, so other load on a
+    shared machine does not make a fast optimizer look slow."""
     import optimizers
 
     if name in OVERHEAD_S:
         return OVERHEAD_S[name]
     if name not in _PROBED:
-        rng = np.random.default_rng(0)
         try:
-            opt = optimizers.make(name, dim=dim, budget=PROBE_EVALS, seed=0)
-            t0 = time.perf_counter()
-            try:
-                while not opt.stop():
-                    U = opt.ask()
-                    opt.tell(U, rng.random(U.shape[0]))
-            finally:
-                opt.close()
-            _PROBED[name] = (time.perf_counter() - t0) / PROBE_EVALS
+            for budget in (PROBE_WARMUP, PROBE_EVALS):   # warm-up, then the measured run
+                rng = np.random.default_rng(0)
+                opt = optimizers.make(name, dim=dim, budget=budget, seed=0)
+                t0 = time.process_time()
+                try:
+                    while not opt.stop():
+                        U = opt.ask()
+                        opt.tell(U, rng.random(U.shape[0]))
+                finally:
+                    opt.close()
+            _PROBED[name] = (time.process_time() - t0) / PROBE_EVALS
         except Exception:  # a broken optimizer fails in its runs, with its error stored
             _PROBED[name] = 0.0
     return _PROBED[name]
