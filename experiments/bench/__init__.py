@@ -13,18 +13,22 @@ import sys
 from .table import print_rows
 
 SECTIONS = ("kernel", "env", "optimizers")
+# optimizers held to the 100 us/eval overhead target (the batch-1 and library-backed ones
+# are reported, not targeted)
+TARGETED = ("afoa", "afoa-scaled", "foa", "foa-direct", "iga", "random", "sobol", "de")
 
 
 def optimizer_rows(episode_seconds: float | None, repeats: int) -> list[dict]:
     from optimizers.bench import overhead_rows
 
-    names = ["afoa", "foa", "iga", "random", "sobol", "de", "cmaes", "one-plus-one-es"]
+    names = ["afoa", "afoa-scaled", "foa", "foa-direct", "iga", "random", "sobol", "de", "cmaes",
+             "cmaes-ipop", "one-plus-one-es"]
     rows = []
     for r in overhead_rows(dim=12, budget=2000, names=names, repeats=repeats):
         us = float(r["us_per_eval"])
         row = {"name": f"optimizer overhead {r['name']} (ask+tell, d=12, budget 2000)",
-               "value": us, "unit": "us/eval", "target": 100.0
-               if r["name"] in ("afoa", "foa", "iga", "random", "sobol", "de") else None}
+               "value": us, "unit": "us/eval",
+               "target": 100.0 if r["name"] in TARGETED else None}
         if episode_seconds:
             row["baseline"] = f"1 episode = {episode_seconds * 1e6:.4g} us"
             row["ratio"] = us * 1e-6 / episode_seconds  # share of one episode's cost
