@@ -168,8 +168,11 @@ def check_disjoint(train: list[Scenarios], heldout: Scenarios) -> None:
 # objective
 # ------------------------------------------------------------------------------------------------
 def combine(costs: np.ndarray, penalty: float) -> np.ndarray:
-    """Composite cost (K variants, B) -> (B,): the mean over variants, or, if any variant
-    diverged (cost >= penalty), the largest penalty, so diverged stays above every stable run."""
+    """Composite cost (K variants, B) -> (B,): the mean over variants, as a core task's bank.
+
+    Under the default bounded failure rule every cost stays below ``penalty`` and this is the
+    plain mean; under ``failure="rank"`` a variant that diverged (cost >= penalty) makes the
+    cost the largest penalty, so a diverged run stays above every stable one."""
     costs = np.asarray(costs, dtype=float)
     div = costs >= penalty
     return np.where(div.any(axis=0), costs.max(axis=0), costs.mean(axis=0))
