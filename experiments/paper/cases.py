@@ -207,12 +207,15 @@ def _episode_record(res, channel: str) -> dict:
     from quad_att_env.params import CHANNELS
 
     m = res.metrics[channel]
-    rec = {"diverged": bool(res.diverged), "t_div": res.t_div,
+    # a failed run (numerical guard or loss of control, docs/model.md #26) has no Table 3
+    # metrics: its traces stop at t_div, so RMSE and MeanE would describe a short, early run
+    failed = bool(res.diverged or getattr(res, "lost", False))
+    rec = {"diverged": failed, "lost": bool(getattr(res, "lost", False)), "t_div": res.t_div,
            **{k: float(m[k]) for k in ("itse", "rmse", "me", "mean_e", "mae", "robustness",
                                        "max_abs_u", "tv_u")},
            "peak_u": [float(res.metrics[c]["max_abs_u"]) for c in CHANNELS]}
     rec["robustness_ps"] = (float(from_traces(res.traces)[channel]["robustness"])
-                            if not res.diverged and len(res.traces["t"]) > 2 else math.nan)
+                            if not failed and len(res.traces["t"]) > 2 else math.nan)
     return rec
 
 

@@ -371,7 +371,7 @@ def fig_limits(sens3, limits, path):
     ax.set_xticks(limits, [f"{u:g}" for u in limits])
     ax.set_xlabel("uniform torque limit on all channels [N m]")
     ax.set_ylabel("Case 3 roll RMSE [rad]")
-    ax.set_title("Case 3 roll RMSE vs torque limit (NaN: diverged); dotted: Table 3", fontsize=8)
+    ax.set_title("Case 3 roll RMSE vs torque limit (NaN: failed); dotted: Table 3", fontsize=8)
     ax.legend(fontsize=7)
     fig.subplots_adjust(left=0.17, right=0.97, bottom=0.15, top=0.9)
     fig.savefig(path, dpi=DPI)
@@ -782,8 +782,9 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
          "Every verdict recomputed under other model settings, one change at a time from the "
          "settings as printed, plus the combinations named below. `holds`, `NO` (does not "
          "hold), `undec.` (undecided within the seed spread), `repr.` (reproduced), `differs`, "
-         "`div.` (diverged). Nothing here is tuned to match a table: each row is a documented "
-         "option of the model.", ""]
+         "`div.` (failed on every seed: lost control or diverged, docs/model.md #26; a failed "
+         "run counts as worse than any finite one). Nothing here is tuned to match a table: "
+         "each row is a documented option of the model.", ""]
     if missing:
         L += ["Not in the store: " + ", ".join(missing), ""]
     if sens1:
@@ -799,8 +800,8 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
                                       for k in ids] for row in sens1])
     if sens3:
         L += ["### Case 3", "",
-              "Per setting: seeds diverged (NFTSMC / SMC / LADRC), roll RMSE medians and their "
-              "ranking (the paper's: NFTSMC < LADRC < SMC), the ordering claims, the robustness "
+              "Per setting: seeds that failed, i.e. lost control or diverged (NFTSMC / SMC / "
+              "LADRC), roll RMSE medians and their ranking (the paper's: NFTSMC < LADRC < SMC), the ordering claims, the robustness "
               "claim, the two RMSE ratios (66.67 %, 81.16 %) "
               "and how many of the 12 Table 3 numbers are reproduced.", ""]
         rows = []
@@ -845,6 +846,6 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
                          ", ".join(f"{c:.3g}" for c in an["cross"]) or "none",
                          _g(an['me'][-1] - an['ml'][-1], "+.2f"), nd])
         L += table(["setting", "ESO > LESO on [0.01, 1]", "LESO > ESO on [10, 100]",
-                    "decreasing", "crossings", "ESO - LESO at 100 [pp]", "diverged episodes"],
+                    "decreasing", "crossings", "ESO - LESO at 100 [pp]", "failed episodes"],
                    rows)
     return L

@@ -51,7 +51,7 @@ class Summary:
         if self.n == 0:
             return f"diverged ({self.n_div}/{self.n_div})"
         s = (f"{self.median * scale:{f}} [{self.q25 * scale:{f}}, {self.q75 * scale:{f}}]")
-        return s + (f" ({self.n_div} of {self.n + self.n_div} diverged)" if self.n_div else "")
+        return s + (f" ({self.n_div} of {self.n + self.n_div} failed)" if self.n_div else "")
 
 
 def summarize(values, diverged=None) -> Summary:
