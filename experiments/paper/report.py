@@ -801,8 +801,8 @@ def _sens_md(ctx, sens1, sens2, sens3, sets, labels, cfg, out_dir, files, missin
     if sens3:
         L += ["### Case 3", "",
               "Per setting: seeds that failed, i.e. lost control or diverged (NFTSMC / SMC / "
-              "LADRC), roll RMSE medians and their ranking (the paper's: NFTSMC < LADRC < SMC), the ordering claims, the robustness "
-              "claim, the two RMSE ratios (66.67 %, 81.16 %) "
+              "LADRC), roll RMSE medians and their ranking (the paper's: NFTSMC < LADRC < SMC), "
+              "the ordering claims, the robustness claim, the two RMSE ratios (66.67 %, 81.16 %) "
               "and how many of the 12 Table 3 numbers are reproduced.", ""]
         rows = []
         for s in sets:
