@@ -161,8 +161,9 @@ def header(plan, prov: dict) -> list[str]:
     ]
 
 
-def run_plan(args, out=sys.stdout) -> int:
+def run_plan(args, out=None) -> int:
     """Validate everything, run the pending cells, store them, write the report."""
+    out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from .plan import build_plan, pending
     from .report import write_report
     from .store import Store, StoreError, provenance

@@ -65,7 +65,8 @@ def eval_jobs(cfg, store) -> list:
     return jobs
 
 
-def run_evals(jobs, store, workers: int, out=sys.stdout) -> None:
+def run_evals(jobs, store, workers: int, out=None) -> None:
+    out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from . import cases as C
 
     def put(job, payload, wall):
@@ -117,7 +118,8 @@ def ensure_refs(store, specs, cells_by, seed: int) -> dict:
     return out
 
 
-def run_paper(args, out=sys.stdout) -> int:
+def run_paper(args, out=None) -> int:
+    out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from experiments.leaderboard import engine
     from experiments.leaderboard.cli import cell_row, connect_dask
     from experiments.leaderboard.plan import estimate_wall, pending
