@@ -220,13 +220,19 @@ def run_plan(args, out=None) -> int:
               f"of {len(plan.cells)} cells; report in {args.out}/ (leaderboard.md, runs.csv, "
               f"summary.csv, {len(res['figures'])} figures)", file=out)
     finally:
-        if client is not None:
-            cluster = client.cluster if args.dask_local else None
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        close_dask(client, bool(args.dask_local))
         store.close()
     return 0
+
+
+def close_dask(client, local: bool) -> None:
+    """Close a client from :func:`connect_dask` (and the LocalCluster it started)."""
+    if client is None:
+        return
+    cluster = client.cluster if local else None
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def _policies(store, plan):

@@ -121,7 +121,7 @@ def ensure_refs(store, specs, cells_by, seed: int) -> dict:
 def run_paper(args, out=None) -> int:
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from experiments.leaderboard import engine
-    from experiments.leaderboard.cli import cell_row, connect_dask
+    from experiments.leaderboard.cli import cell_row, close_dask, connect_dask
     from experiments.leaderboard.plan import estimate_wall, pending
     from experiments.leaderboard.store import Store, StoreError, provenance
 
@@ -189,11 +189,7 @@ def run_paper(args, out=None) -> int:
         print(f"report in {args.out}/ ({', '.join(files)}); {time.perf_counter() - t_start:.0f} s",
               file=out)
     finally:
-        if client is not None:
-            cluster = client.cluster if args.dask_local else None
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        close_dask(client, bool(args.dask_local))
         store.close()
     return 0
 
