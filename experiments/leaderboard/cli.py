@@ -67,7 +67,8 @@ def connect_dask(address=None, local=None, timeout: float = 3.0):
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
-        raise ValueError("--dask/--dask-local need dask.distributed: pip install "
+        what = f"--dask {address!r}" if address else f"--dask-local {local!r}"
+        raise ValueError(f"{what} needs dask.distributed, which is not installed: pip install "
                          "'quad-att-env[dist]'") from None
     if local is not None:
         cluster = LocalCluster(n_workers=local, threads_per_worker=1, processes=True,

@@ -3,6 +3,7 @@ statistics on tables with known answers, bad input, evaluate-agent."""
 from __future__ import annotations
 
 import csv
+import importlib.util
 import os
 import signal
 import sqlite3
@@ -19,6 +20,8 @@ from experiments.cli import main
 from experiments.leaderboard import engine, plan, store
 from experiments.leaderboard import stats as S
 from experiments.leaderboard import tasks as T
+
+HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 # the end-to-end plan: both quick tasks (robust = composite of 2 inertia variants), 3 optimizers
@@ -156,9 +159,10 @@ def test_plan_moves_slow_optimizers_and_tasks_to_full_and_says_so():
     assert p.estimate_s <= p.time_target_s
     names = {t.name for t in p.tasks}
     assert "paper-step" in names
-    moved = " ".join(p.moved)
-    for o in ("ppo", "sac", "td3"):
-        assert o not in p.optimizers and f"optimizer {o}" in moved
+    moved, skipped = " ".join(p.moved), " ".join(p.skipped)
+    for o in ("ppo", "sac", "td3"):  # too slow for the plan, or not installed (no SB3)
+        assert o not in p.optimizers
+        assert f"optimizer {o}" in moved if HAVE_SB3 else f"{o}: stable-baselines3" in skipped
     for t in set(T.TASKS) - names:
         assert f"task {t}" in moved
     full = plan.build_plan("full", workers=2)
