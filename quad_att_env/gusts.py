@@ -49,7 +49,6 @@ GUST_LAWS = ("zoh", "filtered", "sine", "none")
 GUST_YAW = ("printed", "signed")
 YAW_SIGNS = (-1.0, 1.0, -1.0, 1.0)  # rotors 1..4, eq. (1)
 HOLD_EPS = 1e-9  # hold boundaries that fall on the step grid are taken exactly
-_EPS = HOLD_EPS
 # how the kernel samples a realization's nodes (icfg I_GUST): held values, linear
 # interpolation on a uniform grid, or one node per stage point (3 per step)
 GUST_HOLD, GUST_LINEAR, GUST_DENSE = 0, 1, 2
@@ -149,18 +148,18 @@ def gust_table(spec: GustSpec, seed: int, n_steps: int, dt: float,
         return spec.amplitude * out
     rng = np.random.default_rng(seed)
     if spec.law == "zoh":
-        nseg = int(math.ceil(horizon / spec.hold - _EPS)) + 1
+        nseg = int(math.ceil(horizon / spec.hold - HOLD_EPS)) + 1
         vw, vp = _draw_speeds(spec, rng, nseg, params)
         seg = gust_torque(vw, vp, params, spec.yaw)
         # right limit at the step start, value at the midpoint, left limit at the step end
-        i0 = np.floor(t0 / spec.hold + _EPS).astype(int)
-        im = np.floor(tm / spec.hold + _EPS).astype(int)
-        i1 = np.ceil(t1 / spec.hold - _EPS).astype(int) - 1
+        i0 = np.floor(t0 / spec.hold + HOLD_EPS).astype(int)
+        im = np.floor(tm / spec.hold + HOLD_EPS).astype(int)
+        i1 = np.ceil(t1 / spec.hold - HOLD_EPS).astype(int) - 1
         for j, idx in enumerate((i0, im, i1)):
             out[:, j] = seg[np.clip(idx, 0, nseg - 1)]
         return spec.amplitude * out
     # filtered: continuous, linear interpolation of the torque on the law's own grid
-    ng = int(math.ceil(horizon / spec.filter_dt - _EPS)) + 1
+    ng = int(math.ceil(horizon / spec.filter_dt - HOLD_EPS)) + 1
     vw, vp = _draw_speeds(spec, rng, ng, params)
     tor = gust_torque(vw, vp, params, spec.yaw)
     grid = np.arange(ng) * spec.filter_dt
@@ -179,6 +178,11 @@ def gust_sampling(spec: GustSpec, dt: float) -> tuple[int, float]:
     return GUST_LINEAR, spec.filter_dt
 
 
+def gust_seeded(spec: GustSpec) -> bool:
+    """True if the realization depends on the seed (zoh or filtered, amplitude > 0)."""
+    return spec.law in ("zoh", "filtered") and spec.amplitude != 0.0
+
+
 def gust_nodes(spec: GustSpec, seed: int, n_steps: int, dt: float,
                params: QuadParams = PAPER_PARAMS) -> tuple[int, float, np.ndarray]:
     """Compact realization for the kernel: ``(kind, node spacing [s], nodes (M, 3) [N m])``.
@@ -194,9 +198,9 @@ def gust_nodes(spec: GustSpec, seed: int, n_steps: int, dt: float,
         return GUST_DENSE, dt, np.ascontiguousarray(tab.reshape(3 * n_steps, 3))
     rng = np.random.default_rng(seed)
     if spec.law == "zoh":
-        nseg = int(math.ceil(horizon / spec.hold - _EPS)) + 1
+        nseg = int(math.ceil(horizon / spec.hold - HOLD_EPS)) + 1
         vw, vp = _draw_speeds(spec, rng, nseg, params)
         return GUST_HOLD, spec.hold, spec.amplitude * gust_torque(vw, vp, params, spec.yaw)
-    ng = int(math.ceil(horizon / spec.filter_dt - _EPS)) + 1
+    ng = int(math.ceil(horizon / spec.filter_dt - HOLD_EPS)) + 1
     vw, vp = _draw_speeds(spec, rng, ng, params)
     return GUST_LINEAR, spec.filter_dt, spec.amplitude * gust_torque(vw, vp, params, spec.yaw)

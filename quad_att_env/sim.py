@@ -18,7 +18,7 @@ import numpy as np
 
 from . import kernel as K
 from . import metrics as M
-from .gusts import GUST_LAWS, GustSpec, gust_nodes, gust_sampling
+from .gusts import GUST_LAWS, GustSpec, gust_nodes, gust_sampling, gust_seeded
 from .params import CHANNELS, CONTROLLER_CODE, PAPER_PARAMS, QuadParams, gain_layout
 from .references import make_reference, reference_table
 
@@ -226,7 +226,7 @@ class Simulator:
         self.ref = reference_table(config.reference, n, dt)
         self._spec = config.gust_spec
         self.gust_kind, self.gust_step = gust_sampling(self._spec, dt)
-        self.gust_seeded = self._spec.law in ("zoh", "filtered") and self._spec.amplitude != 0
+        self.gust_seeded = gust_seeded(self._spec)
         self._gust_cache: dict[int, np.ndarray] = {}
         self._bank_key: tuple | None = None
         self._bank = None

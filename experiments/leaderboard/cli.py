@@ -22,11 +22,7 @@ def add_parser(sub):
     p.add_argument("--optimizers", nargs="+", help="names from optimizers.available()")
     p.add_argument("--runs", type=int, help="paired runs per (task, optimizer), >= 1")
     p.add_argument("--budget", type=int, help="evaluations per run, >= 1")
-    ex = p.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=int, default=None,
-                    help="local processes (default 2; 1 = serial in this process)")
-    ex.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
-    ex.add_argument("--dask-local", type=int, metavar="N", help="a local Dask cluster of N workers")
+    add_executor_args(p)
     p.add_argument("--store", default="leaderboard.db", help="SQLite store (created if missing)")
     p.add_argument("--out", default="leaderboard", help="directory for CSVs, markdown, figures")
     p.add_argument("--report-only", action="store_true", help="rebuild the report, run nothing")
@@ -59,6 +55,15 @@ def _split(values):
 def _fail(prog, msg) -> int:
     print(f"{prog}: error: {msg}", file=sys.stderr)
     return 2
+
+
+def add_executor_args(p) -> None:
+    """--workers | --dask | --dask-local, shared by the leaderboard and paper commands."""
+    ex = p.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, default=None,
+                    help="local processes (default 2; 1 = serial in this process)")
+    ex.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
+    ex.add_argument("--dask-local", type=int, metavar="N", help="a local Dask cluster of N workers")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -15,16 +15,14 @@ PROG = "quadatt paper"
 
 
 def add_parser(sub):
+    from experiments.leaderboard.cli import add_executor_args
+
     p = sub.add_parser("paper", help="rerun Ding & Li (2020) Cases 1-3 and judge their claims")
     p.add_argument("--quick", action="store_true",
                    help="smoke test (2 runs, budget 60, 2 s Case 1, 3 seeds): not the paper's "
                         "settings")
     p.add_argument("--runs", type=int, help="Case 1 runs per optimizer (default 10; quick 2)")
-    ex = p.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=int, default=None,
-                    help="local processes (default 2; 1 = serial in this process)")
-    ex.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
-    ex.add_argument("--dask-local", type=int, metavar="N", help="a local Dask cluster of N workers")
+    add_executor_args(p)
     p.add_argument("--store", default=None, help="SQLite store (default DIR/paper.db)")
     p.add_argument("--out", required=True, help="directory for REPORT.md, CSVs and figures")
     p.add_argument("--report-only", action="store_true", help="rebuild the report, run nothing")
