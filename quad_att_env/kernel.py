@@ -27,6 +27,12 @@ Layouts (all float64 unless noted)
 
 The true lumped disturbance of eq. (8) is ``f = angle_ddot - b_nom u`` (coupling + gust +
 inertia mismatch), evaluated at each stage.
+
+Batches run in *lanes* (:func:`_advance_lanes`): 8 to 32 episodes at the same step advance in
+lockstep on one thread, each formula applied across them in a loop that LLVM vectorizes. The
+lanes call the same per-channel helpers as :func:`_advance_one`, in the same order, so their
+numbers are bit-identical to one episode at a time (tests/core/test_lanes.py); a lone episode
+(the single env) takes :func:`_advance_one` directly.
 """
 from __future__ import annotations
 
@@ -86,19 +92,32 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 @njit(inline="always", **_JIT)
 def _gust_at(nodes, gi, kind, step, dt, k, pt, out, o):
-    """Gust torque (3 channels) at point ``pt`` of step ``k`` into ``out[o:o + 3]``.
+    """Gust torque (3 channels) at point ``pt`` of step ``k`` into ``out[o:o + 3]``: the node
+    :func:`_gust_index` picks, interpolated by :func:`_gust_lerp`. (The lanes use these two
+    scalar helpers directly, see :func:`_guarded`.)"""
+    j, interp, t, x0, x1 = _gust_index(nodes.shape[1], kind, step, dt, k, pt)
+    for c in range(3):
+        f0 = nodes[gi, j, c]
+        out[o + c] = _gust_lerp(f0, nodes[gi, j + 1, c], t, x0, x1) if interp else f0
+
+
+@njit(inline="always", **_JIT)
+def _gust_lerp(f0, f1, t, x0, x1):
+    """numpy.interp between nodes (x0, f0) and (x1, f1) at t."""
+    return (f1 - f0) / (x1 - x0) * (t - x0) + f0
+
+
+@njit(inline="always", **_JIT)
+def _gust_index(m, kind, step, dt, k, pt):
+    """(node j, interpolate?, t, x_j, x_j+1) of point ``pt`` of step ``k`` (m nodes).
 
     Points: the step start (right limit), midpoint, step end (left limit), the times and hold
     indices computed exactly as ``gusts.gust_table`` does, so zoh values are bit-identical to
     its table; ``GUST_LINEAR`` interpolates as ``numpy.interp``; ``GUST_DENSE`` has a node per
     point.
     """
-    m = nodes.shape[1]
     if kind == GUST_DENSE:
-        j = 3 * k + pt
-        for c in range(3):
-            out[o + c] = nodes[gi, j, c]
-        return
+        return 3 * k + pt, False, 0.0, 0.0, 0.0
     kf = float(k)
     t = kf * dt if pt == 0 else ((kf + 0.5) * dt if pt == 1 else (kf + 1.0) * dt)
     if kind == GUST_HOLD:
@@ -106,28 +125,23 @@ def _gust_at(nodes, gi, kind, step, dt, k, pt, out, o):
             j = int(math.ceil(t / step - HOLD_EPS)) - 1
         else:
             j = int(math.floor(t / step + HOLD_EPS))
-        j = min(max(j, 0), m - 1)
-        for c in range(3):
-            out[o + c] = nodes[gi, j, c]
-        return
+        return min(max(j, 0), m - 1), False, t, 0.0, 0.0
     # GUST_LINEAR: numpy.interp on the grid x_j = j * step
     j = min(max(int(math.floor(t / step)), 0), m - 1)
     while j + 1 < m and (j + 1) * step <= t:
         j += 1
     while j > 0 and j * step > t:
         j -= 1
-    if j == m - 1:
-        for c in range(3):
-            out[o + c] = nodes[gi, j, c]
-        return
     x0 = j * step
-    x1 = (j + 1) * step
-    for c in range(3):
-        f0 = nodes[gi, j, c]
-        if t == x0:
-            out[o + c] = f0
-        else:
-            out[o + c] = (nodes[gi, j + 1, c] - f0) / (x1 - x0) * (t - x0) + f0
+    return j, j != m - 1 and t != x0, t, x0, (j + 1) * step
+
+
+@njit(inline="always", **_JIT)
+def _shape(v, sig_mode):
+    """The shape function of sig: tanh(v) (eq. 25, Remark 6) or sign(v) (docs/model.md #11)."""
+    if sig_mode == SIG_TANH:
+        return math.tanh(v)
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
 @njit(inline="always", **_JIT)
@@ -135,13 +149,25 @@ def _sig(v, a, fast_sqrt, sig_mode):
     """sig(v)^a = |v|^a tanh(v) (eq. 25, Remark 6) or |v|^a sign(v) (docs/model.md #11 option)."""
     av = abs(v)
     mag = math.sqrt(av) if fast_sqrt else av ** a
-    if sig_mode == SIG_TANH:
-        return mag * math.tanh(v)
-    if v > 0.0:
-        return mag
-    if v < 0.0:
-        return -mag
-    return 0.0
+    return mag * _shape(v, sig_mode)
+
+
+@njit(inline="always", **_JIT)
+def _nft_surface(e, ed, th, beta):
+    """Fast path (gamma 1.5, p 0.5) of eq. (25) from e, e_dot and th = shape(e_dot):
+    (s, sig(e_dot)^(2 - gamma))."""
+    aed = abs(ed)
+    sq = math.sqrt(aed)
+    sig_g = aed * sq * th  # sig(e_dot)^gamma
+    return e + beta * sig_g, sq * th  # eq. (25); sig(e_dot)^(2 - gamma)
+
+
+@njit(inline="always", **_JIT)
+def _nft_torque(s, sig_p, sig_2g, z3, rdd, g2, g3, inv_bg, inv_b):
+    """eq. (26)-(29): u from the surface s, sig(s)^p and sig(e_dot)^(2 - gamma)."""
+    u_e = sig_2g * inv_bg + rdd - z3  # eq. (26), docs/model.md #12: -x3hat
+    u_r = g2 * s + g3 * sig_p  # eq. (28)
+    return (u_e + u_r) * inv_b  # eq. (29)
 
 
 @njit(inline="always", **_JIT)
@@ -156,24 +182,14 @@ def _law(ctrl, z1, z2, z3, r, rd, rdd, g1, g2, g3, inv_bg, inv_b, gamma, p, sig_
         e = r - z1
         ed = rd - z2
         if fast:  # gamma = 1.5, p = 0.5: sqrt instead of pow
-            aed = abs(ed)
-            sq = math.sqrt(aed)
-            if sig_mode == SIG_TANH:
-                th = math.tanh(ed)
-            else:
-                th = 1.0 if ed > 0.0 else (-1.0 if ed < 0.0 else 0.0)
-            sig_g = aed * sq * th  # sig(e_dot)^gamma
-            sig_2g = sq * th  # sig(e_dot)^(2 - gamma)
-            s = e + beta * sig_g  # eq. (25)
+            s, sig_2g = _nft_surface(e, ed, _shape(ed, sig_mode), beta)
             sig_p = _sig(s, 0.5, True, sig_mode)
         else:
             sig_g = _sig(ed, gamma, False, sig_mode)
             sig_2g = _sig(ed, 2.0 - gamma, False, sig_mode)
             s = e + beta * sig_g  # eq. (25)
             sig_p = _sig(s, p, False, sig_mode)
-        u_e = sig_2g * inv_bg + rdd - z3  # eq. (26), docs/model.md #12: -x3hat
-        u_r = g2 * s + g3 * sig_p  # eq. (28)
-        return (u_e + u_r) * inv_b  # eq. (29)
+        return _nft_torque(s, sig_p, sig_2g, z3, rdd, g2, g3, inv_bg, inv_b)
     if ctrl == CTRL_SMC:
         # eq. (55) with docs/model.md #15: e = x1hat - x_r, S = e_dot + c e
         c = g1
@@ -225,20 +241,10 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
                      P[P_INV_B + c], P[P_GAMMA], P[P_P], sig_mode, fast == 1)
         else:
             u = uh[c]
-        lim = P[P_LIM + c]  # docs/model.md #7: optional actuator limit
-        if u > lim:
-            u = lim
-        elif u < -lim:
-            u = -lim
-        uo[c] = u
-    ixx = P[P_I]
-    iyy = P[P_I + 1]
-    izz = P[P_I + 2]
-    # eq. (2) with d_i = gust torque / I of eq. (7); rates p, q, r at X_RATE + 0, 1, 2
+        uo[c] = _clamp(u, P[P_LIM + c])
     gp = 3 * pt
-    a0 = (uo[0] + x[X_RATE + 1] * x[X_RATE + 2] * (iyy - izz) + gv[gp]) * P[P_INV_I]
-    a1 = (uo[1] + x[X_RATE] * x[X_RATE + 2] * (izz - ixx) + gv[gp + 1]) * P[P_INV_I + 1]
-    a2 = (uo[2] + x[X_RATE] * x[X_RATE + 1] * (ixx - iyy) + gv[gp + 2]) * P[P_INV_I + 2]
+    a0, a1, a2 = _accel(uo[0], uo[1], uo[2], x[X_RATE], x[X_RATE + 1], x[X_RATE + 2], gv[gp],
+                        gv[gp + 1], gv[gp + 2], P)
     for c in range(3):
         acc = a0 if c == 0 else (a1 if c == 1 else a2)
         dx[X_ANGLE + c] = x[X_RATE + c]
@@ -252,31 +258,62 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
         z2 = x[z + 1]
         z3 = x[z + 2]
         if obs == OBS_LESO:
-            # eq. (13)-(15): L = (3 w_o, 3 w_o^2, w_o^3), y = angle (docs/model.md #8, #9)
-            ey = x[X_ANGLE + c] - z1
-            dx[z] = z2 + G[g + G_L1] * ey
-            dx[z + 1] = z3 + b * uo[c] + G[g + G_L2] * ey
-            dx[z + 2] = G[g + G_L3] * ey
+            dx[z], dx[z + 1], dx[z + 2] = _leso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
+                                                G[g + G_L1], G[g + G_L2], G[g + G_L3])
         else:
-            # eq. (53)-(54), docs/model.md #17: beta = (3 w_o, 3 w_o^2, w_o^3), b0 = b
-            e = z1 - x[X_ANGLE + c]
-            dx[z] = z2 - G[g + G_L1] * e
-            dx[z + 1] = z3 - G[g + G_L2] * _fal(e, P[P_ALPHA1], P[P_DELTA]) + b * uo[c]
-            dx[z + 2] = -G[g + G_L3] * _fal(e, P[P_ALPHA2], P[P_DELTA])
-        # integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (docs/model.md #22),
-        # at the offsets of the accumulators they feed
-        e = ref[kk, pt, c, 0] - x[X_ANGLE + c]
-        fh = z3
+            dx[z], dx[z + 1], dx[z + 2] = _eso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
+                                               G[g + G_L1], G[g + G_L2], G[g + G_L3], P)
         o = NQ * c
-        q[o + A_ITSE] = t * e * e
-        q[o + A_ISE] = e * e
-        q[o + A_IE] = e
-        q[o + A_IAE] = abs(e)
-        q[o + A_SF] = f
-        q[o + A_SFH] = fh
-        q[o + A_SFF] = f * f
-        q[o + A_SFHFH] = fh * fh
-        q[o + A_SFFH] = f * fh
+        (q[o + A_ITSE], q[o + A_ISE], q[o + A_IE], q[o + A_IAE], q[o + A_SF], q[o + A_SFH],
+         q[o + A_SFF], q[o + A_SFHFH], q[o + A_SFFH]) = _integrands(
+            t, ref[kk, pt, c, 0] - x[X_ANGLE + c], f, z3)
+
+
+@njit(inline="always", **_JIT)
+def _accel(u0, u1, u2, p, q, r, d0, d1, d2, P):
+    """eq. (2): angular accelerations from the torques, the rates p, q, r and the gust torques
+    d (N m; d_i of eq. (7) times I)."""
+    ixx = P[P_I]
+    iyy = P[P_I + 1]
+    izz = P[P_I + 2]
+    return ((u0 + q * r * (iyy - izz) + d0) * P[P_INV_I],
+            (u1 + p * r * (izz - ixx) + d1) * P[P_INV_I + 1],
+            (u2 + p * q * (ixx - iyy) + d2) * P[P_INV_I + 2])
+
+
+@njit(inline="always", **_JIT)
+def _leso(y, z1, z2, z3, bu, l1, l2, l3):
+    """eq. (13)-(15): LESO derivative, L = (3 w_o, 3 w_o^2, w_o^3), y = angle (docs/model.md
+    #8, #9); bu = b u."""
+    ey = y - z1
+    return z2 + l1 * ey, z3 + bu + l2 * ey, l3 * ey
+
+
+@njit(inline="always", **_JIT)
+def _eso(y, z1, z2, z3, bu, l1, l2, l3, P):
+    """eq. (53)-(54), docs/model.md #17: ESO derivative, beta = (3 w_o, 3 w_o^2, w_o^3),
+    b0 = b; bu = b u."""
+    e = z1 - y
+    return (z2 - l1 * e, z3 - l2 * _fal(e, P[P_ALPHA1], P[P_DELTA]) + bu,
+            -l3 * _fal(e, P[P_ALPHA2], P[P_DELTA]))
+
+
+@njit(inline="always", **_JIT)
+def _clamp(u, lim):
+    """docs/model.md #7: the optional actuator limit |u| <= lim."""
+    if u > lim:
+        return lim
+    if u < -lim:
+        return -lim
+    return u
+
+
+@njit(inline="always", **_JIT)
+def _integrands(t, e, f, fh):
+    """Integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (docs/model.md #22), in
+    the accumulator order A_ITSE .. A_SFFH; e = r - angle, f true and fh = x3hat estimated
+    disturbance."""
+    return t * e * e, e * e, e, abs(e), f, fh, f * f, fh * fh, f * fh
 
 
 @njit(inline="always", **_JIT)
@@ -322,25 +359,61 @@ def _held_law(x, ref, kk, pt, G, P, F, uh):
 def _state_status(x, ref, kk, cfg):
     """Status after step kk, from the state x at its end t_(kk+1).
 
-    DIVERGED (numerical guard, checked first): an angle beyond C_ANGLE_MAX, a rate beyond
-    C_RATE_MAX, or an observer state beyond 1e200 or non-finite (NaN fails every comparison).
-    LOST (loss of control, docs/model.md #26): some channel's tracking error e = r - angle or its
-    rate e_dot = r_dot - angle_dot beyond C_E_MAX + c or C_EDOT_MAX + c, with r, r_dot the step
-    end's left limits. Else RUNNING.
+    DIVERGED (numerical guard, checked first, :func:`_guarded`): an angle beyond C_ANGLE_MAX, a
+    rate beyond C_RATE_MAX, or an observer state beyond 1e200 or non-finite. LOST (loss of
+    control, :func:`_in_control`, docs/model.md #26): some channel's tracking error
+    e = r - angle or its rate e_dot = r_dot - angle_dot beyond C_E_MAX + c or C_EDOT_MAX + c,
+    with r, r_dot the step end's left limits. Else RUNNING.
     """
     amax = cfg[C_ANGLE_MAX]
     rmax = cfg[C_RATE_MAX]
     for c in range(3):
-        if not (abs(x[X_ANGLE + c]) <= amax and abs(x[X_RATE + c]) <= rmax):
+        if not _guarded(x[X_ANGLE + c], x[X_RATE + c], amax, rmax):
             return DIVERGED
     for i in range(X_Z, NX):
-        if not (abs(x[i]) < 1e200):
+        if _unbounded(x[i]):
             return DIVERGED
     for c in range(3):
-        if not (abs(ref[kk, 2, c, 0] - x[X_ANGLE + c]) <= cfg[C_E_MAX + c]
-                and abs(ref[kk, 2, c, 1] - x[X_RATE + c]) <= cfg[C_EDOT_MAX + c]):
+        if not _in_control(ref[kk, 2, c, 0] - x[X_ANGLE + c], ref[kk, 2, c, 1] - x[X_RATE + c],
+                           cfg[C_E_MAX + c], cfg[C_EDOT_MAX + c]):
             return LOST
     return RUNNING
+
+
+@njit(inline="always", **_JIT)
+def _guarded(angle, rate, amax, rmax):
+    """Numerical guard on one channel: |angle| <= amax and |rate| <= rmax (NaN fails).
+    (Helpers called in the hot loops take scalars only: an inlined helper with array
+    arguments can cost numba an atomic reference-count pair per call.)"""
+    return abs(angle) <= amax and abs(rate) <= rmax
+
+
+@njit(inline="always", **_JIT)
+def _in_control(e, ed, emax, edmax):
+    """The loss-of-control rule on one channel (docs/model.md #26): |e| <= E, |e_dot| <= Edot."""
+    return abs(e) <= emax and abs(ed) <= edmax
+
+
+@njit(inline="always", **_JIT)
+def _unbounded(z):
+    """Numerical guard on one observer state: beyond 1e200 or non-finite (DIVERGED)."""
+    return not (abs(z) < 1e200)
+
+
+@njit(inline="always", **_JIT)
+def _consts(cfg):
+    """The P tuple (offsets ``P_*``) of the scalar configuration."""
+    b0, b1, b2 = cfg[C_B0], cfg[C_B0 + 1], cfg[C_B0 + 2]
+    i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
+    return (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
+            cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P],
+            cfg[C_ALPHA1], cfg[C_ALPHA2], cfg[C_DELTA])
+
+
+@njit(inline="always", **_JIT)
+def _flags(icfg):
+    """The F tuple (offsets ``F_*``) of the integer configuration."""
+    return (icfg[I_CTRL], icfg[I_MODE], icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
 
 
 @njit(**_JIT)
@@ -353,12 +426,8 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
     mode = icfg[I_MODE]
     # scalar configuration as tuples: constants in registers inside the hot loop
     G = _gains(g, cfg[C_GAMMA])
-    b0, b1, b2 = cfg[C_B0], cfg[C_B0 + 1], cfg[C_B0 + 2]
-    i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
-    P = (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
-         cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P], cfg[C_ALPHA1],
-         cfg[C_ALPHA2], cfg[C_DELTA])  # laid out as the P_* offsets
-    F = (icfg[I_CTRL], mode, icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
+    P = _consts(cfg)
+    F = _flags(icfg)
     k1 = work[0]
     k2 = work[1]
     k3 = work[2]
@@ -373,6 +442,7 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
     gv = work[11]
     gkind = icfg[I_GUST]
     gstep = cfg[C_GUST_STEP]
+    ng = gust.shape[1]
     h2 = 0.5 * dt
     w = dt / 6.0
     k = kst
@@ -382,7 +452,10 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
             _held_law(x, ref, k, 0, G, P, F, uh)
         for pt in range(3):
-            _gust_at(gust, gi, gkind, gstep, dt, k, pt, gv, 3 * pt)
+            j, interp, tg, x0, x1 = _gust_index(ng, gkind, gstep, dt, k, pt)
+            for c in range(3):
+                f0 = gust[gi, j, c]
+                gv[3 * pt + c] = _gust_lerp(f0, gust[gi, j + 1, c], tg, x0, x1) if interp else f0
         _deriv(x, t, ref, k, 0, gv, G, P, F, uh, k1, q1, uo, fo)
         _sample(acc, k, uo, ref[k, 0, 0, 0] - x[X_ANGLE], ref[k, 0, 1, 0] - x[X_ANGLE + 1],
                 ref[k, 0, 2, 0] - x[X_ANGLE + 2])
@@ -435,18 +508,308 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
 def _work():
     return np.zeros((12, NX + 3 * NQ))
 
+# --- episode lanes ---------------------------------------------------------------------------
+# Up to LANES episodes that stand at the same step advance in lockstep on one thread: every
+# quantity of the step is a row of the work array W[row, lane], and each formula above is
+# applied across the lanes in a loop over the lane index, which LLVM vectorizes (AVX2/AVX-512:
+# 4-8 episodes per instruction) wherever the loop holds no call. The calls (libm tanh, pow) get
+# loops of their own, so the lanes' independent calls overlap. Every lane performs exactly the
+# operations of :func:`_advance_one`, in the same order: results are bit-identical to one
+# episode at a time (tests/core/test_lanes.py), whatever the grouping.
+LANES = 32
+LANES_MIN = 8  # below this a group runs slower than one episode at a time (quadatt bench)
+W_X = 0  # state (NX rows), then the 4 stage derivatives, the stage state, the 4 stage integrands
+W_K = W_X + NX
+W_XS = W_K + 4 * NX
+W_Q = W_XS + NX
+W_ACC = W_Q + 4 * 3 * NQ  # accumulators (NACC rows)
+W_G = W_ACC + NACC  # gain tuple of _gains (3 NG rows)
+W_UH = W_G + 3 * NG  # held torque (3)
+W_GV = W_UH + 3  # the step's gust torques (9)
+W_U = W_GV + 9  # the stage's torques (3)
+W_E, W_ED, W_TH, W_S, W_S2G, W_TH2 = (W_U + 3 + 3 * i for i in range(6))  # law temporaries (3)
+NW = W_U + 3 + 18
+
+
+@njit(inline="always", **_JIT)
+def _lane_law(W, nl, src, ref, kk, pt, P, F, dst):
+    """Each lane's control torque of the three channels (unclamped) into rows dst .. dst + 2."""
+    ctrl, mode, sig_mode, fast, obs = F
+    for c in range(3):
+        r = ref[kk, pt, c, 0]
+        rd = ref[kk, pt, c, 1]
+        rdd = ref[kk, pt, c, 2]
+        z = src + X_Z + 3 * c
+        g = W_G + NG * c
+        inv_b = P[P_INV_B + c]
+        if ctrl == CTRL_NFTSMC and fast == 1:
+            # _law's fast path, split at its two shape functions
+            for ln in range(nl):
+                W[W_E + c, ln] = r - W[z, ln]
+                W[W_ED + c, ln] = rd - W[z + 1, ln]
+            for ln in range(nl):
+                W[W_TH + c, ln] = _shape(W[W_ED + c, ln], sig_mode)
+            for ln in range(nl):
+                W[W_S + c, ln], W[W_S2G + c, ln] = _nft_surface(
+                    W[W_E + c, ln], W[W_ED + c, ln], W[W_TH + c, ln], W[g + G_G1, ln])
+            for ln in range(nl):
+                W[W_TH2 + c, ln] = _shape(W[W_S + c, ln], sig_mode)
+            for ln in range(nl):
+                sv = W[W_S + c, ln]
+                W[dst + c, ln] = _nft_torque(sv, math.sqrt(abs(sv)) * W[W_TH2 + c, ln],
+                                             W[W_S2G + c, ln], W[z + 2, ln], rdd,
+                                             W[g + G_G2, ln], W[g + G_G3, ln],
+                                             W[g + G_INV_BG, ln], inv_b)
+        else:
+            for ln in range(nl):
+                W[dst + c, ln] = _law(ctrl, W[z, ln], W[z + 1, ln], W[z + 2, ln], r, rd, rdd,
+                                      W[g + G_G1, ln], W[g + G_G2, ln], W[g + G_G3, ln],
+                                      W[g + G_INV_BG, ln], inv_b, P[P_GAMMA], P[P_P], sig_mode,
+                                      fast == 1)
+
+
+@njit(inline="always", **_JIT)
+def _lane_deriv(W, nl, src, dst, qo, t, ref, kk, pt, P, F):
+    """:func:`_deriv` for every lane: state rows src, derivative rows dst, integrands rows qo,
+    torques rows W_U."""
+    ctrl, mode, sig_mode, fast, obs = F
+    if mode == MODE_CONTINUOUS:
+        _lane_law(W, nl, src, ref, kk, pt, P, F, W_U)
+        for c in range(3):
+            lim = P[P_LIM + c]
+            for ln in range(nl):
+                W[W_U + c, ln] = _clamp(W[W_U + c, ln], lim)
+    else:
+        for c in range(3):
+            lim = P[P_LIM + c]
+            for ln in range(nl):
+                W[W_U + c, ln] = _clamp(W[W_UH + c, ln], lim)
+    gp = W_GV + 3 * pt
+    xr = src + X_RATE
+    dr = dst + X_RATE
+    for ln in range(nl):
+        W[dr, ln], W[dr + 1, ln], W[dr + 2, ln] = _accel(
+            W[W_U, ln], W[W_U + 1, ln], W[W_U + 2, ln], W[xr, ln], W[xr + 1, ln],
+            W[xr + 2, ln], W[gp, ln], W[gp + 1, ln], W[gp + 2, ln], P)
+    for c in range(3):
+        b = P[P_B + c]
+        r = ref[kk, pt, c, 0]
+        z = src + X_Z + 3 * c
+        dz = dst + X_Z + 3 * c
+        g = W_G + NG * c
+        o = qo + NQ * c
+        for ln in range(nl):
+            acc = W[dr + c, ln]
+            u = W[W_U + c, ln]
+            W[dst + X_ANGLE + c, ln] = W[xr + c, ln]
+            f = acc - b * u  # eq. (8)
+            y = W[src + X_ANGLE + c, ln]
+            z1 = W[z, ln]
+            z2 = W[z + 1, ln]
+            z3 = W[z + 2, ln]
+            if obs == OBS_LESO:
+                W[dz, ln], W[dz + 1, ln], W[dz + 2, ln] = _leso(
+                    y, z1, z2, z3, b * u, W[g + G_L1, ln], W[g + G_L2, ln], W[g + G_L3, ln])
+            else:
+                W[dz, ln], W[dz + 1, ln], W[dz + 2, ln] = _eso(
+                    y, z1, z2, z3, b * u, W[g + G_L1, ln], W[g + G_L2, ln], W[g + G_L3, ln], P)
+            (W[o + A_ITSE, ln], W[o + A_ISE, ln], W[o + A_IE, ln], W[o + A_IAE, ln],
+             W[o + A_SF, ln], W[o + A_SFH, ln], W[o + A_SFF, ln], W[o + A_SFHFH, ln],
+             W[o + A_SFFH, ln]) = _integrands(t, r - y, f, z3)
+
+
+@njit(inline="always", **_JIT)
+def _lane_sample(W, nl, k, ref, kk, pt):
+    """:func:`_sample` for every lane (errors from the state rows W_X, torques from W_U)."""
+    for c in range(3):
+        r = ref[kk, pt, c, 0]
+        o = W_ACC + NA * c
+        for ln in range(nl):
+            e = abs(r - W[W_X + X_ANGLE + c, ln])
+            if e > W[o + A_ME, ln]:
+                W[o + A_ME, ln] = e
+            au = abs(W[W_U + c, ln])
+            if au > W[o + A_MAXU, ln]:
+                W[o + A_MAXU, ln] = au
+        if k > 0:
+            for ln in range(nl):
+                W[o + A_TVU, ln] += abs(W[W_U + c, ln] - W[W_ACC + A_UPREV + c, ln])
+        for ln in range(nl):
+            W[W_ACC + A_UPREV + c, ln] = W[W_U + c, ln]
+
+
+@njit(**_JIT)
+def _advance_lanes(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, rows, nl,
+                   W):
+    """Advance episodes ``rows[:nl]`` (RUNNING, all at the same step) by up to nsteps steps in
+    lockstep; a lane whose run ends leaves the group at once (its row written back, the last
+    lane moved into its place), the rest go on while there are LANES_MIN of them. Returns the
+    number of lanes handed back RUNNING (their rows in ``rows[:nl]``, at the group's step)."""
+    n = icfg[I_N]
+    dt = cfg[C_DT]
+    hold = icfg[I_HOLD]
+    rk4 = icfg[I_INTEG] == INTEG_RK4
+    mode = icfg[I_MODE]
+    P = _consts(cfg)
+    F = _flags(icfg)
+    amax = cfg[C_ANGLE_MAX]
+    rmax = cfg[C_RATE_MAX]
+    gkind = icfg[I_GUST]
+    gstep = cfg[C_GUST_STEP]
+    ng = gust.shape[1]
+    h2 = 0.5 * dt
+    w = dt / 6.0
+    kk = k[rows[0]]
+    kend = min(n, kk + nsteps)
+    for ln in range(nl):
+        b = rows[ln]
+        for i in range(NX):
+            W[W_X + i, ln] = x[b, i]
+        for i in range(NACC):
+            W[W_ACC + i, ln] = acc[b, i]
+        for c in range(3):
+            W[W_UH + c, ln] = uh[b, c]
+        G = _gains(gains[b], cfg[C_GAMMA])
+        for i in range(3 * NG):
+            W[W_G + i, ln] = G[i]
+    while kk < kend and nl >= LANES_MIN:
+        t = kk * dt
+        if mode == MODE_SAMPLED and kk % hold == 0:
+            _lane_law(W, nl, W_X, ref, kk, 0, P, F, W_UH)
+        for pt in range(3):  # as in _advance_one
+            j, interp, tg, x0, x1 = _gust_index(ng, gkind, gstep, dt, kk, pt)
+            for ln in range(nl):
+                gi = gidx[rows[ln]]
+                for c in range(3):
+                    f0 = gust[gi, j, c]
+                    W[W_GV + 3 * pt + c, ln] = (_gust_lerp(f0, gust[gi, j + 1, c], tg, x0, x1)
+                                                if interp else f0)
+        _lane_deriv(W, nl, W_X, W_K, W_Q, t, ref, kk, 0, P, F)
+        _lane_sample(W, nl, kk, ref, kk, 0)
+        if rk4:
+            for i in range(NX):
+                for ln in range(nl):
+                    W[W_XS + i, ln] = W[W_X + i, ln] + h2 * W[W_K + i, ln]
+            _lane_deriv(W, nl, W_XS, W_K + NX, W_Q + 3 * NQ, t + h2, ref, kk, 1, P, F)
+            for i in range(NX):
+                for ln in range(nl):
+                    W[W_XS + i, ln] = W[W_X + i, ln] + h2 * W[W_K + NX + i, ln]
+            _lane_deriv(W, nl, W_XS, W_K + 2 * NX, W_Q + 6 * NQ, t + h2, ref, kk, 1, P, F)
+            for i in range(NX):
+                for ln in range(nl):
+                    W[W_XS + i, ln] = W[W_X + i, ln] + dt * W[W_K + 2 * NX + i, ln]
+            _lane_deriv(W, nl, W_XS, W_K + 3 * NX, W_Q + 9 * NQ, t + dt, ref, kk, 2, P, F)
+            for i in range(NX):
+                for ln in range(nl):
+                    W[W_X + i, ln] += w * (W[W_K + i, ln] + 2.0 * W[W_K + NX + i, ln]
+                                           + 2.0 * W[W_K + 2 * NX + i, ln]
+                                           + W[W_K + 3 * NX + i, ln])
+            for c in range(3):
+                for j in range(NQ):
+                    m = NQ * c + j
+                    a = W_ACC + NA * c + j
+                    for ln in range(nl):
+                        W[a, ln] += w * (W[W_Q + m, ln] + 2.0 * W[W_Q + 3 * NQ + m, ln]
+                                         + 2.0 * W[W_Q + 6 * NQ + m, ln]
+                                         + W[W_Q + 9 * NQ + m, ln])
+        else:
+            for i in range(NX):
+                for ln in range(nl):
+                    W[W_X + i, ln] += dt * W[W_K + i, ln]
+            for c in range(3):
+                for j in range(NQ):
+                    for ln in range(nl):
+                        W[W_ACC + NA * c + j, ln] += dt * W[W_Q + NQ * c + j, ln]
+        kk += 1
+        # a lane whose run ends is written back and replaced by the last lane
+        ln = 0
+        while ln < nl:
+            st = RUNNING  # _state_status of the lane
+            for c in range(3):
+                if not _guarded(W[W_X + X_ANGLE + c, ln], W[W_X + X_RATE + c, ln], amax, rmax):
+                    st = DIVERGED
+            for i in range(X_Z, NX):
+                if _unbounded(W[W_X + i, ln]):
+                    st = DIVERGED
+            if st == RUNNING:
+                for c in range(3):
+                    if not _in_control(ref[kk - 1, 2, c, 0] - W[W_X + X_ANGLE + c, ln],
+                                       ref[kk - 1, 2, c, 1] - W[W_X + X_RATE + c, ln],
+                                       cfg[C_E_MAX + c], cfg[C_EDOT_MAX + c]):
+                        st = LOST
+            if st == RUNNING:
+                ln += 1
+                continue
+            W[W_ACC + A_TDIV, ln] = kk * dt
+            _lane_store(W, ln, rows[ln], x, uh, acc)
+            status[rows[ln]] = st
+            k[rows[ln]] = kk
+            nl -= 1
+            if ln < nl:
+                for i in range(NW):
+                    W[i, ln] = W[i, nl]
+                rows[ln] = rows[nl]
+    for ln in range(nl):
+        _lane_store(W, ln, rows[ln], x, uh, acc)
+        k[rows[ln]] = kk
+    return nl
+
+
+@njit(inline="always", **_JIT)
+def _lane_store(W, ln, b, x, uh, acc):
+    for i in range(NX):
+        x[b, i] = W[W_X + i, ln]
+    for i in range(NACC):
+        acc[b, i] = W[W_ACC + i, ln]
+    for c in range(3):
+        uh[b, c] = W[W_UH + c, ln]
+
+
 
 @njit(**_JIT)
 def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1):
+    """Episodes b0 .. b1 - 1 by up to nsteps steps each.
+
+    Consecutive RUNNING episodes at the same step go in groups of LANES_MIN .. LANES lanes
+    (:func:`_advance_lanes`); fewer, and whatever a group hands back (its last LANES_MIN - 1
+    lanes, and every finished run's final grid point t_N), go one at a time through
+    :func:`_advance_one`. The results do not depend on the grouping.
+    """
     rec = np.zeros((1, NREC))
     work = _work()
-    for b in range(b0, b1):
+    if b1 - b0 < LANES_MIN:  # the single env's path: no lane buffers
+        for b in range(b0, b1):
+            if status[b] == RUNNING:
+                status[b], k[b] = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref,
+                                               gust, gidx[b], cfg, icfg, rec, False, work)
+        return
+    rows = np.empty(LANES, dtype=np.int64)
+    W = np.empty((0, 0))
+    n = icfg[I_N]
+    b = b0
+    while b < b1:
         if status[b] != RUNNING:
+            b += 1
             continue
-        st, kb = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref, gust, gidx[b],
-                              cfg, icfg, rec, False, work)
-        status[b] = st
-        k[b] = kb
+        nl = 1
+        rows[0] = b
+        e = b + 1
+        while e < b1 and nl < LANES and (status[e] != RUNNING or k[e] == k[b]):
+            if status[e] == RUNNING:
+                rows[nl] = e
+                nl += 1
+            e += 1
+        target = min(n, k[b] + nsteps)
+        if nl >= LANES_MIN:
+            if W.shape[0] == 0:
+                W = np.empty((NW, LANES))
+            nl = _advance_lanes(x, uh, acc, k, status, gains, target - k[b], ref, gust, gidx,
+                                cfg, icfg, rows, nl, W)
+        for ln in range(nl):  # to the target step, and the final grid point if it is t_N
+            r = rows[ln]
+            status[r], k[r] = _advance_one(x[r], uh[r], acc[r], k[r], gains[r], target - k[r],
+                                           ref, gust, gidx[r], cfg, icfg, rec, False, work)
+        b = e
 
 
 @njit(parallel=True, **_JIT)
@@ -468,6 +831,22 @@ def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nc
 def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
     """Same as :func:`advance` on the calling thread (lowest call overhead: the env's path)."""
     _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0, x.shape[0])
+
+
+@njit(**_JIT)
+def advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
+    """:func:`advance_serial` without lanes: one episode after another through
+    :func:`_advance_one` (the baseline the tests and ``quadatt bench`` hold the lanes
+    against)."""
+    rec = np.zeros((1, NREC))
+    work = _work()
+    for b in range(x.shape[0]):
+        if status[b] != RUNNING:
+            continue
+        st, kb = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref, gust, gidx[b],
+                              cfg, icfg, rec, False, work)
+        status[b] = st
+        k[b] = kb
 
 
 @njit(**_JIT)

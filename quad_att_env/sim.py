@@ -358,12 +358,10 @@ class Simulator:
         if parallel is None:
             parallel = b > 1 and nthreads > 1
         if parallel:
-            # a few chunks per thread, handed out dynamically, so that a core shared with
-            # another process takes fewer of them
             old = numba.set_parallel_chunksize(1)
             try:
                 K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
-                          st.gust, st.gidx, self.cfg, icfg, min(b, 4 * nthreads))
+                          st.gust, st.gidx, self.cfg, icfg, n_chunks(b, nthreads))
             finally:
                 numba.set_parallel_chunksize(old)
         else:
@@ -403,6 +401,19 @@ class Simulator:
         c = self.config
         return M.cost(acc, status, weights, c.horizon, c.failure, _vec3("error_bound",
                                                                         c.error_bound))
+
+
+def n_chunks(b: int, nthreads: int) -> int:
+    """How many chunks :func:`kernel.advance` splits b episodes into on nthreads threads.
+
+    Up to 4 per thread, handed out dynamically, so that a core shared with another process
+    takes fewer of them; but while every thread can have a chunk of at least ``LANES_MIN``
+    episodes, chunks are kept at least ``LANES`` long (or one per thread), so that the kernel
+    can run them in lanes. Results never depend on the chunking.
+    """
+    if b >= K.LANES_MIN * nthreads:
+        return max(nthreads, min(4 * nthreads, b // K.LANES))
+    return max(1, min(b, 4 * nthreads))
 
 
 def check_seed(seed) -> int:

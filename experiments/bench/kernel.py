@@ -8,6 +8,9 @@ Rows of :func:`kernel_rows` (all times measured in the same call, the kernel and
 interleaved repetition by repetition so machine noise hits both; medians; ``ratio`` is the
 speed-up of the kernel over ``baseline``, i.e. ``baseline / value``, from those medians):
 
+* a batch of 64 on the calling thread in lanes (``kernel.advance_serial``) against the same 64
+  one episode at a time (``kernel.advance_sequential``), alternated, with the check that both
+  give the same numbers to the last bit (target >= 1.3x);
 * the kernel per 10 s episode: one episode (serial path), batches of 20 and 1000 over all
   numba threads (per-episode time = batch time / B) and the batch of 20 on one thread, for
   the parallel-throughput ratio (target >= 1.7 on 2 cores), with two diagnostics: the
@@ -54,6 +57,7 @@ C_SOURCE = Path(__file__).resolve().parent / "loop.c"
 C_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-shared", "-fPIC")
 
 PARALLEL_TARGET = 1.7  # batch-20 throughput on all cores / on 1 core
+LANES_TARGET = 1.3  # batch-64 throughput in lanes / one at a time, one thread
 PYREF_TARGET = 100.0
 IVP_TARGET = 30.0
 C_TARGET = 1.5  # kernel time / C time at most
@@ -317,7 +321,23 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
     def k_b1000():
         return sim.run_batch(g1000, seeds1000)
 
+    # batch of 64 on one thread: lanes (advance_serial) against the same 64 one at a time
+    # (advance_sequential); the gains spread log-normally around the paper's, one seed each
+    lo, hi = np.asarray(sim.layout.lower, float), np.asarray(sim.layout.upper, float)
+    g64 = np.clip(gains * np.exp(0.3 * np.random.default_rng(1).standard_normal((64, gains.size))),
+                  lo, hi)
+    seeds64 = list(range(64))
+
+    def b64(fn):
+        st = sim.reset_batch(g64, seeds64)
+        fn(st.x, st.uh, st.acc, st.k, st.status, st.gains, n, sim.ref, st.gust, st.gidx,
+           sim.cfg, sim.icfg)
+        return st
+
     t0 = time.perf_counter()
+    lanes_diff = max(float(np.max(np.abs(getattr(a, f) - getattr(b, f))))
+                     for a, b in [(b64(K.advance_serial), b64(K.advance_sequential))]
+                     for f in ("x", "acc", "k", "status"))
     st_kernel = k_single()
     k_b20()
     k_b20_1thread()
@@ -362,7 +382,8 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
         c_run()
 
     # --- interleaved repetitions -----------------------------------------------------------
-    names = ["single", "call", "c", "b20", "b20_cpu", "b20_1", "pyref", "ivp", "spin"] + (
+    names = ["single", "call", "c", "b20", "b20_cpu", "b20_1", "pyref", "ivp", "spin", "b64_seq",
+             "b64_lanes"] + (
         ["b1000", "b1000_cpu"] if do_1000 else [])
     times: dict[str, list[float]] = {k: [] for k in names}
     inner = 5  # kernel / C pairs per repetition (A, B, A, B, ...)
@@ -378,6 +399,9 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
         times["b20_cpu"].append((time.process_time() - c0) / w20)
         times["b20"].append(w20 / 20)
         times["b20_1"].append(_clock(k_b20_1thread) / 20)
+        for _ in range(2):  # A, B, A, B on the calling thread
+            times["b64_seq"].append(_clock(lambda: b64(K.advance_sequential)) / 64)
+            times["b64_lanes"].append(_clock(lambda: b64(K.advance_serial)) / 64)
         times["spin"].append(parallel_capacity(nthreads, 0.3))  # right after, same load
         times["pyref"].append(_clock(pyref_run) * py_scale)
         times["ivp"].append(_clock(ivp_run) * ivp_scale)
@@ -416,6 +440,13 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
              med["spin"], "x"),
         _row("  batch 20 parallel ratio / calibration ratio (use of the available cores)",
              (med["b20_1"] / med["b20"]) / med["spin"], "-"),
+        _row("kernel: batch 64, calling thread, one episode at a time", med["b64_seq"] * ms,
+             "ms/episode"),
+        _row(f"kernel: batch 64, calling thread, in lanes of up to {K.LANES} (ratio = vs one "
+             "at a time)", med["b64_lanes"] * ms, "ms/episode", med["b64_seq"] * ms,
+             LANES_TARGET),
+        _row("check: lanes vs one at a time, batch 64 (max abs. diff, state and accumulators)",
+             lanes_diff, "abs", target=0.0, lower_is_ok=True),
     ]
     if do_1000:
         rows.append(_row(f"kernel: batch 1000 (20 seeds), {nthreads} threads "

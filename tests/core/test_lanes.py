@@ -1,0 +1,142 @@
+"""Episode lanes (kernel ``_advance_lanes``) give exactly the numbers of one episode at a time.
+
+The baseline is :func:`kernel.advance_sequential`, which runs every episode through
+``_advance_one``: state, accumulators, step reached and status must match bit for bit, for every
+configuration family the lanes handle (NFTSMC fast path with tanh and sign, the general pow
+path, SMC, LADRC, LESO and ESO, RK4 and Euler, continuous, sampled and torque modes, torque
+limits, every gust kind), with runs that lose control or diverge inside a group, with episodes
+resumed in chunks, with groups split by different steps, and over parallel chunks.
+"""
+import numba
+import numpy as np
+import pytest
+
+from quad_att_env import SimConfig, Simulator, paper_gains
+from quad_att_env import kernel as K
+from quad_att_env.sim import n_chunks
+
+FIELDS = ("x", "uh", "acc", "k", "status")
+
+CONFIGS = {
+    "default": {},
+    "sign": dict(sig="sign"),
+    "pow": dict(gamma=1.7, p=0.6),
+    "smc": dict(controller="smc-leso"),
+    "ladrc": dict(controller="ladrc"),
+    "eso": dict(observer="eso"),
+    "euler": dict(integrator="euler"),
+    "sampled": dict(control="sampled"),
+    "limited": dict(torque_limit="paper"),
+    "filtered": dict(gust="filtered"),
+    "sine": dict(gust="sine"),
+    "cosine": dict(reference="paper-cosine"),
+    "rank": dict(failure="rank"),
+}
+
+
+def _batch(sim, b, seed=0):
+    """b gain vectors: the paper's, log-normal around them and uniform in the box (many of the
+    uniform ones lose control or diverge at different steps)."""
+    rng = np.random.default_rng(seed)
+    g0 = np.asarray(paper_gains(sim.config.controller), float)
+    lo, hi = np.asarray(sim.layout.lower, float), np.asarray(sim.layout.upper, float)
+    near = np.clip(g0 * np.exp(0.4 * rng.standard_normal((b // 2, g0.size))), lo, hi)
+    far = lo + (hi - lo) * rng.random((b - 1 - b // 2, g0.size))
+    return np.vstack([g0[None], near, far])
+
+
+def _run(sim, gains, seeds, fn, chunks=(None,), icfg=None, torque=None):
+    st = sim.reset_batch(gains, seeds)
+    if torque is not None:
+        st.uh[:] = torque
+    icfg = sim.icfg if icfg is None else icfg
+    for n in chunks:
+        n = sim.config.n_steps if n is None else n
+        fn(st.x, st.uh, st.acc, st.k, st.status, st.gains, n, sim.ref, st.gust, st.gidx,
+           sim.cfg, icfg)
+    return st
+
+
+def _assert_same(a, b):
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_lanes_equal_one_at_a_time(name):
+    sim = Simulator(SimConfig(horizon=2.0, **CONFIGS[name]))
+    gains = _batch(sim, 45)  # one group of 32, one of 13
+    seeds = list(range(45))
+    lanes = _run(sim, gains, seeds, K.advance_serial)
+    one = _run(sim, gains, seeds, K.advance_sequential)
+    _assert_same(lanes, one)
+    assert np.all(one.k > 0)
+
+
+def test_lanes_with_losses_inside_a_group_and_resumed_chunks():
+    sim = Simulator(SimConfig(horizon=3.0, torque_limit="paper"))
+    gains = _batch(sim, 40, seed=3)  # groups of 32 and 8
+    seeds = [s % 7 for s in range(40)]  # shared gust rows
+    chunks = (1, 7, 333, 1000, 1659)  # sums to N = 3000
+    lanes = _run(sim, gains, seeds, K.advance_serial, chunks)
+    one = _run(sim, gains, seeds, K.advance_sequential, (None,))
+    _assert_same(lanes, one)
+    st = one.status
+    # the group really lost lanes at different steps, and others ran to the end
+    ended = one.k[(st == K.LOST) | (st == K.DIVERGED)]
+    assert ended.size >= 5 and np.unique(ended).size >= 3
+    assert np.sum(st == K.DONE) >= 15
+
+
+def test_lanes_split_by_step_and_torque_mode():
+    """Episodes at different steps form separate groups; torque mode holds st.uh."""
+    sim = Simulator(SimConfig(horizon=1.0, torque_limit=2.0))
+    gains = _batch(sim, 30, seed=5)
+    seeds = list(range(30))
+    rng = np.random.default_rng(1)
+    torque = rng.uniform(-0.5, 0.5, (30, 3))
+
+    def staggered(fn):
+        st = sim.reset_batch(gains, seeds)
+        st.k[10:20] = 0
+        fn(st.x[:10], st.uh[:10], st.acc[:10], st.k[:10], st.status[:10], st.gains[:10], 17,
+           sim.ref, st.gust, st.gidx[:10], sim.cfg, sim.icfg)  # rows 0-9 ahead by 17 steps
+        fn(st.x, st.uh, st.acc, st.k, st.status, st.gains, 400, sim.ref, st.gust, st.gidx,
+           sim.cfg, sim.icfg)
+        return st
+
+    _assert_same(staggered(K.advance_serial), staggered(K.advance_sequential))
+    a = _run(sim, gains, seeds, K.advance_serial, (250, 250), sim.icfg_torque, torque)
+    b = _run(sim, gains, seeds, K.advance_sequential, (250, 250), sim.icfg_torque, torque)
+    _assert_same(a, b)
+    assert np.sum(a.k == 500) >= 20 and np.all(a.k[a.status == K.RUNNING] == 500)
+
+
+def test_parallel_chunks_equal_serial():
+    sim = Simulator(SimConfig(horizon=1.0))
+    gains = _batch(sim, 100, seed=2)
+    seeds = list(range(100))
+    one = _run(sim, gains, seeds, K.advance_sequential)
+    for nchunks in (1, 3, 8):
+        st = sim.reset_batch(gains, seeds)
+        old = numba.set_parallel_chunksize(1)
+        try:
+            K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, sim.config.n_steps,
+                      sim.ref, st.gust, st.gidx, sim.cfg, sim.icfg, nchunks)
+        finally:
+            numba.set_parallel_chunksize(old)
+        _assert_same(st, one)
+
+
+def test_chunking_keeps_lane_groups():
+    assert n_chunks(20, 2) == 2  # two groups of 10 lanes
+    assert n_chunks(64, 2) == 2
+    assert n_chunks(1000, 2) == 8
+    assert n_chunks(10, 2) == 8  # too few for lanes: small chunks, handed out dynamically
+    assert n_chunks(1, 4) == 1
+    for b in range(1, 300, 7):
+        for t in (1, 2, 4, 8):
+            c = n_chunks(b, t)
+            assert 1 <= c <= max(b, 1)
+            if b >= K.LANES_MIN * t:
+                assert b // c >= K.LANES_MIN
