@@ -531,7 +531,7 @@ W_E, W_ED, W_TH, W_S, W_S2G, W_TH2 = (W_U + 3 + 3 * i for i in range(6))  # law 
 NW = W_U + 3 + 18
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _lane_law(W, nl, src, ref, kk, pt, P, F, dst):
     """Each lane's control torque of the three channels (unclamped) into rows dst .. dst + 2."""
     ctrl, mode, sig_mode, fast, obs = F
@@ -568,7 +568,7 @@ def _lane_law(W, nl, src, ref, kk, pt, P, F, dst):
                                       fast == 1)
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _lane_deriv(W, nl, src, dst, qo, t, ref, kk, pt, P, F):
     """:func:`_deriv` for every lane: state rows src, derivative rows dst, integrands rows qo,
     torques rows W_U."""

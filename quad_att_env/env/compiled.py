@@ -1,8 +1,10 @@
 """Compiled step helpers of the envs: action writing, observation, one packed single-env step.
 
-No dynamics here: :func:`step_single` calls the kernel's ``advance_serial`` (the same compiled
-loop as ``task.evaluate``) and everything else is read off the kernel's state and accumulators
-through the named offsets of :mod:`quad_att_env.kernel` and :mod:`quad_att_env.env.layout`.
+No dynamics here: :func:`step_single` calls the kernel's ``advance_sequential`` (the same
+compiled ``_advance_one`` as ``task.evaluate``, without the lanes a single episode never uses,
+which keeps their compile time out of the env's) and everything else is read off the kernel's
+state and accumulators through the named offsets of :mod:`quad_att_env.kernel` and
+:mod:`quad_att_env.env.layout`.
 """
 from __future__ import annotations
 
@@ -133,7 +135,7 @@ def step_single(a, rows, torque_mode, amap, x, uh, acc, k, status, gains, nsteps
     bad = write_actions(a, rows, torque_mode, amap, gains, uh)
     if bad >= 0:
         return bad
-    K.advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg)
+    K.advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg)
     observe(x, acc, k, status, rows, r0, lohi, par, obs, out)
     if status[0] == K.RUNNING:
         return STEP_RUNNING
