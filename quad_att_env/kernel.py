@@ -1,7 +1,8 @@
 """The one compiled closed-loop kernel: plant eq. (2) + observer + control law + online metrics.
 
 Every path of the project (``Task.evaluate``, ``Task.simulate``, the Gymnasium env, the paper
-reproductions) calls :func:`advance` / :func:`advance_serial` / :func:`run_traced` below; the only
+reproductions) calls :func:`advance` / :func:`advance_serial` / :func:`advance_sequential` /
+:func:`run_traced` below; the only
 other copy of these equations is the readable plain-Python reference in :mod:`quad_att_env.pyref`,
 which the tests hold this kernel against.
 
@@ -442,7 +443,6 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
     gv = work[11]
     gkind = icfg[I_GUST]
     gstep = cfg[C_GUST_STEP]
-    ng = gust.shape[1]
     h2 = 0.5 * dt
     w = dt / 6.0
     k = kst
@@ -452,10 +452,7 @@ def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, reco
         if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
             _held_law(x, ref, k, 0, G, P, F, uh)
         for pt in range(3):
-            j, interp, tg, x0, x1 = _gust_index(ng, gkind, gstep, dt, k, pt)
-            for c in range(3):
-                f0 = gust[gi, j, c]
-                gv[3 * pt + c] = _gust_lerp(f0, gust[gi, j + 1, c], tg, x0, x1) if interp else f0
+            _gust_at(gust, gi, gkind, gstep, dt, k, pt, gv, 3 * pt)
         _deriv(x, t, ref, k, 0, gv, G, P, F, uh, k1, q1, uo, fo)
         _sample(acc, k, uo, ref[k, 0, 0, 0] - x[X_ANGLE], ref[k, 0, 1, 0] - x[X_ANGLE + 1],
                 ref[k, 0, 2, 0] - x[X_ANGLE + 2])
@@ -517,7 +514,9 @@ def _work():
 # operations of :func:`_advance_one`, in the same order: results are bit-identical to one
 # episode at a time (tests/core/test_lanes.py), whatever the grouping.
 LANES = 32
-LANES_MIN = 8  # below this a group runs slower than one episode at a time (quadatt bench)
+# below LANES_MIN lanes a group runs slower than one episode at a time (the loops run their
+# scalar remainders): measured 0.56x at 2 lanes, 0.87x at 4, 1.13x at 8 (one thread, batch = group)
+LANES_MIN = 8
 W_X = 0  # state (NX rows), then the 4 stage derivatives, the stage state, the 4 stage integrands
 W_K = W_X + NX
 W_XS = W_K + 4 * NX
@@ -534,7 +533,9 @@ NW = W_U + 3 + 18
 @njit(**_JIT)
 def _lane_law(W, nl, src, ref, kk, pt, P, F, dst):
     """Each lane's control torque of the three channels (unclamped) into rows dst .. dst + 2."""
-    ctrl, mode, sig_mode, fast, obs = F
+    ctrl = F[F_CTRL]
+    sig_mode = F[F_SIG]
+    fast = F[F_FAST]
     for c in range(3):
         r = ref[kk, pt, c, 0]
         rd = ref[kk, pt, c, 1]
@@ -572,7 +573,8 @@ def _lane_law(W, nl, src, ref, kk, pt, P, F, dst):
 def _lane_deriv(W, nl, src, dst, qo, t, ref, kk, pt, P, F):
     """:func:`_deriv` for every lane: state rows src, derivative rows dst, integrands rows qo,
     torques rows W_U."""
-    ctrl, mode, sig_mode, fast, obs = F
+    mode = F[F_MODE]
+    obs = F[F_OBS]
     if mode == MODE_CONTINUOUS:
         _lane_law(W, nl, src, ref, kk, pt, P, F, W_U)
         for c in range(3):
@@ -766,6 +768,17 @@ def _lane_store(W, ln, b, x, uh, acc):
 
 
 
+@njit(inline="always", **_JIT)
+def _sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1):
+    """Episodes b0 .. b1 - 1 one after another through :func:`_advance_one`."""
+    rec = np.zeros((1, NREC))
+    work = _work()
+    for b in range(b0, b1):
+        if status[b] == RUNNING:
+            status[b], k[b] = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref,
+                                           gust, gidx[b], cfg, icfg, rec, False, work)
+
+
 @njit(**_JIT)
 def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1):
     """Episodes b0 .. b1 - 1 by up to nsteps steps each.
@@ -775,16 +788,13 @@ def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, i
     lanes, and every finished run's final grid point t_N), go one at a time through
     :func:`_advance_one`. The results do not depend on the grouping.
     """
+    if b1 - b0 < LANES_MIN:
+        _sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1)
+        return
     rec = np.zeros((1, NREC))
     work = _work()
-    if b1 - b0 < LANES_MIN:  # the single env's path: no lane buffers
-        for b in range(b0, b1):
-            if status[b] == RUNNING:
-                status[b], k[b] = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref,
-                                               gust, gidx[b], cfg, icfg, rec, False, work)
-        return
     rows = np.empty(LANES, dtype=np.int64)
-    W = np.empty((0, 0))
+    W = np.empty((NW, LANES))
     n = icfg[I_N]
     b = b0
     while b < b1:
@@ -801,8 +811,6 @@ def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, i
             e += 1
         target = min(n, k[b] + nsteps)
         if nl >= LANES_MIN:
-            if W.shape[0] == 0:
-                W = np.empty((NW, LANES))
             nl = _advance_lanes(x, uh, acc, k, status, gains, target - k[b], ref, gust, gidx,
                                 cfg, icfg, rows, nl, W)
         for ln in range(nl):  # to the target step, and the final grid point if it is t_N
@@ -836,17 +844,9 @@ def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, i
 @njit(**_JIT)
 def advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
     """:func:`advance_serial` without lanes: one episode after another through
-    :func:`_advance_one` (the baseline the tests and ``quadatt bench`` hold the lanes
-    against)."""
-    rec = np.zeros((1, NREC))
-    work = _work()
-    for b in range(x.shape[0]):
-        if status[b] != RUNNING:
-            continue
-        st, kb = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref, gust, gidx[b],
-                              cfg, icfg, rec, False, work)
-        status[b] = st
-        k[b] = kb
+    :func:`_advance_one` (the single env's path, and the baseline the tests and
+    ``quadatt bench`` hold the lanes against)."""
+    _sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0, x.shape[0])
 
 
 @njit(**_JIT)

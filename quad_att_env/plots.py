@@ -50,18 +50,6 @@ def save_episode_figure(result, path: str, title: str = "") -> None:
     _plt().close(fig)
 
 
-def render_rgb(result, width: int = 640, height: int = 480) -> np.ndarray:
-    """The episode figure as an (H, W, 3) uint8 array."""
-    plt = _plt()
-    fig = episode_figure(result)
-    fig.set_size_inches(width / 100, height / 100)
-    fig.set_dpi(100)
-    fig.canvas.draw()
-    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-    plt.close(fig)
-    return img
-
-
 def render_history(hist: np.ndarray, horizon: float) -> np.ndarray:
     """The env's ``rgb_array`` render: attitude (with reference) and torque traces as an
     (H, W, 3) uint8 image. ``hist`` rows: t, angle (3), reference (3), torque (3)."""

@@ -335,8 +335,8 @@ def kernel_rows(repeats: int = 7, quick: bool = False, verbose: bool = True) -> 
         return st
 
     t0 = time.perf_counter()
-    lanes_diff = max(float(np.max(np.abs(getattr(a, f) - getattr(b, f))))
-                     for a, b in [(b64(K.advance_serial), b64(K.advance_sequential))]
+    st_lanes, st_seq = b64(K.advance_serial), b64(K.advance_sequential)
+    lanes_diff = max(float(np.max(np.abs(getattr(st_lanes, f) - getattr(st_seq, f))))
                      for f in ("x", "acc", "k", "status"))
     st_kernel = k_single()
     k_b20()

@@ -65,6 +65,7 @@ def _assert_same(a, b):
 @pytest.mark.parametrize("name", sorted(CONFIGS))
 def test_lanes_equal_one_at_a_time(name):
     sim = Simulator(SimConfig(horizon=2.0, **CONFIGS[name]))
+    assert 45 - K.LANES >= K.LANES_MIN  # two groups really run in lanes
     gains = _batch(sim, 45)  # one group of 32, one of 13
     seeds = list(range(45))
     lanes = _run(sim, gains, seeds, K.advance_serial)
