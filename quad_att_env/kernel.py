@@ -85,7 +85,8 @@ F_CTRL, F_MODE, F_SIG, F_FAST, F_OBS = range(5)
 CTRL_NFTSMC, CTRL_SMC, CTRL_LADRC = 0, 1, 2
 OBS_LESO, OBS_ESO = 0, 1
 INTEG_RK4, INTEG_EULER = 0, 1
-MODE_CONTINUOUS, MODE_SAMPLED, MODE_TORQUE = 0, 1, 2
+# MODE_RESIDUAL: the continuous law plus the held torque ``uh`` (a learned residual), clamped
+MODE_CONTINUOUS, MODE_SAMPLED, MODE_TORQUE, MODE_RESIDUAL = 0, 1, 2, 3
 SIG_TANH, SIG_SIGN = 0, 1
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
@@ -234,12 +235,14 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
     """
     ctrl, mode, sig_mode, fast, obs = F
     for c in range(3):
-        if mode == MODE_CONTINUOUS:
+        if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
             g = NG * c
             z = X_Z + 3 * c
             u = _law(ctrl, x[z], x[z + 1], x[z + 2], ref[kk, pt, c, 0], ref[kk, pt, c, 1],
                      ref[kk, pt, c, 2], G[g + G_G1], G[g + G_G2], G[g + G_G3], G[g + G_INV_BG],
                      P[P_INV_B + c], P[P_GAMMA], P[P_P], sig_mode, fast == 1)
+            if mode == MODE_RESIDUAL:
+                u += uh[c]  # law + 0.0 is the law to the last bit
         else:
             u = uh[c]
         uo[c] = _clamp(u, P[P_LIM + c])
@@ -575,8 +578,12 @@ def _lane_deriv(W, nl, src, dst, qo, t, ref, kk, pt, P, F):
     torques rows W_U."""
     mode = F[F_MODE]
     obs = F[F_OBS]
-    if mode == MODE_CONTINUOUS:
+    if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
         _lane_law(W, nl, src, ref, kk, pt, P, F, W_U)
+        if mode == MODE_RESIDUAL:
+            for c in range(3):
+                for ln in range(nl):
+                    W[W_U + c, ln] += W[W_UH + c, ln]
         for c in range(3):
             lim = P[P_LIM + c]
             for ln in range(nl):

@@ -258,6 +258,7 @@ class Simulator:
         self.icfg = self._icfg(K.MODE_CONTINUOUS if config.control == "continuous"
                                else K.MODE_SAMPLED)
         self.icfg_torque = self._icfg(K.MODE_TORQUE)
+        self.icfg_residual = self._icfg(K.MODE_RESIDUAL)  # continuous law + held uh
 
     def _icfg(self, mode: int) -> np.ndarray:
         c = self.config

@@ -141,3 +141,21 @@ def test_chunking_keeps_lane_groups():
             assert 1 <= c <= max(b, 1)
             if b >= K.LANES_MIN * t:
                 assert b // c >= K.LANES_MIN
+
+
+@pytest.mark.parametrize("name", ["default", "limited", "smc", "sign"])
+def test_residual_mode_zero_is_the_law_and_lanes_agree(name):
+    """MODE_RESIDUAL (the law plus a held torque) with uh = 0 is the continuous law to the
+    last bit, lost runs included; with a nonzero residual, lanes equal one at a time."""
+    sim = Simulator(SimConfig(horizon=2.0, **CONFIGS[name]))
+    gains = _batch(sim, 40, seed=7)
+    seeds = list(range(40))
+    law = _run(sim, gains, seeds, K.advance_sequential)
+    for fn in (K.advance_sequential, K.advance_serial):
+        _assert_same(_run(sim, gains, seeds, fn, (700, 1300), sim.icfg_residual,
+                          np.zeros((40, 3))), law)
+    torque = np.random.default_rng(3).uniform(-0.3, 0.3, (40, 3))
+    a = _run(sim, gains, seeds, K.advance_serial, (500, 1500), sim.icfg_residual, torque)
+    b = _run(sim, gains, seeds, K.advance_sequential, (None,), sim.icfg_residual, torque)
+    _assert_same(a, b)
+    assert not np.array_equal(a.acc, law.acc)
