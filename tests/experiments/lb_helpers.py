@@ -1,8 +1,9 @@
 """Helpers for the leaderboard tests: plain external agents and store readers.
 
-Imported by test_leaderboard.py and, as ``lb_helpers:paper_policy`` /
-``lb_helpers.PaperPredictor``, by ``quadatt evaluate-agent`` (a unique module name rather than
-a conftest).
+Imported as ``tests.experiments.lb_helpers`` by the leaderboard tests and, as
+``tests.experiments.lb_helpers:paper_policy`` / ``...:PaperPredictor``, by ``quadatt
+evaluate-agent`` (importable wherever the repository root is on ``sys.path``: pytest's
+``pythonpath = ["."]``, or ``python -m experiments.cli`` run from the root).
 """
 from __future__ import annotations
 
@@ -40,3 +41,4 @@ def table(db: str, sql: str) -> list[tuple]:
 def zero_torque(obs):
     """A torque-mode policy: no torque at all (the gusts and steps go uncorrected)."""
     return np.zeros(3, dtype=np.float32)
+

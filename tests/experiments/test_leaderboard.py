@@ -13,15 +13,16 @@ import time
 
 import numpy as np
 import pytest
-from lb_helpers import table
 from scipy import stats as ss
 
 from experiments.cli import main
 from experiments.leaderboard import engine, plan, store
 from experiments.leaderboard import stats as S
 from experiments.leaderboard import tasks as T
+from tests.experiments.lb_helpers import table
 
 HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
+HELPERS = "tests.experiments.lb_helpers"  # agents by module:attr, as a user names theirs
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 # the end-to-end plan: both quick tasks (robust = composite of 2 inertia variants), 3 optimizers
@@ -347,7 +348,7 @@ def test_store_with_other_schema_version_is_refused(tmp_path, capsys):
     assert table(db, "SELECT name FROM sqlite_master WHERE type='table'") == [("schema",)]
 
 
-@pytest.mark.parametrize("agent", ["no_such_module_xyz:f", "lb_helpers:missing", "sb3:NOPE",
+@pytest.mark.parametrize("agent", ["no_such_module_xyz:f", f"{HELPERS}:missing", "sb3:NOPE",
                                    "nocolon"])
 def test_bad_agent_exits_2(tmp_path, capsys, agent):
     if agent.startswith("sb3"):
@@ -364,18 +365,18 @@ def test_bad_agent_exits_2(tmp_path, capsys, agent):
 def test_callable_agents_score_the_leaderboard_heldout_bank(e2e, capsys):
     db, out = e2e
     ref = table(db, "SELECT heldout_cost FROM refs")
-    for agent in ("lb_helpers:paper_policy", "lb_helpers:PaperPredictor"):
+    for agent in (f"{HELPERS}:paper_policy", f"{HELPERS}:PaperPredictor"):
         assert main(["evaluate-agent", "--agent", agent, "--task", "paper-step", "--plan",
                      "quick", "--store", db]) == 0
     pol = table(db, "SELECT agent, heldout_cost, heldout_episodes, status, task_hash, "
                     "heldout_hash FROM policies ORDER BY agent")
-    assert [p[0] for p in pol] == ["lb_helpers:PaperPredictor", "lb_helpers:paper_policy"]
+    assert [p[0] for p in pol] == [f"{HELPERS}:PaperPredictor", f"{HELPERS}:paper_policy"]
     paper_ref = table(db, "SELECT r.heldout_cost FROM refs r JOIN runs u ON "
                           "r.task_hash = u.task_hash AND r.heldout_hash = u.heldout_hash "
                           "WHERE u.task = 'paper-step' LIMIT 1")[0][0]
     assert paper_ref in [r[0] for r in ref]
     # the leaderboard objective on the same bank, for the gains the float32 action maps to
-    from lb_helpers import PAPER_ACTION
+    from tests.experiments.lb_helpers import PAPER_ACTION
     spec = T.get_spec("paper-step").with_horizon(2.0)
     obj = T.Objective(spec, T.heldout_scenarios(spec, 0))
     expected = float(obj(obj.space.from_symmetric(PAPER_ACTION)[None])[0])
@@ -389,19 +390,19 @@ def test_callable_agents_score_the_leaderboard_heldout_bank(e2e, capsys):
     assert table(db, "SELECT COUNT(*), MAX(ended) FROM runs") == n_runs   # nothing ran
     assert open(os.path.join(out, "runs.csv")).read() == before
     md = open(os.path.join(out, "leaderboard.md")).read()
-    assert "## policies" in md and "lb_helpers:paper_policy" in md
+    assert "## policies" in md and f"{HELPERS}:paper_policy" in md
 
 
 def test_torque_mode_agent_is_scored_and_worse_than_the_paper_gains(tmp_path):
     db = str(tmp_path / "t.db")
-    assert main(["evaluate-agent", "--agent", "lb_helpers:zero_torque", "--mode", "torque",
+    assert main(["evaluate-agent", "--agent", f"{HELPERS}:zero_torque", "--mode", "torque",
                  "--task", "paper-step", "--plan", "quick", "--store", db]) == 0
     (mode, cost, n, status), = table(db, "SELECT mode, heldout_cost, heldout_episodes, status "
                                          "FROM policies")
     assert (mode, n, status) == ("torque", 32, "done")
     # no torque: the error stays at the steps [1, -1, 0.5] rad (plus drift), far above Table 2
     assert cost > 100 * 0.0069
-    assert main(["evaluate-agent", "--agent", "lb_helpers:zero_torque", "--mode", "bogus",
+    assert main(["evaluate-agent", "--agent", f"{HELPERS}:zero_torque", "--mode", "bogus",
                  "--store", db]) == 2
 
 

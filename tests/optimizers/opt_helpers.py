@@ -1,6 +1,6 @@
 """Helpers for the optimizers tests: analytic functions, budgets, a run recorder.
 
-Imported by the test_opt_* files (a unique module name rather than a conftest).
+Imported by the test_opt_* files as ``tests.optimizers.opt_helpers``.
 """
 
 from __future__ import annotations

@@ -7,11 +7,11 @@ import pathlib
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, shifted_sphere
 
 import optimizers
 from optimizers import Box
 from optimizers.registry import _REGISTRY
+from tests.optimizers.opt_helpers import DIM, shifted_sphere
 
 
 def test_available_lists_every_required_name():

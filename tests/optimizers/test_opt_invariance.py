@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, RL_NAMES, budget_for, run, shifted_sphere
 
 import optimizers
+from tests.optimizers.opt_helpers import DIM, RL_NAMES, budget_for, run, shifted_sphere
 
 NAMES = optimizers.available()
 CLASSES = ("monotone", "scale", "none")

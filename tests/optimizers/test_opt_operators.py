@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, shifted_sphere
 
 import optimizers
 from optimizers.foa import FOAParams, afoa_step
 from optimizers.ga import adaptive_probability, polynomial_mutation, rank_probability, sbx
+from tests.optimizers.opt_helpers import DIM, shifted_sphere
 
 E3 = np.exp(-0.2 * (3 / 100) ** 10)          # exp(-tau (T/T_max)^mu) at T = 3
 

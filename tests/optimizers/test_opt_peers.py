@@ -7,10 +7,10 @@ import threading
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, budget_for, run, shifted_sphere
 
 import optimizers
 from optimizers.registry import _REGISTRY
+from tests.optimizers.opt_helpers import DIM, budget_for, run, shifted_sphere
 
 PEERS = [n for n in optimizers.available() if n.startswith(("ng:", "optuna:"))]
 

@@ -7,7 +7,9 @@ import pickle
 
 import numpy as np
 import pytest
-from opt_helpers import (
+
+import optimizers
+from tests.optimizers.opt_helpers import (
     DIM,
     FUNCTIONS,
     RL_NAMES,
@@ -17,8 +19,6 @@ from opt_helpers import (
     run,
     shifted_sphere,
 )
-
-import optimizers
 
 NAMES = optimizers.available()
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, shifted_sphere
 
 import optimizers
+from tests.optimizers.opt_helpers import DIM, shifted_sphere
 
 SEEDS = (0, 1, 2)
 

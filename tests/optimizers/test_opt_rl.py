@@ -7,9 +7,9 @@ import threading
 
 import numpy as np
 import pytest
-from opt_helpers import DIM, run, shifted_sphere
 
 import optimizers
+from tests.optimizers.opt_helpers import DIM, run, shifted_sphere
 
 RL = [n for n in ("ppo", "sac", "td3") if n in optimizers.available()]
 
