@@ -3,9 +3,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
-
-import numpy as np
 
 from quad_att_env.gusts import GUST_LAWS
 from quad_att_env.metrics import METRIC_NAMES
@@ -14,11 +11,37 @@ from quad_att_env.references import REFERENCES
 from quad_att_env.sim import INTEGRATORS, OBSERVERS
 from quad_att_env.tasks import make_task
 
+from . import cliargs as A
+
+PROG = "quadatt simulate"
+
+
+def gains_arg(text: str):
+    """``paper`` or a JSON list of numbers (the controller's gains)."""
+    if text == "paper":
+        return text
+    try:
+        return A.float_list(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be 'paper' or a JSON list of numbers, got "
+                                         f"{text!r}") from None
+
+
+def torque_limit_arg(text: str):
+    """``paper`` (Table-1-derived limits) or one number of N m for every channel."""
+    if text == "paper":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of N m or 'paper', got "
+                                         f"{text!r}") from None
+
 
 def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate one episode and print its metrics")
     p.add_argument("--controller", choices=CONTROLLERS, default="nftsmc-leso")
-    p.add_argument("--gains", default="paper",
+    p.add_argument("--gains", default="paper", type=gains_arg,
                    help="'paper' (Tables 2, 5, 6) or a JSON list of the controller's gains")
     p.add_argument("--reference", choices=REFERENCES, default="paper-step",
                    help="paper-step (Case 1, cost = ITSE of all channels) or paper-cosine "
@@ -26,13 +49,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--gust", choices=GUST_LAWS, default="zoh")
     p.add_argument("--amplitude", type=float, default=None,
                    help="gust torque scale (default: 1 for paper-step, 10 for paper-cosine)")
-    p.add_argument("--seed", type=int, default=0, help="gust seed (>= 0)")
+    p.add_argument("--seed", type=A.nonnegative_int, default=0, help="gust seed")
     p.add_argument("--dt", type=float, default=1e-3, help="integration step [s]")
     p.add_argument("--horizon", type=float, default=10.0, help="[s]")
     p.add_argument("--integrator", choices=INTEGRATORS, default="rk4")
     p.add_argument("--observer", choices=OBSERVERS, default="leso")
     p.add_argument("--control", choices=("continuous", "sampled"), default="continuous")
-    p.add_argument("--torque-limit", default=None,
+    p.add_argument("--torque-limit", default=None, type=torque_limit_arg,
                    help="N m (one number for all channels) or 'paper' (Table-1-derived)")
     p.add_argument("--inertia-scale", type=float, default=1.0,
                    help="plant inertia = scale x Table 1 (controllers keep the nominal b)")
@@ -42,36 +65,19 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
-def _fail(msg: str) -> int:
-    print(f"quadatt simulate: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def run(args) -> int:
-    if args.gains == "paper":
-        gains = paper_gains(args.controller)
-    else:
-        try:
-            gains = np.asarray(json.loads(args.gains), dtype=float)
-        except (ValueError, TypeError) as exc:
-            return _fail(f"--gains must be 'paper' or a JSON list of numbers, got "
-                         f"{args.gains!r} ({exc})")
-    tl = args.torque_limit
-    if tl is not None and tl != "paper":
-        try:
-            tl = float(tl)
-        except ValueError:
-            return _fail(f"--torque-limit must be a number of N m or 'paper', got {tl!r}")
+    gains = paper_gains(args.controller) if args.gains == "paper" else args.gains
     overrides = dict(controller=args.controller, gust=args.gust, seed=args.seed, dt=args.dt,
                      horizon=args.horizon, integrator=args.integrator, observer=args.observer,
-                     control=args.control, torque_limit=tl, inertia_scale=args.inertia_scale)
+                     control=args.control, torque_limit=args.torque_limit,
+                     inertia_scale=args.inertia_scale)
     if args.amplitude is not None:
         overrides["amplitude"] = args.amplitude
-    try:
+    try:  # the physical values are checked once, by the core (the same messages as its API)
         task = make_task(args.reference, **overrides)
         task.simulator.layout.validate(gains)
     except ValueError as exc:
-        return _fail(str(exc))
+        return A.fail(PROG, str(exc))
     result = task.simulate(gains)
     if args.plot:
         from quad_att_env.plots import save_episode_figure

@@ -12,6 +12,10 @@ import time
 
 import numpy as np
 
+from . import cliargs as A
+
+PROG = "quadatt tune"
+
 
 def tune(task_name: str = "paper-step", optimizer: str = "cmaes", budget: int = 500,
          seed: int = 0, controller: str = "nftsmc-leso", gust_seeds=(0,), progress=True,
@@ -59,15 +63,19 @@ def tune(task_name: str = "paper-step", optimizer: str = "cmaes", budget: int = 
 
 
 def add_parser(sub):
+    import optimizers
     from quad_att_env import CONTROLLERS, available_tasks
 
     p = sub.add_parser("tune", help="tune a controller's gains with one optimizer")
     p.add_argument("--task", default="paper-step", choices=available_tasks())
     p.add_argument("--controller", default="nftsmc-leso", choices=CONTROLLERS)
-    p.add_argument("--optimizer", default="cmaes", help="a name from `optimizers.available()`")
-    p.add_argument("--budget", type=int, default=500, help="evaluations (>= 1)")
-    p.add_argument("--seed", type=int, default=0, help="optimizer seed")
-    p.add_argument("--gust-seeds", default="0", help="comma-separated gust seeds to average over")
+    p.add_argument("--optimizer", default="cmaes", type=A.name_in(optimizers.available,
+                                                                   "optimizer"),
+                   help="a name from `optimizers.available()`")
+    p.add_argument("--budget", type=A.positive_int, default=500, help="evaluations")
+    p.add_argument("--seed", type=A.nonnegative_int, default=0, help="optimizer seed")
+    p.add_argument("--gust-seeds", type=A.seed_list, default="0",
+                   help="comma-separated gust seeds to average over")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -75,25 +83,11 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    import optimizers
-
-    if args.optimizer not in optimizers.available():
-        print(f"quadatt tune: error: unknown optimizer {args.optimizer!r}; allowed: "
-              f"{optimizers.available()}", file=sys.stderr)
-        return 2
     try:
-        try:
-            seeds = tuple(int(s) for s in args.gust_seeds.split(","))
-        except ValueError:
-            raise ValueError(f"--gust-seeds must be comma-separated integers >= 0, got "
-                             f"{args.gust_seeds!r}") from None
-        if args.budget < 1:
-            raise ValueError(f"--budget must be >= 1, got {args.budget}")
-        out = tune(args.task, args.optimizer, args.budget, args.seed, args.controller, seeds,
-                   progress=not args.quiet)
+        out = tune(args.task, args.optimizer, args.budget, args.seed, args.controller,
+                   args.gust_seeds, progress=not args.quiet)
     except ValueError as exc:
-        print(f"quadatt tune: error: {exc}", file=sys.stderr)
-        return 2
+        return A.fail(PROG, str(exc))
     if args.json:
         print(json.dumps(out))
         return 0

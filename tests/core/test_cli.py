@@ -64,12 +64,12 @@ def test_simulate_bad_input_exits_2(argv, match, capsys):
     assert match in capsys.readouterr().err
 
 
-def test_unknown_choice_exits_2():
+def test_unknown_choice_exits_2(capsys):
+    # argparse's own usage errors come back as main's return value, like every other
     for argv in (["simulate", "--controller", "pid"], ["simulate", "--gust", "storm"],
                  ["simulate", "--reference", "ramp"]):
-        with pytest.raises(SystemExit) as exc:
-            main(argv)
-        assert exc.value.code == 2
+        assert main(argv) == 2
+        assert f"invalid choice: '{argv[-1]}'" in capsys.readouterr().err
 
 
 def test_plot_writes_a_png(tmp_path, capsys):
@@ -112,9 +112,12 @@ def test_bench_refuses_unknown_section(capsys):
 
 @pytest.mark.parametrize("argv, match", [
     (["--optimizer", "gradient-descent"], "unknown optimizer 'gradient-descent'"),
-    (["--budget", "0"], "--budget must be >= 1"),
-    (["--gust-seeds", "1,x"], "--gust-seeds must be comma-separated integers"),
-    (["--gust-seeds", "-1"], "seed must be an integer >= 0"),
+    (["--budget", "0"], "argument --budget: must be an integer >= 1, got '0'"),
+    (["--budget", "2.5"], "argument --budget: must be an integer >= 1, got '2.5'"),
+    (["--gust-seeds", "1,x"], "argument --gust-seeds: must be comma-separated integers >= 0, "
+                              "got '1,x'"),
+    (["--gust-seeds", "-1"], "argument --gust-seeds: must be comma-separated integers >= 0, "
+                             "got '-1'"),
 ])
 def test_tune_bad_input_exits_2(argv, match, capsys):
     assert main(["tune", "--quiet", *argv]) == 2

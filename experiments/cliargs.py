@@ -1,0 +1,132 @@
+"""What every ``quadatt`` command shares: argparse ``type=`` functions and the one error exit.
+
+A ``type=`` function turns one command-line string into a value or raises
+``argparse.ArgumentTypeError`` with a message that quotes the value and says what is allowed;
+argparse prefixes it with ``argument --name:`` and exits with code 2 before any work starts.
+Errors found after parsing (an unknown task, an unreachable cluster, a store of another
+schema) go through :func:`fail`: the same ``PROG: error: ...`` line, the same exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+EXIT_USAGE = 2
+
+
+def fail(prog: str, msg: str) -> int:
+    """Print ``PROG: error: MSG`` to stderr; return the usage exit code (2)."""
+    print(f"{prog}: error: {msg}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _int(text: str, lowest: int) -> int:
+    try:
+        v = int(text)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v < lowest:
+        raise argparse.ArgumentTypeError(f"must be an integer >= {lowest}, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    return _int(text, 1)
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0 (seeds)."""
+    return _int(text, 0)
+
+
+def comma_list(text: str) -> list[str]:
+    """``"a,b,,c"`` -> ``["a", "b", "c"]`` (see :class:`Names` for space-separated too)."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"must be one or more comma-separated names, got "
+                                         f"{text!r}")
+    return items
+
+
+class Names(argparse.Action):
+    """``nargs="+"`` of :func:`comma_list` values, flattened and accumulated over repeats:
+    ``--x a,b c --x d`` -> ``["a", "b", "c", "d"]``."""
+
+    def __init__(self, option_strings, dest, **kw):
+        kw.setdefault("nargs", "+")
+        kw.setdefault("type", comma_list)
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        items = list(getattr(namespace, self.dest) or [])
+        setattr(namespace, self.dest, items + [v for group in values for v in group])
+
+
+def seed_list(text: str) -> tuple[int, ...]:
+    """``"0,3,7"`` -> ``(0, 3, 7)``: comma-separated integers >= 0."""
+    try:
+        seeds = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        seeds = ()
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"must be comma-separated integers >= 0, got {text!r}")
+    return seeds
+
+
+def float_list(text: str) -> list[float]:
+    """A JSON list of numbers (``"[1, 2.5]"``)."""
+    try:
+        v = json.loads(text)
+        if not isinstance(v, list) or not all(isinstance(x, (int, float)) and
+                                              not isinstance(x, bool) for x in v):
+            raise TypeError("not a list of numbers")
+    except (ValueError, TypeError) as exc:
+        raise argparse.ArgumentTypeError(f"must be a JSON list of numbers, got {text!r} "
+                                         f"({exc})") from None
+    return [float(x) for x in v]
+
+
+def writable_dir(text: str) -> str:
+    """A directory that exists or is created, and can be written."""
+    try:
+        os.makedirs(text, exist_ok=True)
+        if not os.access(text, os.W_OK | os.X_OK):
+            raise OSError("not writable")
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} cannot be written ({exc}); give a "
+                                         f"writable directory") from None
+    return text
+
+
+def existing_file(text: str) -> str:
+    """A path to an existing regular file."""
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a file")
+    return text
+
+
+def name_in(available, what: str):
+    """A type function accepting only the names ``available()`` returns (read when the option
+    is parsed, so building the parser imports nothing heavy)."""
+
+    def check(text: str) -> str:
+        names = list(available())
+        if text not in names:
+            raise argparse.ArgumentTypeError(f"unknown {what} {text!r}; allowed: {names}")
+        return text
+
+    check.__name__ = what.replace(" ", "_")
+    return check
+
+
+def add_executor_args(p: argparse.ArgumentParser) -> None:
+    """``--workers N | --dask ADDRESS | --dask-local N`` (the leaderboard and paper commands)."""
+    ex = p.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=positive_int, default=None,
+                    help="local processes (default 2; 1 = serial in this process)")
+    ex.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
+    ex.add_argument("--dask-local", type=positive_int, metavar="N",
+                    help="a local Dask cluster of N workers")
