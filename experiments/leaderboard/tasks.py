@@ -129,6 +129,11 @@ class Scenarios:
     def n_episodes(self) -> int:
         return len(self.gusts) * (1 if self.inertia is None else len(self.inertia))
 
+    @property
+    def hash(self) -> str:
+        """sha256 (16 hex) of the bank: the ``heldout_hash`` of runs, refs and policies."""
+        return digest(self.to_json())
+
 
 def _draw(seq: np.random.SeedSequence, n_gusts: int, n_inertia: int, parity: int) -> Scenarios:
     rng = np.random.default_rng(seq)
