@@ -1,20 +1,24 @@
 """Plans: the cells (task x optimizer x run, with their seeds) of ``quick``, ``default``, ``full``.
 
-A cell's identity (:attr:`Cell.id`) hashes everything that decides its result: the task spec,
-the optimizer name and registered parameters, the budget, the training and held-out scenarios,
-the optimizer's seed and the project version. A rerun builds the same plan and drops the cells
-the store already holds (:func:`pending`).
+A plan is a fixed definition: its tasks, optimizers, runs and budget are written here (each
+exclusion with its reason), never chosen by how fast a machine is. A cell's identity
+(:attr:`Cell.id`) hashes everything that decides its result: the task spec, the optimizer name
+and registered parameters, the budget, the training and held-out scenarios, the optimizer's
+seed and the project version. A rerun builds the same plan and drops the cells the store
+already holds (:func:`pending`).
 
-Time targets. Each plan has a wall-time target on ``workers`` cores; :func:`build_plan`
-estimates every cell from the measured cost of one episode (:data:`EPISODE_S`, 10 s horizon)
-plus a per-evaluation overhead of slow optimizers (:data:`OVERHEAD_S`), and, if the plan does
-not fit, first moves too-slow optimizers and then the last tasks (in :data:`tasks.TASKS`
-priority order) to ``full``, never cutting runs or budget. Every move is written in
-``Plan.moved`` (printed and put in leaderboard.md).
+Time. :func:`time_model` measures, once per process, what a cell costs on this machine: a short
+batch of episodes of each task (one numba thread, the kernel already loaded) and the ask + tell
+overhead of each optimizer on a trivial objective. :attr:`Plan.estimate_s` schedules the cells
+on the plan's workers with it; the estimate is printed (with a warning when it exceeds the
+plan's target) and, at the end of a run, beside the measured wall time. No measured constant
+lives in the code.
 """
 from __future__ import annotations
 
 import json
+import statistics
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -22,18 +26,12 @@ import numpy as np
 
 from . import tasks as T
 
-#: Seconds of one 10 s episode (RK4 at 1 ms) on one core of this 2-core machine, measured with
-#: ``quadatt tune`` style runs at budget 2000 (10.5-11.8 s per 2000 episodes, 2026-12-16).
-EPISODE_S = 0.0055
-#: Extra seconds per evaluation of optimizers whose own update dominates (SB3 gradient steps);
-#: measured at budget 300 on 2 s episodes (see docs/leaderboard.md). Other names are probed
-#: (:func:`probe_overhead`) when a plan with a time target is built.
-OVERHEAD_S = {"ppo": 0.010, "sac": 0.008, "td3": 0.008}
-PROBE_EVALS = 64
-PROBE_WARMUP = 8  # evaluations of the uncounted warm-up run of a probe
-#: An optimizer whose run takes more than this many times the plan's median run is "too slow".
-SLOW_FACTOR = 1.5
 HELDOUT_SCORES = 9  # ~8 anytime points + the final score (fewer when the incumbent is unchanged)
+PROBE_EPISODES = 16      # episodes per timed kernel batch
+PROBE_REPEATS = 3        # timed batches per task (the median counts)
+PROBE_EVALS = 64         # evaluations of an optimizer's timed probe run
+PROBE_WARMUP = 8         # evaluations of its uncounted warm-up run
+PROBE_CAP_S = 1.0        # CPU seconds after which an optimizer's probe run stops asking
 
 
 @dataclass(frozen=True)
@@ -46,17 +44,36 @@ class PlanConfig:
     horizon: float | None                # None: the task's own (10 s)
     time_target_s: float | None          # on `workers` cores; None: no target
     label: str
+    excluded: tuple[tuple[str, str], ...] = ()   # (task or optimizer, why it is not here)
 
+
+#: The default plan's optimizers: every registered one except those in DEFAULT_EXCLUDED.
+DEFAULT_OPTIMIZERS = ("foa", "afoa", "foa-direct", "afoa-direct", "afoa-scaled",
+                      "afoa-direct-scaled", "foa-direct-shrink", "iga", "random", "sobol",
+                      "cmaes", "cmaes-ipop", "de", "one-plus-one-es", "nelder-mead",
+                      "ng:NGOpt", "ng:TwoPointsDE", "ng:PSO", "optuna:tpe")
+_FULL_ONLY = "in the full plan: the default plan holds Case 1 as printed in ~30 min on 2 cores"
+_SB3 = ("an SB3 baseline: one gradient update per asked batch makes its run 2-3x the others' "
+        "(docs/leaderboard.md)")
+DEFAULT_EXCLUDED = (
+    ("paper-cosine", _FULL_ONLY),
+    ("paper-step-limited", _FULL_ONLY),
+    ("robust", _FULL_ONLY + "; 4 episodes per evaluation"),
+    ("ppo", _SB3), ("sac", _SB3), ("td3", _SB3),
+    ("optuna:gp", "refits a Gaussian process at every ask: its run takes 1.5x the median run "
+                  "or more"),
+)
 
 PLANS = {
     "quick": PlanConfig("quick", ("paper-step", "robust"), ("random", "cmaes", "afoa", "de"),
                         runs=3, budget=60, horizon=2.0, time_target_s=60.0,
                         label="QUICK plan (smoke test): 2 s horizons, budget 60, 3 runs, "
                               "4 optimizers; not comparable to the default plan"),
-    "default": PlanConfig("default", None, None, runs=10, budget=2000, horizon=None,
-                          time_target_s=1800.0,
+    "default": PlanConfig("default", ("paper-step",), DEFAULT_OPTIMIZERS, runs=10, budget=2000,
+                          horizon=None, time_target_s=1800.0,
                           label="default plan: 10 s horizons (as printed), budget 2000 "
-                                "evaluations (G_s 20 x T_max 100), 10 paired runs"),
+                                "evaluations (G_s 20 x T_max 100), 10 paired runs",
+                          excluded=DEFAULT_EXCLUDED),
     "full": PlanConfig("full", None, None, runs=10, budget=2000, horizon=None, time_target_s=None,
                        label="full plan: every task and every installed optimizer, budget 2000, "
                              "10 paired runs"),
@@ -77,7 +94,6 @@ class Cell:
     train: T.Scenarios
     heldout: T.Scenarios
     version: str
-    est_s: float
 
     @property
     def id(self) -> str:
@@ -86,6 +102,12 @@ class Cell:
                          "train": self.train.to_json(), "heldout": self.heldout.to_json(),
                          "optimizer_seed": self.optimizer_seed, "version": self.version})
 
+    @property
+    def episodes(self) -> tuple[int, int]:
+        """(training episodes, at most this many held-out episodes) of the run."""
+        return (self.budget * self.task.episodes_per_eval,
+                HELDOUT_SCORES * self.heldout.n_episodes)
+
 
 @dataclass
 class Plan:
@@ -93,21 +115,29 @@ class Plan:
     seed: int
     runs: int
     budget: int
-    workers: int
+    workers: int                 # the estimate's workers (the contents do not depend on it)
     tasks: list[T.TaskSpec]
     optimizers: list[str]
     cells: list[Cell]
     label: str
-    moved: list[str] = field(default_factory=list)
+    excluded: list[str] = field(default_factory=list)  # "name: reason", from the definition
     skipped: list[str] = field(default_factory=list)   # not installed
     time_target_s: float | None = None
 
-    @property
-    def estimate_s(self) -> float:
-        return estimate_wall(self.cells, self.workers)
-
     def heldout(self, task: T.TaskSpec) -> T.Scenarios:
         return T.heldout_scenarios(task, self.seed)
+
+    def time_model(self, log=None) -> TimeModel:
+        return time_model(self.tasks, self.optimizers, log=log)
+
+    @property
+    def estimate_s(self) -> float:
+        """Seconds on ``workers`` cores, from this machine's :func:`time_model`."""
+        model = self.time_model()
+        return estimate_wall([model.cell_s(c) for c in self.cells], self.workers)
+
+    def over_target(self) -> bool:
+        return self.time_target_s is not None and self.estimate_s > self.time_target_s
 
     def describe(self) -> list[str]:
         lines = [self.label,
@@ -116,9 +146,22 @@ class Plan:
                  f"cells, budget {self.budget}; estimated {self.estimate_s / 60:.1f} min on "
                  f"{self.workers} worker(s)"
                  + (f" (target {self.time_target_s / 60:.0f} min)" if self.time_target_s else "")]
-        lines += [f"moved to full: {m}" for m in self.moved]
+        if self.over_target():
+            lines.append(f"warning: the estimate exceeds the plan's target of "
+                         f"{self.time_target_s / 60:.0f} min on {self.workers} worker(s); the "
+                         f"plan stays as defined")
+        lines += [f"not in this plan: {m}" for m in self.excluded]
         lines += [f"not installed: {m}" for m in self.skipped]
         return lines
+
+    def counts(self) -> list[tuple[str, str, int, float]]:
+        """(task, optimizer, cells, estimated seconds of one run) in plan order."""
+        model = self.time_model()
+        out: dict[tuple[str, str], list] = {}
+        for c in self.cells:
+            row = out.setdefault((c.task.name, c.optimizer), [0, model.cell_s(c)])
+            row[0] += 1
+        return [(t, o, n, s) for (t, o), (n, s) in out.items()]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -147,54 +190,110 @@ def optimizer_params(name: str) -> str:
                        "defaults": s.defaults}, sort_keys=True, default=repr)
 
 
-_PROBED: dict[str, float] = {}
+# ------------------------------------------------------------------------------------------------
+# the time model: measured here, once per process
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TimeModel:
+    """Seconds of one episode per task (by spec hash) and of one evaluation's ask + tell per
+    optimizer, measured on this machine by :func:`time_model`."""
+
+    episode_s: dict[str, float]
+    overhead_s: dict[str, float]
+
+    def run_s(self, task: T.TaskSpec, optimizer: str, budget: int) -> float:
+        ep = self.episode_s[task.hash]
+        heldout = HELDOUT_SCORES * task.heldout_gusts * max(1, task.heldout_inertia)
+        return budget * (task.episodes_per_eval * ep + self.overhead_s[optimizer]) + heldout * ep
+
+    def cell_s(self, cell: Cell) -> float:
+        return self.run_s(cell.task, cell.optimizer, cell.budget)
+
+
+_EPISODE_S: dict[str, float] = {}
+_OVERHEAD_S: dict[str, float] = {}
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def time_model(tasks, optimizers, log=None) -> TimeModel:
+    """The :class:`TimeModel` of these tasks and optimizers; what is not measured yet in this
+    process is measured now (about a second per task and at most ~1 s per optimizer), and
+    ``log`` (default: stderr) says what it does."""
+    log = _stderr if log is None else log
+    todo = [s for s in tasks if s.hash not in _EPISODE_S]
+    if todo:
+        _probe_kernel(todo, log)
+    for name in optimizers:
+        if name not in _OVERHEAD_S:
+            _OVERHEAD_S[name] = probe_overhead(name)
+    return TimeModel({s.hash: _EPISODE_S[s.hash] for s in tasks},
+                     {o: _OVERHEAD_S[o] for o in optimizers})
+
+
+def _probe_kernel(specs, log) -> None:
+    """Seconds per episode of each spec: the median of :data:`PROBE_REPEATS` batches of
+    :data:`PROBE_EPISODES` episodes of the paper's gains on one numba thread."""
+    import quad_att_env
+
+    first = not _EPISODE_S
+    if first:
+        log("time model: loading the kernel (from the numba cache; with no valid cache it "
+            "compiles first, 1-2 min), then timing a short batch of episodes per task")
+    t0 = time.perf_counter()
+    for spec in specs:
+        ov = dict(spec.overrides)
+        task = quad_att_env.make_task(spec.base, seeds=tuple(range(PROBE_EPISODES)), **ov)
+        g = task.paper_gains()[None]
+        task.evaluate(g, parallel=False)          # load (or compile) before timing
+        if first:
+            log(f"time model: kernel ready in {time.perf_counter() - t0:.1f} s")
+            first = False
+        times = []
+        for _ in range(PROBE_REPEATS):
+            t1 = time.perf_counter()
+            task.evaluate(g, parallel=False)
+            times.append(time.perf_counter() - t1)
+        _EPISODE_S[spec.hash] = statistics.median(times) / PROBE_EPISODES
+        log(f"time model: {spec.name} ({spec.horizon:g} s horizon): "
+            f"{_EPISODE_S[spec.hash] * 1e3:.2f} ms per episode on one core")
 
 
 def probe_overhead(name: str, dim: int = 12) -> float:
-    """Seconds per evaluation of the optimizer's own ask + tell, from a short run on a
-    trivial objective (so a new, slow peer such as a model-based search is moved to ``full``
-    like the RL baselines). Cached per process; the table :data:`OVERHEAD_S` wins.
+    """Seconds per evaluation of the optimizer's own ask + tell, from a short run on a trivial
+    objective.
 
     A first, tiny run pays the one-off costs (lazy imports such as pycma's, first-call set-up)
-    and is not counted; the measured run is timed in process CPU time, so other load on a
-    shared machine does not make a fast optimizer look slow."""
+    and is not counted; the measured run is timed in process CPU time (every thread: SB3's
+    learner runs on one), so other load on a shared machine does not make a fast optimizer
+    look slow, and it stops asking after :data:`PROBE_CAP_S` CPU seconds."""
     import optimizers
 
-    if name in OVERHEAD_S:
-        return OVERHEAD_S[name]
-    if name not in _PROBED:
-        try:
-            for budget in (PROBE_WARMUP, PROBE_EVALS):   # warm-up, then the measured run
-                rng = np.random.default_rng(0)
-                opt = optimizers.make(name, dim=dim, budget=budget, seed=0)
-                t0 = time.process_time()
-                try:
-                    while not opt.stop():
-                        U = opt.ask()
-                        opt.tell(U, rng.random(U.shape[0]))
-                finally:
-                    opt.close()
-            _PROBED[name] = (time.process_time() - t0) / PROBE_EVALS
-        except Exception:  # a broken optimizer fails in its runs, with its error stored
-            _PROBED[name] = 0.0
-    return _PROBED[name]
+    try:
+        for budget in (PROBE_WARMUP, PROBE_EVALS):   # warm-up, then the measured run
+            rng = np.random.default_rng(0)
+            opt = optimizers.make(name, dim=dim, budget=budget, seed=0)
+            t0 = time.process_time()
+            try:
+                while not opt.stop() and time.process_time() - t0 < PROBE_CAP_S:
+                    U = opt.ask()
+                    opt.tell(U, rng.random(U.shape[0]))
+                n = opt.n_evals
+            finally:
+                opt.close()
+        return (time.process_time() - t0) / max(1, n)
+    except Exception:  # a broken optimizer fails in its runs, with its error stored
+        return 0.0
 
 
-def estimate_run(task: T.TaskSpec, optimizer: str, budget: int, probe: bool = False) -> float:
-    """Estimated seconds of one run on one core (training + held-out scoring)."""
-    ep = EPISODE_S * task.horizon / 10.0
-    heldout_eps = HELDOUT_SCORES * task.heldout_gusts * max(1, task.heldout_inertia)
-    over = probe_overhead(optimizer) if probe else OVERHEAD_S.get(optimizer,
-                                                                  _PROBED.get(optimizer, 0.0))
-    return budget * (task.episodes_per_eval * ep + over) + heldout_eps * ep
-
-
-def estimate_wall(cells, workers: int) -> float:
-    """Longest-first greedy schedule of the cells on ``workers`` cores (seconds)."""
+def estimate_wall(seconds, workers: int) -> float:
+    """Longest-first greedy schedule of runs of these ``seconds`` on ``workers`` cores."""
     loads = [0.0] * max(1, workers)
-    for c in sorted(cells, key=lambda c: -c.est_s):
+    for s in sorted(seconds, reverse=True):
         i = loads.index(min(loads))
-        loads[i] += c.est_s
+        loads[i] += s
     return max(loads)
 
 
@@ -208,23 +307,18 @@ def make_cells(tasks, opt_names, runs, budget, seed) -> list[Cell]:
         T.check_disjoint(train, heldout)
         for name in opt_names:
             params = optimizer_params(name)
-            est = estimate_run(spec, name, budget)
             for r in range(runs):
                 cells.append(Cell(spec, name, params, r, budget, seed,
                                   T.optimizer_seed(spec, seed, r), train[r], heldout,
-                                  quad_att_env.__version__, est))
+                                  quad_att_env.__version__))
     return cells
 
 
-def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None, budget=None,
-               seed: int = 0, workers: int = 2) -> Plan:
-    """The cells of plan ``name``; explicit ``tasks``/``optimizers`` are taken as given (no
-    moves), ``runs``/``budget`` override the plan's."""
+def _check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
     import optimizers as opt_pkg
 
     if name not in PLANS:
         raise ValueError(f"unknown plan {name!r}; allowed: {list(PLANS)}")
-    cfg = PLANS[name]
     for k, v in (("runs", runs), ("budget", budget), ("workers", workers)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
             raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
@@ -233,55 +327,52 @@ def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None,
     for o in optimizers or ():
         if o not in opt_pkg.available():
             raise ValueError(f"unknown optimizer {o!r}; allowed: {opt_pkg.available()}")
-    runs = runs or cfg.runs
-    budget = budget or cfg.budget
+    return PLANS[name]
+
+
+def _optimizers(cfg: PlanConfig, optimizers) -> tuple[list[str], list[str]]:
+    """(the plan's optimizers that can run here, ``name: reason`` of those that cannot)."""
+    import optimizers as opt_pkg
+
     installed, missing = installed_optimizers()
-    skipped = []
     if optimizers:
         bad = [o for o in optimizers if o not in installed]
         if bad:
             raise ValueError(f"optimizer(s) {bad} cannot run here (missing dependency): "
                              f"{missing}; allowed: {installed}")
-        opt_names = list(dict.fromkeys(optimizers))
-    else:
-        wanted = cfg.optimizers or opt_pkg.available()
-        opt_names = [o for o in wanted if o in installed]
-        skipped = [m for m in missing if m.split(":")[0] in wanted]
+        return list(dict.fromkeys(optimizers)), []
+    wanted = cfg.optimizers or opt_pkg.available()
+    unknown = [o for o in wanted if o not in opt_pkg.available()]
+    return ([o for o in wanted if o in installed],
+            [m for m in missing if m.split(":")[0] in wanted]
+            + [f"{o}: not registered" for o in unknown])
+
+
+def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None, budget=None,
+               seed: int = 0, workers: int = 2) -> Plan:
+    """The cells of plan ``name`` (a fixed definition: nothing here depends on the machine);
+    explicit ``tasks``/``optimizers`` replace the plan's, ``runs``/``budget`` override its.
+    ``workers`` only sets the cores the printed estimate assumes."""
+    cfg = _check_args(name, tasks, optimizers, runs, budget, workers)
+    runs = runs or cfg.runs
+    budget = budget or cfg.budget
+    opt_names, skipped = _optimizers(cfg, optimizers)
     task_names = list(dict.fromkeys(tasks)) if tasks else list(cfg.tasks or T.TASKS)
     specs = [T.get_spec(t) for t in task_names]
     if cfg.horizon is not None:
         specs = [s.with_horizon(cfg.horizon) for s in specs]
-    moved: list[str] = []
-    target = cfg.time_target_s
-
-    def wall(sp, on):
-        return estimate_wall([_Est(estimate_run(s, o, budget, probe=True)) for s in sp
-                              for o in on for _ in range(runs)], workers)
-
-    if target is not None and not optimizers and wall(specs, opt_names) > target:
-        per = {o: sum(estimate_run(s, o, budget, probe=True) for s in specs) for o in opt_names}
-        med = sorted(per.values())[len(per) // 2]
-        for o in [o for o in opt_names if per[o] > SLOW_FACTOR * med]:
-            opt_names.remove(o)
-            moved.append(f"optimizer {o} (a run takes ~{per[o] / len(specs):.0f} s, "
-                         f"> {SLOW_FACTOR}x the median {med / len(specs):.0f} s)")
-    if target is not None and not tasks:
-        while len(specs) > 1 and wall(specs, opt_names) > target:
-            s = specs.pop()
-            with_it = wall(specs + [s], opt_names) / 60
-            moved.append(f"task {s.name} (the plan would take {with_it:.0f} min with it on "
-                         f"{workers} workers, target {target / 60:.0f} min; runs stay at {runs}, "
-                         f"budget at {budget})")
+    # the definition's exclusions, where its own lists are used (explicit lists replace them)
+    excluded = [f"{n}: {why}" for n, why in cfg.excluded
+                if not (tasks if n in T.TASKS else optimizers)]
     cells = make_cells(specs, opt_names, runs, budget, seed)
     return Plan(name, seed, runs, budget, workers, specs, opt_names, cells, cfg.label,
-                moved, skipped, target)
+                excluded, skipped, cfg.time_target_s)
 
 
-@dataclass(frozen=True)
-class _Est:
-    est_s: float
-
-
-def pending(cells, done_ids: set[str]) -> list[Cell]:
-    """The plan minus the finished cells, longest first (RL and multi-scenario tasks)."""
-    return sorted((c for c in cells if c.id not in done_ids), key=lambda c: -c.est_s)
+def pending(cells, done_ids: set[str], seconds=None) -> list[Cell]:
+    """The plan minus the finished cells, longest first by ``seconds(cell)`` (default: the
+    episodes it simulates), so the slow ones do not start last."""
+    if seconds is None:
+        def seconds(c):
+            return sum(c.episodes) * c.task.horizon
+    return sorted((c for c in cells if c.id not in done_ids), key=lambda c: -seconds(c))

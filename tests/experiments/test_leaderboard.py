@@ -154,20 +154,28 @@ def test_robust_objective_is_the_composite_of_core_tasks():
     np.testing.assert_array_equal(T.combine([[1.0, 1.5e9], [3.0, 1.2e9]], 1e9), [2.0, 1.5e9])
 
 
-def test_plan_moves_slow_optimizers_and_tasks_to_full_and_says_so():
-    p = plan.build_plan("default", workers=2)
-    assert p.runs == 10 and p.budget == 2000
-    assert p.estimate_s <= p.time_target_s
-    names = {t.name for t in p.tasks}
-    assert "paper-step" in names
-    moved, skipped = " ".join(p.moved), " ".join(p.skipped)
-    for o in ("ppo", "sac", "td3"):  # too slow for the plan, or not installed (no SB3)
-        assert o not in p.optimizers
-        assert f"optimizer {o}" in moved if HAVE_SB3 else f"{o}: stable-baselines3" in skipped
-    for t in set(T.TASKS) - names:
-        assert f"task {t}" in moved
+def test_default_plan_is_a_fixed_definition_whatever_the_machine(monkeypatch):
+    import optimizers
+
+    here = plan.build_plan("default", workers=2)
+    assert [t.name for t in here.tasks] == ["paper-step"]
+    assert (here.runs, here.budget, here.time_target_s) == (10, 2000, 1800.0)
+    assert len(plan.DEFAULT_OPTIMIZERS) == 19
+    assert here.optimizers == [o for o in plan.DEFAULT_OPTIMIZERS if o in optimizers.available()]
+    excluded = dict(e.split(": ", 1) for e in here.excluded)
+    assert set(excluded) >= {"paper-cosine", "paper-step-limited", "robust", "ppo", "sac", "td3",
+                             "optuna:gp"}
+    assert all(len(why) > 20 for why in excluded.values())   # each with its reason
+    assert not set(excluded) & (set(here.optimizers) | {t.name for t in here.tasks})
+    # a machine 1000x slower: the same cells, only a warning that the target is exceeded
+    monkeypatch.setattr(plan, "time_model", lambda tasks, opts, log=None: plan.TimeModel(
+        {s.hash: 1000 * 0.0055 for s in tasks}, {o: 0.0 for o in opts}))
+    slow = plan.build_plan("default", workers=2)
+    assert [c.id for c in slow.cells] == [c.id for c in here.cells]
+    assert slow.estimate_s > slow.time_target_s
+    assert any(line.startswith("warning: the estimate exceeds") for line in slow.describe())
     full = plan.build_plan("full", workers=2)
-    assert {t.name for t in full.tasks} == set(T.TASKS) and not full.moved
+    assert {t.name for t in full.tasks} == set(T.TASKS) and not full.excluded
 
 
 def test_failed_run_is_stored_and_retried(tmp_path, monkeypatch):
