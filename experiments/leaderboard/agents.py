@@ -173,3 +173,79 @@ def train_or_load(kind, obj, spec, mode, timesteps, seed, plan_seed, load=None):
             model = obj("MlpPolicy", env, seed=seed, verbose=0, device="cpu")
             model.learn(total_timesteps=timesteps)
     return model, env.episodes, env.steps
+
+
+
+def evaluate_agent(store, agent: str, task: str = "paper-step", mode: str = "gains",
+                   timesteps: int = 20000, seed: int = 0, plan: str = "default",
+                   plan_seed: int = 0, load: str | None = None, save: str | None = None) -> dict:
+    """Train (or load) ``agent``, score it on the plan's held-out bank of ``task`` and store
+    the row in ``policies`` of ``store`` (a Store or a path, opened only once the arguments
+    are checked). A failing agent is a ``failed`` row with its error, not an exception; bad
+    arguments raise ValueError before anything runs. Returns the row."""
+    import time
+    from datetime import datetime, timezone
+
+    from .store import using
+
+    kind, obj, spec = _check(agent, task, mode, timesteps, plan, load, save)
+    with using(store) as st:
+        row = _policy_row(agent, kind, spec, mode, timesteps, seed, plan_seed, load)
+        t0 = time.perf_counter()
+        try:
+            model, n_ep, n_steps = train_or_load(kind, obj, spec, mode, timesteps, seed,
+                                                 plan_seed, load)
+            if save:
+                model.save(save)
+            cost, n_held = heldout_cost(model, spec, plan_seed, mode)
+            row.update(train_episodes=n_ep, train_steps=n_steps, heldout_cost=cost,
+                       heldout_episodes=n_held, status="done", error=None)
+        except Exception as exc:  # stored as failed, like a leaderboard run
+            row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+        row["ended"] = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+        row["wall_s"] = time.perf_counter() - t0
+        st.put_policy(row)
+    return row
+
+
+def _check(agent, task, mode, timesteps, plan, load, save):
+    """(kind, agent object, task spec with the plan's horizon); ValueError on bad input."""
+    import os
+
+    from .plan import PLANS
+
+    spec = T.get_spec(task)
+    if plan not in PLANS:
+        raise ValueError(f"unknown plan {plan!r}; allowed: {list(PLANS)}")
+    if mode not in ("gains", "torque"):
+        raise ValueError(f"mode must be 'gains' or 'torque', got {mode!r}")
+    if isinstance(timesteps, bool) or not isinstance(timesteps, int) or timesteps < 1:
+        raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
+    if load and not os.path.isfile(load):
+        raise ValueError(f"load {load!r} is not a file")
+    kind, obj = resolve_agent(agent)
+    if (load or save) and kind != "sb3":
+        raise ValueError(f"--load/--save need an sb3:ALGO agent, got {agent!r}")
+    if PLANS[plan].horizon is not None:
+        spec = spec.with_horizon(PLANS[plan].horizon)
+    return kind, obj, spec
+
+
+def _policy_row(agent, kind, spec, mode, timesteps, seed, plan_seed, load) -> dict:
+    """The identity and provenance part of a ``policies`` row."""
+    from datetime import datetime, timezone
+
+    from .store import provenance
+
+    prov = provenance()
+    row = {"agent": agent, "mode": mode, "task": spec.name, "task_hash": spec.hash,
+           "heldout_hash": T.heldout_scenarios(spec, plan_seed).hash, "plan_seed": plan_seed,
+           "seed": seed, "loaded_from": load,
+           "timesteps": 0 if (load or kind != "sb3") else timesteps,
+           "version": prov["version"], "git_commit": prov["git_commit"],
+           "git_dirty": prov["git_dirty"], "sb3": prov["sb3"],
+           "started": datetime.now(timezone.utc).isoformat(timespec="milliseconds")}
+    row["policy_id"] = T.digest({k: row[k] for k in ("agent", "mode", "task_hash",
+                                                    "heldout_hash", "seed", "loaded_from",
+                                                    "timesteps", "version")})
+    return row

@@ -1,11 +1,16 @@
-"""Run cells: serially in-process, on a local process pool or on a Dask cluster.
+"""Execution: what a worker does with a cell, and where jobs run.
 
 :func:`run_cell` is the whole job of a worker: build the cell's objective, run the optimizer to
 its budget (one ``evaluate`` call per asked batch and inertia variant), score the incumbent on
 the held-out bank at the anytime checkpoints and at the end, and RETURN a plain dict. Workers
 never write; the coordinator (:mod:`.store`) does. A run that raises returns a ``failed``
-result with the traceback. :func:`execute` yields results as cells finish, in any order; every
-result depends only on its cell, so serial, pool and Dask runs are bit-identical.
+result with the traceback.
+
+:class:`Executor` is the one place where jobs (leaderboard cells, the paper's Case 2/3 blocks)
+are submitted and results come back: serially in this process, on a local process pool or on a
+Dask cluster (:func:`connect_dask`, :func:`check_cluster`). :func:`run_cells` yields results as
+cells finish, in any order; every result depends only on its cell, so serial, pool and Dask
+runs are bit-identical.
 """
 from __future__ import annotations
 
@@ -102,41 +107,187 @@ def _run(cell: Cell) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------
-def execute(cells, workers: int = 1, client=None):
-    """Yield ``run_cell`` results as cells finish.
+# where jobs run
+# ------------------------------------------------------------------------------------------------
+class Executor:
+    """The one place where jobs are submitted and their results come back.
 
-    ``client``: a ``dask.distributed.Client`` (cells become futures, one numba thread each);
-    else ``workers == 1`` runs in this process and ``workers > 1`` on a process pool whose
-    initializer sets one numba thread per worker.
+    Serial (``workers == 1``: in this process), a local process pool (``workers > 1``: spawn
+    context, one numba thread per worker process, so N workers use N cores; started at the
+    first job and reused until :meth:`close`) or a Dask cluster (:meth:`dask`: every job a
+    future whose task sets one numba thread). Jobs and their functions are plain picklable
+    data and module-level functions; workers return results and never write: the caller
+    (the coordinator) stores what :meth:`map_unordered` yields. Use as a context manager or
+    call :meth:`close`.
     """
-    cells = list(cells)
-    if client is not None:
-        from dask.distributed import as_completed as dask_completed
 
-        futs = [client.submit(_dask_task, c, key=f"cell-{c.id}", pure=False) for c in cells]
-        try:
-            for fut in dask_completed(futs):
-                yield fut.result()
-        finally:
-            client.cancel([f for f in futs if not f.done()])
-        return
-    if workers == 1:
-        for c in cells:
-            yield run_cell(c)
-        return
-    import multiprocessing as mp
+    def __init__(self, workers: int = 1, client=None, *, local_cluster=None):
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers
+        self.client = client
+        self._cluster = local_cluster
+        self._pool = None
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=single_thread) as pool:
-        futs = [pool.submit(run_cell, c) for c in cells]
+    @classmethod
+    def dask(cls, address: str | None = None, local: int | None = None,
+             timeout: float = 3.0) -> "Executor":
+        """On the scheduler at ``address`` (checked: reachable, same version), or on a local
+        Dask cluster of ``local`` worker processes; ValueError if that cannot be done."""
+        client = connect_dask(address, local, timeout)
+        n = local if local is not None else max(1, len(client.scheduler_info()["workers"]))
+        return cls(n, client, local_cluster=client.cluster if local is not None else None)
+
+    @property
+    def kind(self) -> str:
+        if self.client is not None:
+            return "dask"
+        return "serial" if self.workers == 1 else "pool"
+
+    def describe(self) -> str:
+        if self.kind == "dask":
+            where = "a local cluster" if self._cluster is not None else "the scheduler " + str(
+                self.client.scheduler.address)
+            return f"Dask, {self.workers} worker(s) on {where}"
+        if self.kind == "pool":
+            return f"a local pool of {self.workers} processes (one numba thread each)"
+        return "serially in this process"
+
+    def map_unordered(self, fn, jobs, key=None):
+        """Yield ``(job, fn(job))`` as jobs finish, in any order (serial: in order).
+
+        ``fn`` must be a module-level function (it is pickled by reference); ``key(job)``
+        names a job's Dask future. Leaving the loop early cancels the jobs not started."""
+        jobs = list(jobs)
+        if not jobs:
+            return
+        if self.kind == "serial":
+            for j in jobs:
+                yield j, fn(j)
+        elif self.kind == "pool":
+            yield from self._pool_map(fn, jobs)
+        else:
+            yield from self._dask_map(fn, jobs, key)
+
+    def _pool_map(self, fn, jobs):
+        if self._pool is None:
+            import multiprocessing as mp
+
+            self._pool = ProcessPoolExecutor(max_workers=self.workers,
+                                             mp_context=mp.get_context("spawn"),
+                                             initializer=single_thread)
+        futs = {self._pool.submit(fn, j): j for j in jobs}
         try:
             for fut in as_completed(futs):
-                yield fut.result()
+                yield futs[fut], fut.result()
         finally:
             for f in futs:
                 f.cancel()
 
+    def _dask_map(self, fn, jobs, key):
+        from dask.distributed import as_completed as dask_completed
 
-def _dask_task(cell: Cell) -> dict:
+        futs = {}
+        for j in jobs:  # no key: Dask makes a unique one (pure=False)
+            kw = {"key": key(j)} if key is not None else {}
+            futs[self.client.submit(_in_dask_worker, fn, j, pure=False, **kw)] = j
+        try:
+            for fut in dask_completed(list(futs)):
+                yield futs[fut], fut.result()
+        finally:
+            self.client.cancel([f for f in futs if not f.done()])
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+        if self.client is not None:
+            self.client.close()
+            if self._cluster is not None:
+                self._cluster.close()
+            self.client = self._cluster = None
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+
+
+def _in_dask_worker(fn, job):
     single_thread()  # numba's thread count is per calling thread: set it in the task's thread
-    return run_cell(cell)
+    return fn(job)
+
+
+def run_cells(cells, executor: Executor | None = None):
+    """Yield ``(cell, run_cell(cell))`` as cells finish (on ``executor``; default serial).
+    Every result depends only on its cell: serial, pool and Dask runs are bit-identical."""
+    executor = executor if executor is not None else Executor()
+    yield from executor.map_unordered(run_cell, cells, key=_cell_key)
+
+
+def _cell_key(cell: Cell) -> str:
+    return f"cell-{cell.id}"  # a cell's result is a function of its id: one future per id
+
+
+# ------------------------------------------------------------------------------------------------
+# Dask
+# ------------------------------------------------------------------------------------------------
+#: what every node of a cluster must import (the jobs' functions live there)
+JOB_MODULES = ("experiments.leaderboard.engine", "experiments.paper.cases")
+
+
+def connect_dask(address=None, local=None, timeout: float = 3.0):
+    """A dask.distributed Client (no cluster code of ours); ValueError if unreachable."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        what = f"--dask {address!r}" if address else f"--dask-local {local!r}"
+        raise ValueError(f"{what} needs dask.distributed, which is not installed: pip install "
+                         "'quad-att-env[dist]'") from None
+    if local is not None:
+        cluster = LocalCluster(n_workers=local, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return Client(cluster)
+    try:
+        client = Client(address, timeout=f"{timeout}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ValueError(f"Dask scheduler {address!r} is unreachable within {timeout:g} s "
+                         f"({type(exc).__name__}: {exc}); give a reachable "
+                         f"tcp://host:port") from None
+    try:
+        check_cluster(client)
+    except ValueError as exc:
+        client.close()
+        raise ValueError(f"Dask cluster {address!r}: {exc}") from None
+    return client
+
+
+def check_cluster(client) -> None:
+    """The scheduler (which unpickles the task graph) and every worker must import the job
+    modules (:data:`JOB_MODULES`) and the same quad_att_env version; else ValueError."""
+    import quad_att_env
+
+    modules = JOB_MODULES
+
+    def probe():  # nested: cloudpickle ships it by value
+        import importlib
+
+        try:
+            for m in modules:
+                importlib.import_module(m)
+            import quad_att_env as q
+            return q.__version__
+        except Exception as exc:  # reported, not raised: the check names the failing node
+            return f"error: {type(exc).__name__}: {exc}"
+
+    try:
+        seen = {"scheduler": client.run_on_scheduler(probe), **client.run(probe)}
+    except Exception as exc:
+        raise ValueError(f"cannot probe the cluster ({type(exc).__name__}: {exc})") from None
+    bad = {k: v for k, v in seen.items() if v != quad_att_env.__version__}
+    if bad:
+        raise ValueError(f"nodes {bad} do not run quad_att_env {quad_att_env.__version__} with "
+                         f"{', '.join(modules)} importable; start the scheduler and workers "
+                         f"from this checkout (or install it there)")

@@ -42,3 +42,9 @@ def zero_torque(obs):
     """A torque-mode policy: no torque at all (the gusts and steps go uncorrected)."""
     return np.zeros(3, dtype=np.float32)
 
+
+def pid_and_square(x):
+    """An executor job (module-level, so a spawned worker imports it by name)."""
+    import os
+
+    return os.getpid(), x * x

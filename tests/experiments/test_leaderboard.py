@@ -178,6 +178,27 @@ def test_default_plan_is_a_fixed_definition_whatever_the_machine(monkeypatch):
     assert {t.name for t in full.tasks} == set(T.TASKS) and not full.excluded
 
 
+def test_library_run_equals_the_cli_and_collect_runs_nothing(e2e, tmp_path):
+    from experiments import leaderboard as L
+
+    p = L.build_plan("quick", tasks=["paper-step"], optimizers=["random", "cmaes"], runs=1,
+                     budget=30)
+    db = str(tmp_path / "lib.db")
+    res = L.run(p, store=db)                   # default executor: serially in this process
+    assert (res.done, res.failed, res.missing, res.ran) == (2, 0, 0, 2)
+    assert res.wall_s > 0 and res.estimate_s > 0
+    assert set(res.refs) == {"paper-step"}
+    serial = rows_of(e2e[0])
+    for cid, r in rows_of(db).items():         # the CLI's serial rows, bit for bit
+        assert r == serial[cid]
+    again = L.collect(p, db)
+    assert again.ran == 0 and again.estimate_s is None and again.rows == res.rows
+    files = again.report(str(tmp_path / "rep"), with_figures=False)
+    assert files["figures"] == [] and len(files["summary"]) == 2
+    md = (tmp_path / "rep" / "leaderboard.md").read_text()
+    assert "runs recorded with:" in md and "## paper-step" in md
+
+
 def test_failed_run_is_stored_and_retried(tmp_path, monkeypatch):
     from optimizers import registry
 
@@ -332,6 +353,9 @@ def test_checkpoints_are_log_spaced_and_end_at_budget():
     (["--store", "/nonexistent-dir/x.db"], "/nonexistent-dir"),
     (["--store", "TMPDIR"], "cannot be opened"),           # a directory, not a file
     (["--dask", "tcp://127.0.0.1:9"], "tcp://127.0.0.1:9"),
+    (["--seed", "-1"], "argument --seed: must be an integer >= 0, got '-1'"),
+    (["--budget", "ten"], "argument --budget: must be an integer >= 1, got 'ten'"),
+    (["--out", "/proc/no-such-dir"], "argument --out: '/proc/no-such-dir' cannot be written"),
 ])
 def test_bad_input_exits_2_before_running(tmp_path, capsys, args, needle):
     base = ["--plan", "quick", "--runs", "1", "--budget", "5", "--quiet",
@@ -399,6 +423,17 @@ def test_callable_agents_score_the_leaderboard_heldout_bank(e2e, capsys):
     assert open(os.path.join(out, "runs.csv")).read() == before
     md = open(os.path.join(out, "leaderboard.md")).read()
     assert "## policies" in md and f"{HELPERS}:paper_policy" in md
+
+
+def test_agent_named_by_module_path_from_a_subprocess_at_the_root(tmp_path):
+    # tests/ is a package: a fresh interpreter at the repository root imports its helpers
+    db = str(tmp_path / "s.db")
+    r = subprocess.run([sys.executable, "-m", "experiments.cli", "evaluate-agent", "--agent",
+                        f"{HELPERS}:paper_policy", "--plan", "quick", "--store", db], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert table(db, "SELECT agent, status, heldout_episodes FROM policies") == [
+        (f"{HELPERS}:paper_policy", "done", 32)]
 
 
 def test_torque_mode_agent_is_scored_and_worse_than_the_paper_gains(tmp_path):
