@@ -13,10 +13,9 @@ of Cases 2 and 3 under each one.
 """
 from __future__ import annotations
 
-import json
 import math
+import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 
 import numpy as np
 
@@ -250,12 +249,8 @@ def run_case2(setting: Setting, n_seeds: int, amplitudes) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------
-# the store table of Cases 2 and 3
+# the stored blocks of Cases 2 and 3 (the store's ``paper_evals`` table)
 # ------------------------------------------------------------------------------------------------
-DDL = ("CREATE TABLE IF NOT EXISTS paper_evals (key TEXT PRIMARY KEY, cas TEXT, setting TEXT, "
-       "spec TEXT, payload TEXT, version TEXT, created TEXT, wall_s REAL)")
-
-
 def eval_key(case: str, setting: Setting, n_seeds: int, amplitudes=None) -> tuple[str, dict]:
     import quad_att_env
 
@@ -265,21 +260,45 @@ def eval_key(case: str, setting: Setting, n_seeds: int, amplitudes=None) -> tupl
     return LT.digest(spec), spec
 
 
-def ensure_table(store) -> None:
-    with store.transaction():
-        store.db.execute(DDL)
-
-
 def get_eval(store, key: str):
-    r = store.db.execute("SELECT payload FROM paper_evals WHERE key=?", (key,)).fetchone()
-    return None if r is None else json.loads(r[0])
+    """The stored payload of the block ``key`` (:func:`eval_key`), or None."""
+    return store.get_block(key)
 
 
 def put_eval(store, key, case, setting: Setting, spec, payload, wall_s) -> None:
-    import quad_att_env
+    store.put_block(key, case, setting.key, spec, payload, wall_s)
 
-    with store.transaction():
-        store.db.execute("INSERT OR REPLACE INTO paper_evals VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                         (key, case, setting.key, json.dumps(spec), json.dumps(payload),
-                          quad_att_env.__version__,
-                          datetime.now(timezone.utc).isoformat(timespec="seconds"), wall_s))
+
+@dataclass(frozen=True)
+class Block:
+    """One Case 2/3 block to simulate: a job for the executor (picklable)."""
+
+    case: str                    # "case2" | "case3"
+    setting: Setting
+    n_seeds: int
+    amplitudes: tuple[float, ...] | None = None
+
+    @property
+    def key(self) -> tuple[str, dict]:
+        return eval_key(self.case, self.setting, self.n_seeds, self.amplitudes)
+
+
+def blocks(cfg: PaperConfig) -> list[Block]:
+    """Every simulated block of the config's settings (metric-only settings read another's)."""
+    out = []
+    for s in settings(cfg):
+        if s.metric_only:
+            continue
+        out += [Block("case3", s, s.n_seeds(cfg.seeds3)),
+                Block("case2", s, s.n_seeds(cfg.seeds2), cfg.amplitudes)]
+    return out
+
+
+def run_block(block: Block) -> tuple[dict, float]:
+    """(payload, wall seconds) of one block (worker side: returns, never writes)."""
+    t0 = time.perf_counter()
+    if block.case == "case3":
+        payload = run_case3(block.setting, block.n_seeds)
+    else:
+        payload = run_case2(block.setting, block.n_seeds, block.amplitudes)
+    return payload, time.perf_counter() - t0

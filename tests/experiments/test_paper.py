@@ -192,9 +192,9 @@ def test_report_only_rebuilds_the_same_report_without_running(quick, capsys):
         assert db.execute("SELECT COUNT(*) FROM paper_evals").fetchone()[0] == e0
 
 
-@pytest.mark.parametrize("argv,msg", [(["--runs", "0"], "--runs must be"),
-                                      (["--workers", "0"], "--workers must be"),
-                                      (["--seed", "-1"], "--seed must be")])
+@pytest.mark.parametrize("argv,msg", [(["--runs", "0"], "argument --runs: must be"),
+                                      (["--workers", "0"], "argument --workers: must be"),
+                                      (["--seed", "-1"], "argument --seed: must be")])
 def test_bad_arguments_exit_2_with_the_value(tmp_path, capsys, argv, msg):
     assert main(["paper", "--quick", "--out", str(tmp_path)] + argv) == 2
     err = capsys.readouterr().err

@@ -1,5 +1,5 @@
 """The pipeline's library parts: the executor, the store's blocks and hashes, the time model,
-``--dry-run``."""
+``--dry-run``, and the paper's jobs going through the one executor."""
 from __future__ import annotations
 
 import os
@@ -130,3 +130,37 @@ def test_dry_run_prints_the_plan_its_estimate_and_cells_and_runs_nothing(tmp_pat
             assert re.search(rf"{task}\s+{opt}\s+3 cells\s+~\d", text), (task, opt)
     assert "nothing was run or written" in text
     assert not db.exists() and os.listdir(out) == []
+
+
+# ------------------------------------------------------------------------------------------------
+# the paper: Case 2/3 blocks and Case 1 cells through the one executor
+# ------------------------------------------------------------------------------------------------
+def test_paper_jobs_go_through_the_executor(tmp_path, monkeypatch):
+    from experiments.paper import cases as C
+    from experiments.paper.run import run_paper
+
+    cfg = C.PaperConfig(**{**C.CONFIGS["quick"].__dict__, "runs": 1, "budget": 4,
+                           "horizon": 0.2, "seeds2": 1, "seeds3": 1, "amplitudes": (1.0,),
+                           "uniform_limits": ()})
+    monkeypatch.setattr(C, "settings", lambda cfg: [C.Setting("printed", "as printed")])
+    monkeypatch.setattr(C, "case1_optimizers", lambda: (["afoa"], []))
+    seen = []
+    real = engine.Executor.map_unordered
+
+    def spy(self, fn, jobs, key=None):
+        jobs = list(jobs)
+        seen.append((fn.__name__, len(jobs)))
+        return real(self, fn, jobs, key)
+
+    monkeypatch.setattr(engine.Executor, "map_unordered", spy)
+    db = str(tmp_path / "p.db")
+    lines = []
+    res = run_paper(cfg, db, engine.Executor(), log=lines.append)
+    assert seen == [("run_block", 2), ("run_cell", 1)]
+    assert (res.blocks_run, res.cells_run) == (2, 1) and res.estimate_s > 0
+    assert table(db, "SELECT cas FROM paper_evals ORDER BY cas") == [("case2",), ("case3",)]
+    assert table(db, "SELECT optimizer, status FROM runs") == [("afoa", "done")]
+    assert set(res.refs["main"]) == {"heldout", "train"} and set(res.refs["main"]["train"]) == {0}
+    seen.clear()
+    again = run_paper(cfg, db, engine.Executor())              # everything is stored
+    assert seen == [("run_block", 0), ("run_cell", 0)] and again.refs == res.refs
