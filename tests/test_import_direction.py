@@ -55,3 +55,69 @@ def test_importing_the_core_and_making_the_env_loads_neither():
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+# ------------------------------------------------------------------------------------------------
+# commands are thin: no CLI module imports another CLI module
+# ------------------------------------------------------------------------------------------------
+DISPATCHER = "experiments.cli"
+CLI_MODULES = {DISPATCHER, "experiments.leaderboard.cli", "experiments.paper.cli",
+               "experiments.simulate", "experiments.tune", "experiments.bench"}
+
+
+def _module_of(path: pathlib.Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _resolved_imports(path: pathlib.Path):
+    """(imported module, names) of every import statement, relative ones made absolute; a
+    ``from pkg import name`` also yields ``pkg.name`` (it may be a submodule)."""
+    mod = _module_of(path)
+    pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, ()
+        elif isinstance(node, ast.ImportFrom):
+            base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1] if node.level else []
+            full = ".".join(base + ([node.module] if node.module else []))
+            names = tuple(a.name for a in node.names)
+            yield full, names
+            for n in names:
+                yield f"{full}.{n}", ()
+
+
+def _cli_imports(path: pathlib.Path) -> list[tuple[str, tuple]]:
+    me = _module_of(path)
+    return [(m, names) for m, names in _resolved_imports(path)
+            if m in CLI_MODULES and m != me]
+
+
+def test_cli_modules_exist():
+    for m in CLI_MODULES:
+        p = ROOT / (m.replace(".", "/") + ".py")
+        assert p.exists() or (ROOT / m.replace(".", "/") / "__init__.py").exists(), m
+
+
+@pytest.mark.parametrize("module", sorted(CLI_MODULES - {DISPATCHER}))
+def test_no_cli_module_imports_another(module):
+    p = ROOT / (module.replace(".", "/") + ".py")
+    p = p if p.exists() else ROOT / module.replace(".", "/") / "__init__.py"
+    assert _cli_imports(p) == []
+
+
+def test_the_dispatcher_takes_only_add_parser_from_the_commands():
+    used = _cli_imports(ROOT / "experiments" / "cli.py")
+    assert {m for m, _ in used} == CLI_MODULES - {DISPATCHER}
+    assert {n for _, names in used for n in names} == {"add_parser"}
+
+
+def test_the_cli_check_sees_a_cli_importing_another(tmp_path, monkeypatch):
+    pkg = tmp_path / "experiments" / "paper"
+    pkg.mkdir(parents=True)
+    (pkg / "cli.py").write_text("from experiments.leaderboard.cli import connect_dask\n"
+                                "from ..leaderboard import cli\nfrom .. import tune\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    assert [m for m, _ in _cli_imports(pkg / "cli.py")] == [
+        "experiments.leaderboard.cli", "experiments.leaderboard.cli", "experiments.tune"]
