@@ -7,16 +7,17 @@ and registered parameters, the budget, the training and held-out scenarios, the 
 seed and the project version. A rerun builds the same plan and drops the cells the store
 already holds (:func:`pending`).
 
-Time. :func:`time_model` measures, once per process, what a cell costs on this machine: a short
-batch of episodes of each task (one numba thread, the kernel already loaded) and the ask + tell
-overhead of each optimizer on a trivial objective. :attr:`Plan.estimate_s` schedules the cells
-on the plan's workers with it; the estimate is printed (with a warning when it exceeds the
-plan's target) and, at the end of a run, beside the measured wall time. No measured constant
-lives in the code.
+Time. :func:`time_model` measures, once per process, what a cell costs on this machine in CPU
+seconds: a short batch of episodes of each task (one numba thread, the kernel already loaded)
+and the ask + tell overhead of each optimizer on a trivial objective. :attr:`Plan.estimate_s`
+schedules the cells on the plan's workers with it (idle cores assumed); the estimate is printed
+(with a warning when it exceeds the plan's target) and, at the end of a run, beside the measured
+wall time. No measured constant lives in the code.
 """
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import sys
 import time
@@ -132,7 +133,7 @@ class Plan:
 
     @property
     def estimate_s(self) -> float:
-        """Seconds on ``workers`` cores, from this machine's :func:`time_model`."""
+        """Seconds on ``workers`` idle cores, from this machine's :func:`time_model`."""
         model = self.time_model()
         return estimate_wall([model.cell_s(c) for c in self.cells], self.workers)
 
@@ -235,7 +236,8 @@ def time_model(tasks, optimizers, log=None) -> TimeModel:
 
 def _probe_kernel(specs, log) -> None:
     """Seconds per episode of each spec: the median of :data:`PROBE_REPEATS` batches of
-    :data:`PROBE_EPISODES` episodes of the paper's gains on one numba thread."""
+    :data:`PROBE_EPISODES` episodes of the paper's gains on one numba thread, in process CPU
+    time (what a worker's core spends; other jobs on a shared machine do not inflate it)."""
     import quad_att_env
 
     first = not _EPISODE_S
@@ -253,12 +255,13 @@ def _probe_kernel(specs, log) -> None:
             first = False
         times = []
         for _ in range(PROBE_REPEATS):
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             task.evaluate(g, parallel=False)
-            times.append(time.perf_counter() - t1)
+            times.append(time.process_time() - t1)
         _EPISODE_S[spec.hash] = statistics.median(times) / PROBE_EPISODES
         log(f"time model: {spec.name} ({spec.horizon:g} s horizon): "
-            f"{_EPISODE_S[spec.hash] * 1e3:.2f} ms per episode on one core")
+            f"{_EPISODE_S[spec.hash] * 1e3:.2f} ms of CPU per episode (load average "
+            f"{os.getloadavg()[0]:.1f} now; the estimate assumes idle cores)")
 
 
 def probe_overhead(name: str, dim: int = 12) -> float:

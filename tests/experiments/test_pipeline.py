@@ -104,7 +104,7 @@ def test_time_model_is_measured_once_and_says_what_it_does(monkeypatch):
     lines = []
     m = plan.time_model([spec], ["random"], log=lines.append)
     assert lines[0].startswith("time model: loading the kernel") and "compiles" in lines[0]
-    assert any("ms per episode" in line for line in lines)
+    assert any("ms of CPU per episode" in line for line in lines)
     assert m.episode_s[spec.hash] > 0 and m.overhead_s["random"] >= 0
 
     def boom(*a, **k):
