@@ -96,6 +96,8 @@ def run_leaderboard_cli(args, out=None) -> int:
         plan.time_model(log=say)
         for line in plan.describe():
             say(line)
+        if executor is not None:
+            say(f"running on {executor.describe()}")
         res = (collect(plan, store) if executor is None else
                run(plan, store, executor, progress=bar, retry_failed=args.retry_failed, log=say))
         files = res.report(args.out)

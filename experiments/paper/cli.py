@@ -72,6 +72,8 @@ def run_paper_cli(args, out=None) -> int:
         return A.fail(PROG, str(exc))
     try:
         say(cfg.label)
+        if executor is not None:
+            say(f"running on {executor.describe()}")
         res = (collect_paper(cfg, store, args.seed) if executor is None
                else run_paper(cfg, store, executor, args.seed, log=say))
         files = res.report(store, args.out, _command(args))
