@@ -11,10 +11,11 @@ Common contract, as for every optimizer here:
 * the budget is exact (the base class cuts the last batch); the library is told the budget;
 * seeded from ``self.rng`` only: Nevergrad's parametrization gets a ``RandomState`` and Optuna's
   sampler a ``seed``, both drawn from ``self.rng``;
-* global random state: around every library call the caller's ``random`` and numpy global
-  states are saved, the optimizer's own installed and the caller's restored (as the RL
-  optimizers do), so a library that draws from (or seeds) the globals neither changes the
-  caller's generators nor depends on them -- same seed, same asks;
+* global random state: every library call runs inside the optimizer's
+  :class:`optimizers._sandbox.RNGSandbox` (the caller's ``random`` and numpy global states are
+  saved, the optimizer's own installed and the caller's restored, as for the RL optimizers), so
+  a library that draws from (or seeds) the globals neither changes the caller's generators nor
+  depends on them -- same seed, same asks;
 * no thread left behind: Nevergrad's recast optimizers (scipy-based members of ``NGOpt``'s
   portfolio) drive their own thread; ``close()`` (called by ``minimize``, a ``with`` block, the
   last tell of the budget and garbage collection) stops and joins every such thread;
@@ -34,9 +35,9 @@ Invariance: ``"none"`` for all (not checked; Nevergrad's and Optuna's internals 
 
 from __future__ import annotations
 
+import builtins
 import importlib.util
 import logging
-import random
 import threading
 import warnings
 from contextlib import contextmanager
@@ -44,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._sandbox import RNGSandbox
 from .base import Optimizer, check_int
 
 __all__ = ["PeerParams", "NevergradOptimizer", "OptunaOptimizer", "nevergrad_names",
@@ -62,12 +64,8 @@ def _require(lib: str, what: str):
     if not have(lib):
         raise ImportError(_EXTRA_MSG.format(lib=lib, what=what))
     # the first import of nevergrad draws from numpy's global generator: keep the caller's
-    saved = (random.getstate(), np.random.get_state())
-    try:
+    with RNGSandbox():
         return importlib.import_module(lib)
-    finally:
-        random.setstate(saved[0])
-        np.random.set_state(saved[1])
 
 
 def nevergrad_names() -> list[str]:
@@ -96,7 +94,7 @@ class _Peer(Optimizer):
         super().__init__(dim, budget, seed)
         self.params = p
         self.lib_seed = int(self.rng.integers(1, 2**31 - 1))
-        self._globals_state = None
+        self._own_globals = RNGSandbox(self.lib_seed)
         self._pending_cands: list = []
 
     @property
@@ -106,22 +104,6 @@ class _Peer(Optimizer):
     def __getstate__(self):
         raise TypeError(f"{type(self).__name__} cannot be pickled (library state with threads or "
                         "locks); save the evaluation log and use optimizers.replay(factory, log)")
-
-    @contextmanager
-    def _own_globals(self):
-        saved = (random.getstate(), np.random.get_state())
-        if self._globals_state is None:
-            random.seed(self.lib_seed)
-            np.random.seed(self.lib_seed)
-        else:
-            random.setstate(self._globals_state[0])
-            np.random.set_state(self._globals_state[1])
-        try:
-            yield
-        finally:
-            self._globals_state = (random.getstate(), np.random.get_state())
-            random.setstate(saved[0])
-            np.random.set_state(saved[1])
 
     def tell(self, U, costs) -> None:
         super().tell(U, costs)
@@ -155,6 +137,43 @@ def _recast_threads(opt, seen=None):
     return found
 
 
+def _float_compat(x=0.0):
+    """``float`` that also takes a one-element array, as NumPy < 2.4 did."""
+    if isinstance(x, np.ndarray) and x.ndim > 0 and x.size == 1:
+        x = x.reshape(())
+    return builtins.float(x)
+
+
+_COMPAT = {"lock": threading.Lock(), "users": 0}
+
+
+@contextmanager
+def _numpy_compat():
+    """Nevergrad 1.0.12 under NumPy >= 2.4, narrowly: its MetaModel
+    (``nevergrad/optimization/metamodel.py``, ``learn_on_k_best``) calls ``float()`` on
+    ``model.predict``'s one-element array, which NumPy 2.4 refuses (TypeError "only
+    0-dimensional arrays can be converted to Python scalars"); ``ng:NGOpt`` picks a MetaModel
+    variant on the 12-D task at budgets of a few hundred and crashed there. While one of our
+    calls into Nevergrad runs, the name ``float`` in that one module resolves to
+    :func:`_float_compat` (the same value for everything the builtin accepts); nothing else
+    is patched, and the name is removed when the last such call ends."""
+    try:
+        from nevergrad.optimization import metamodel  # noqa: PLC0415
+    except ImportError:
+        yield
+        return
+    with _COMPAT["lock"]:
+        _COMPAT["users"] += 1
+        metamodel.float = _float_compat
+    try:
+        yield
+    finally:
+        with _COMPAT["lock"]:
+            _COMPAT["users"] -= 1
+            if _COMPAT["users"] == 0:
+                del metamodel.float
+
+
 class NevergradOptimizer(_Peer):
     """``nevergrad.optimizers.registry[optimizer]`` on ``ng.p.Array(shape=(d,), lower=0, upper=1)``
     with ``budget`` and ``num_workers = batch``; see the module docstring."""
@@ -172,7 +191,7 @@ class NevergradOptimizer(_Peer):
         # sequential-only optimizers (Cobyla, Powell, BO, ...) refuse num_workers > 1
         self._batch = 1 if getattr(cls, "no_parallelization", False) else self.params.batch
         self._threads: set = set()      # every messaging thread a library call started
-        with self._own_globals():
+        with self._own_globals:
             param = ng.p.Array(shape=(self.dim,), lower=0.0, upper=1.0)
             param.random_state = np.random.RandomState(self.lib_seed)
             self.ng = cls(parametrization=param, budget=self.budget, num_workers=self._batch)
@@ -190,7 +209,7 @@ class NevergradOptimizer(_Peer):
 
         before = set(threading.enumerate())
         try:
-            with self._own_globals():
+            with self._own_globals, _numpy_compat():
                 yield
         finally:
             self._threads.update(t for t in threading.enumerate()
@@ -257,7 +276,7 @@ class OptunaOptimizer(_Peer):
             _require("cmaes", "optuna:cmaes")
         self.sampler = sampler
         self._optuna = optuna
-        with self._own_globals(), _quiet_optuna(optuna):
+        with self._own_globals, _quiet_optuna(optuna):
             s = optuna.samplers
             if sampler == "tpe":
                 smp = s.TPESampler(seed=self.lib_seed, multivariate=True,
@@ -271,13 +290,13 @@ class OptunaOptimizer(_Peer):
                        for i in range(self.dim)}
 
     def _ask(self) -> np.ndarray:
-        with self._own_globals(), _quiet_optuna(self._optuna):
+        with self._own_globals, _quiet_optuna(self._optuna):
             self._pending_cands = [self.study.ask(self._dists) for _ in range(self.params.batch)]
         return np.array([[t.params[f"x{i}"] for i in range(self.dim)]
                          for t in self._pending_cands], dtype=float)
 
     def _tell(self, U, costs) -> None:
-        with self._own_globals(), _quiet_optuna(self._optuna):
+        with self._own_globals, _quiet_optuna(self._optuna):
             for t, c in zip(self._pending_cands, costs, strict=True):
                 self.study.tell(t, float(c))
         self._pending_cands = []

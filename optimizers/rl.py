@@ -15,8 +15,9 @@ one decade of cost one unit of reward whatever the units (costs are assumed > 0;
 are); with uniform first points ``s`` is ~0.3-1, so rewards start O(1) and grow by ~2-3 per
 decade of improvement.
 
-Inverted control. SB3 runs its own loop, so ``model.learn`` runs in a worker thread and the
-env's ``step_wait`` hands the actions to ``ask()`` through a queue and blocks until ``tell()``
+Inverted control. SB3 runs its own loop, so ``model.learn`` runs in a worker thread
+(:class:`optimizers._inverted.InvertedLoop`, shared with the plug-in adapters) and the env's
+``step_wait`` hands the actions to ``ask()`` through a queue and blocks until ``tell()``
 supplies the rewards. ``tell`` then waits until the worker has produced the next actions, so the
 worker only ever runs while the caller is blocked inside ``ask``/``tell`` (this makes runs
 deterministic and lets us swap global random state, below).
@@ -31,7 +32,8 @@ Global random state. SB3 seeds and draws from Python's ``random``, numpy's globa
 (e.g. replay-buffer sampling, action noise) and torch's global generator. We give SB3 its own
 copies: around every stretch of worker execution the caller's ``random``/``numpy``/``torch``
 global states are saved, the optimizer's are installed, and afterwards the caller's are
-restored (and torch's intra-op thread count is set to 1 meanwhile). So the caller's global
+restored (and torch's intra-op thread count is set to 1 meanwhile): an
+:class:`optimizers._sandbox.RNGSandbox`. So the caller's global
 generators are unchanged by a run, and same seed -> same asks whatever the caller draws. The
 SB3 seed is drawn from ``self.rng``. The swap costs ~0.2 ms (numpy's ``get_state`` /
 ``set_state`` dominate), once per batch.
@@ -58,39 +60,18 @@ for the whole budget, since ``log alpha`` moves ~``lr`` per step); TD3 explorati
 from __future__ import annotations
 
 import importlib.util
-import queue
-import threading
-import weakref
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._inverted import InvertedLoop
+from ._sandbox import RNGSandbox
 from .base import Optimizer, check_int, check_range
 
 __all__ = ["RLParams", "SB3Bandit", "make_bandit_env", "make_bandit_vec_env", "log_reward"]
 
 _EXTRA_MSG = ("stable-baselines3 is needed for the RL optimizers: "
               "pip install 'quad-att-env[rl]'")
-
-
-class _StopLearning(BaseException):
-    """Raised inside the bandit env's step to end ``model.learn`` (private)."""
-
-
-_STOP = object()   # main -> worker: stop learning
-_DONE = object()   # worker -> main: learn() has returned or raised
-
-_LIVE: "weakref.WeakSet[SB3Bandit]" = weakref.WeakSet()
-
-
-def _stop_all_live():
-    for opt in list(_LIVE):
-        opt.close()
-
-
-if hasattr(threading, "_register_atexit"):   # runs before non-daemon threads are joined
-    threading._register_atexit(_stop_all_live)
 
 
 def make_bandit_env(dim: int, step_fn):
@@ -224,12 +205,8 @@ class SB3Bandit(Optimizer):
             raise ImportError(_EXTRA_MSG)
         self.params = p
         self.sb3_seed = int(self.rng.integers(1, 2**31 - 1))
-        self._ask_q: queue.Queue = queue.Queue()
-        self._tell_q: queue.Queue = queue.Queue()
-        self._thread: threading.Thread | None = None
-        self._next: np.ndarray | None = None
-        self._error: BaseException | None = None
-        self._globals_state = None
+        self._sandbox = RNGSandbox(self.sb3_seed, torch=True, torch_threads=1)
+        self._loop: InvertedLoop | None = None
         self.model = None
         self.reward_m: float | None = None      # log-cost standardisation, set at first tell
         self.reward_s = 1.0
@@ -242,48 +219,11 @@ class SB3Bandit(Optimizer):
         raise TypeError(f"{type(self).__name__} cannot be pickled (it drives a live SB3 thread); "
                         "save the evaluation log and use optimizers.replay(factory, log)")
 
-    # -------------------------------------------------------------------- global state swap
-    @contextmanager
-    def _own_globals(self):
-        import random  # noqa: PLC0415
-
-        import torch  # noqa: PLC0415
-
-        saved = (random.getstate(), np.random.get_state(), torch.get_rng_state(),
-                 torch.get_num_threads())
-        if self._globals_state is None:
-            random.seed(self.sb3_seed)
-            np.random.seed(self.sb3_seed)
-            torch.manual_seed(self.sb3_seed)
-        else:
-            random.setstate(self._globals_state[0])
-            np.random.set_state(self._globals_state[1])
-            torch.set_rng_state(self._globals_state[2])
-        torch.set_num_threads(1)
-        try:
-            yield
-        finally:
-            self._globals_state = (random.getstate(), np.random.get_state(),
-                                   torch.get_rng_state())
-            random.setstate(saved[0])
-            np.random.set_state(saved[1])
-            torch.set_rng_state(saved[2])
-            torch.set_num_threads(saved[3])
-
     # -------------------------------------------------------------------- worker
-    def _build_model(self):
+    def _build_model(self, step_fn):
         import stable_baselines3 as sb3  # noqa: PLC0415
 
         p = self.params
-        ask_q, tell_q = self._ask_q, self._tell_q
-
-        def step_fn(actions):              # runs in the worker thread
-            ask_q.put(actions)
-            msg = tell_q.get()
-            if msg is _STOP:
-                raise _StopLearning
-            return msg
-
         n = p.n_envs
         env = make_bandit_vec_env(self.dim, n, step_fn)
         net = list(p.hidden)
@@ -319,43 +259,28 @@ class SB3Bandit(Optimizer):
         return model, total
 
     def _start(self):
-        self.model, total = self._build_model()
-        model, ask_q = self.model, self._ask_q
-        box = {}
-
-        def run():
-            try:
-                model.learn(total_timesteps=total)
-            except _StopLearning:
-                pass
-            except BaseException as e:  # noqa: BLE001 - reported to the caller in ask/tell
-                box["error"] = e
-            finally:
-                ask_q.put(_DONE)
-
-        self._worker_result = box
-        self._thread = threading.Thread(target=run, name=f"sb3-{self.params.algo}")
-        _LIVE.add(self)
-        self._thread.start()
+        # the worker holds the loop and the model, never self: a dropped optimizer is still
+        # collected (and its __del__ stops the worker)
+        run = {}
+        self._loop = loop = InvertedLoop(
+            lambda step: run["model"].learn(total_timesteps=run["total"]),
+            name=f"sb3-{self.params.algo}", sandbox=self._sandbox)
+        with self._sandbox:          # the model draws its initial weights from the globals
+            self.model, run["total"] = self._build_model(loop._step)
+        run["model"] = self.model
 
     def _wait_action(self) -> np.ndarray:
-        msg = self._ask_q.get()
-        if msg is _DONE:
-            self._thread.join()
-            self._thread = None
-            err = self._worker_result.get("error")
+        a = self._loop.request()
+        if a is None:
             raise RuntimeError(f"SB3 {self.params.algo} learn() ended before the budget "
-                               f"({self.n_evals}/{self.budget} evaluations)") from err
-        return msg
+                               f"({self.n_evals}/{self.budget} evaluations)") from self._loop.error
+        return a
 
     # -------------------------------------------------------------------- ask / tell
     def _ask(self):
-        if self._next is None:
-            with self._own_globals():
-                if self._thread is None:
-                    self._start()
-                self._next = self._wait_action()
-        a, self._next = self._next, None
+        if self._loop is None:
+            self._start()
+        a = self._wait_action()
         return (np.clip(a, -1.0, 1.0) + 1.0).reshape(-1, self.dim) / 2.0
 
     def _tell(self, U, costs):
@@ -374,9 +299,7 @@ class SB3Bandit(Optimizer):
                 self.reward_s = sd if sd > 0.0 else 1.0
             rewards = log_reward(costs, self.reward_m, self.reward_s)
         # ---- let the worker run to its next actions --------------------------------------
-        with self._own_globals():
-            self._tell_q.put(rewards)
-            self._next = self._wait_action()
+        self._loop.reply(rewards)
 
     def tell(self, U, costs) -> None:
         super().tell(U, costs)
@@ -385,22 +308,14 @@ class SB3Bandit(Optimizer):
 
     def close(self) -> None:
         """Stop and join the SB3 worker thread (idempotent)."""
-        t = self._thread
-        if t is not None:
-            with self._own_globals():
-                self._tell_q.put(_STOP)
-                while True:
-                    if self._ask_q.get() is _DONE:
-                        break
-                t.join()
-            self._thread = None
-            _LIVE.discard(self)
+        if self._loop is not None:
+            self._loop.close()
         if not self._stop_reason:
             self._stop_reason = "budget" if self.n_evals >= self.budget else "closed"
 
     def __del__(self):
         try:
-            if getattr(self, "_thread", None) is not None:
+            if getattr(self, "_loop", None) is not None:
                 self.close()
         except Exception:  # noqa: BLE001 - never raise from __del__
             pass
