@@ -7,74 +7,52 @@ Knows nothing of quadrotors: never imports ``quad_att_env`` or ``experiments``.
 >>> res = optimizers.minimize(lambda X: ((X - 0.3) ** 2).sum(axis=1), opt)
 >>> res.n_evals
 50
+
+``import optimizers`` loads nothing else (PEP 562): each public name imports its module on
+first access, and the built-in optimizers and installed plug-ins are registered on the first
+``available()``, ``make()``, ``spec()`` or ``register()``. So a module that needs only the box
+map (``quad_att_env.space`` imports :mod:`optimizers.box`) loads no registry and no optimizer.
 """
 
 from __future__ import annotations
 
-from .base import Box, CallbackInfo, Optimizer, Result, minimize, replay
-from .baselines import DifferentialEvolution, NelderMead, OnePlusOneES, RandomSearch, SobolSearch
-from .cmaes import CMAES
-from .foa import DirectFOA, SmellFOA
-from .ga import IGA
-from .peers import NevergradOptimizer, OptunaOptimizer, have
-from .registry import Spec, available, make, register, register_prefix
-from .rl import SB3Bandit
+import importlib
 
-__all__ = ["available", "make", "register", "minimize", "Box", "Optimizer", "replay",
-           "Result", "CallbackInfo"]
+__all__ = ["available", "make", "register", "spec", "identity", "broken", "minimize", "Box",
+           "Optimizer", "replay", "Result", "CallbackInfo", "from_minimize", "from_ioh",
+           "PluginError", "guard", "RNGSandbox"]
 
-# ---- the registered, configured optimizers -------------------------------------------------
-# FOA grid {Pan encoding, direct} x {fixed, adaptive step}: each pair changes one thing.
-register("foa", SmellFOA, step="fixed",
-         description="Pan's FOA (2012), eq. (44)-(47), S = 1/Dist encoding, fixed step R = 1")
-register("afoa", SmellFOA, step="adaptive",
-         description="AFOA (Ding & Li 2020), eq. (48)-(49) as printed (raw cost), "
-                     "S = 1/Dist encoding")
-register("foa-direct", DirectFOA, step="fixed",
-         description="FOA, direct encoding, constant radius h_unit * R = 0.02")
-register("afoa-direct", DirectFOA, step="adaptive",
-         description="AFOA step law eq. (48) on the direct encoding, radius h_unit * h")
-register("afoa-scaled", SmellFOA, step="adaptive", scale="first",
-         description="AFOA, eq. (48) on costs / first iteration's best (scale-free), "
-                     "S = 1/Dist encoding")
-register("afoa-direct-scaled", DirectFOA, step="adaptive", scale="first",
-         description="scale-free eq. (48) on the direct encoding")
-register("foa-direct-shrink", DirectFOA, step="shrink",
-         description="FOA, direct encoding, radius shrinking geometrically 0.25 -> 1e-3")
-register("iga", IGA, description="our reconstructed GA: SBX + polynomial mutation, rank-based "
-                                 "adaptive probabilities, no re-evaluation, safe elitism")
-register("random", RandomSearch, description="uniform random search")
-register("sobol", SobolSearch, description="scrambled Sobol' sequence")
-register("cmaes", CMAES, description="pycma CMA-ES in the unit cube, value-free restarts")
-register("cmaes-ipop", CMAES, incpopsize=2.0,
-         description="IPOP-CMA-ES: population doubled at each restart")
-register("de", DifferentialEvolution, description="DE/rand/1/bin, bounce-back")
-register("one-plus-one-es", OnePlusOneES, description="(1+1)-ES, 1/5th rule, restarts")
-register("nelder-mead", NelderMead, description="Nelder-Mead (adaptive coefficients), restarts")
-register("ppo", SB3Bandit, algo="ppo", description="SB3 PPO on a one-step bandit")
-register("sac", SB3Bandit, algo="sac", description="SB3 SAC on a one-step bandit")
-register("td3", SB3Bandit, algo="td3", description="SB3 TD3 on a one-step bandit")
-
-# ---- peers (optional extra `peers`): listed only when the library is installed --------------
-if have("nevergrad"):
-    for _n, _d in (("NGOpt", "Nevergrad's algorithm selector (NGOpt)"),
-                   ("TwoPointsDE", "Nevergrad TwoPointsDE (DE, two-point crossover)"),
-                   ("PSO", "Nevergrad particle swarm")):
-        register(f"ng:{_n}", NevergradOptimizer, optimizer=_n, description=_d)
+#: public name -> the submodule that defines it
+_EXPORTS = {
+    "Box": "box",
+    "Optimizer": "base", "Result": "base", "CallbackInfo": "base", "minimize": "base",
+    "replay": "base",
+    "Spec": "registry", "available": "registry", "make": "registry", "register": "registry",
+    "register_prefix": "registry", "spec": "registry", "identity": "registry",
+    "broken": "registry",
+    "PluginError": "plugins", "guard": "plugins",
+    "from_minimize": "adapters", "from_ioh": "adapters",
+    "RNGSandbox": "_sandbox",
+    "DifferentialEvolution": "baselines", "NelderMead": "baselines", "OnePlusOneES": "baselines",
+    "RandomSearch": "baselines", "SobolSearch": "baselines",
+    "CMAES": "cmaes", "DirectFOA": "foa", "SmellFOA": "foa", "IGA": "ga",
+    "NevergradOptimizer": "peers", "OptunaOptimizer": "peers", "have": "peers",
+    "SB3Bandit": "rl",
+}
+_SUBMODULES = {"adapters", "base", "baselines", "box", "cmaes", "foa", "ga", "peers", "plugins",
+               "registry", "rl"}
 
 
-def _ng_spec(rest: str) -> Spec:
-    """``ng:<Name>`` for any name in Nevergrad's registry (checked when built)."""
-    return Spec(f"ng:{rest}", NevergradOptimizer, {"optimizer": rest}, f"Nevergrad {rest}")
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'optimizers' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
 
-register_prefix("ng:", _ng_spec)
-if have("optuna"):
-    register("optuna:tpe", OptunaOptimizer, sampler="tpe",
-             description="Optuna multivariate TPE (constant liar within a batch)")
-    if have("cmaes"):                      # Optuna's CmaEsSampler needs CyberAgent's cmaes
-        register("optuna:cmaes", OptunaOptimizer, sampler="cmaes",
-                 description="Optuna CMA-ES sampler")
-    if have("torch") and have("scipy"):
-        register("optuna:gp", OptunaOptimizer, sampler="gp",
-                 description="Optuna Gaussian-process sampler")
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS) | _SUBMODULES)

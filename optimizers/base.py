@@ -1,8 +1,8 @@
 """Ask/tell base class, the search box, the evaluation log replay and ``minimize``.
 
-Every optimizer searches the unit cube ``[0, 1]^d``. A :class:`Box` maps that cube onto named,
-bounded (optionally log-scaled) coordinates; ``minimize`` hands the objective points in the
-box's coordinates when the optimizer was built with a box.
+Every optimizer searches the unit cube ``[0, 1]^d``. A :class:`~optimizers.box.Box` maps that
+cube onto named, bounded (optionally log-scaled) coordinates; ``minimize`` hands the objective
+points in the box's coordinates when the optimizer was built with a box.
 
 Protocol (strict):
 
@@ -21,10 +21,12 @@ A truncated last batch only updates the best-so-far: the optimizer's own update
 from __future__ import annotations
 
 import pickle
-from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
 
 import numpy as np
+
+from .box import Box
 
 __all__ = ["Box", "Optimizer", "Result", "CallbackInfo", "replay", "minimize", "reflect"]
 
@@ -33,92 +35,6 @@ def reflect(x: np.ndarray) -> np.ndarray:
     """Mirror ``x`` into ``[0, 1]`` (period-2 reflection, so any real maps inside)."""
     y = np.mod(x, 2.0)
     return np.where(y > 1.0, 2.0 - y, y)
-
-
-# ================================================================================================
-# Box
-# ================================================================================================
-@dataclass(frozen=True)
-class Box:
-    """Named box ``[lower, upper]`` searched through the unit cube.
-
-    ``from_unit(u) = lower + u (upper - lower)`` on linear coordinates and
-    ``exp(log lower + u (log upper - log lower))`` where ``log`` is flagged (needs lower > 0).
-    """
-
-    names: tuple[str, ...]
-    lower: np.ndarray
-    upper: np.ndarray
-    log: np.ndarray = field(default=None)  # bool per coordinate; None -> all linear
-
-    def __init__(self, names: Sequence[str], lower, upper, log=None):
-        names = tuple(str(n) for n in names)
-        lower = np.asarray(lower, dtype=float).reshape(-1)
-        upper = np.asarray(upper, dtype=float).reshape(-1)
-        d = len(names)
-        if d < 1:
-            raise ValueError(f"Box needs at least one name, got names={names!r}")
-        if len(set(names)) != d:
-            raise ValueError(f"Box names must be unique, got {names!r}")
-        if lower.shape != (d,) or upper.shape != (d,):
-            raise ValueError(
-                f"Box lower/upper must have {d} entries (one per name), "
-                f"got shapes {lower.shape} and {upper.shape}")
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ValueError(f"Box bounds must be finite, got lower={lower}, upper={upper}")
-        if np.any(upper <= lower):
-            bad = [names[i] for i in np.flatnonzero(upper <= lower)]
-            raise ValueError(f"Box needs lower < upper; violated for {bad} "
-                             f"(lower={lower}, upper={upper})")
-        if log is None:
-            log = np.zeros(d, dtype=bool)
-        elif isinstance(log, bool):
-            log = np.full(d, log)
-        else:
-            log = np.asarray(log, dtype=bool).reshape(-1)
-            if log.shape != (d,):
-                raise ValueError(f"Box log must be a bool or {d} bools, got shape {log.shape}")
-        if np.any(log & (lower <= 0)):
-            bad = [names[i] for i in np.flatnonzero(log & (lower <= 0))]
-            raise ValueError(f"log-scaled coordinates need lower > 0; violated for {bad} "
-                             f"(lower={lower})")
-        for k, v in (("names", names), ("lower", lower), ("upper", upper), ("log", log)):
-            if isinstance(v, np.ndarray):
-                v.setflags(write=False)
-            object.__setattr__(self, k, v)
-
-    @property
-    def dim(self) -> int:
-        return len(self.names)
-
-    def _ends(self) -> tuple[np.ndarray, np.ndarray]:
-        lo = np.where(self.log, np.log(np.where(self.log, self.lower, 1.0)), self.lower)
-        hi = np.where(self.log, np.log(np.where(self.log, self.upper, 1.0)), self.upper)
-        return lo, hi
-
-    def from_unit(self, u) -> np.ndarray:
-        """Unit cube -> box coordinates (shape preserved, last axis = d)."""
-        u = np.asarray(u, dtype=float)
-        lo, hi = self._ends()
-        z = lo + u * (hi - lo)
-        return np.where(self.log, np.exp(np.where(self.log, z, 0.0)), z)
-
-    def to_unit(self, x) -> np.ndarray:
-        """Box coordinates -> unit cube (inverse of :meth:`from_unit`; not clipped)."""
-        x = np.asarray(x, dtype=float)
-        lo, hi = self._ends()
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.where(self.log, np.log(np.where(self.log, x, 1.0)), x)
-        return (z - lo) / (hi - lo)
-
-    def __eq__(self, other):
-        return (isinstance(other, Box) and self.names == other.names
-                and np.array_equal(self.lower, other.lower)
-                and np.array_equal(self.upper, other.upper)
-                and np.array_equal(self.log, other.log))
-
-    def __hash__(self):
-        return hash((self.names, self.lower.tobytes(), self.upper.tobytes(), self.log.tobytes()))
 
 
 # ================================================================================================
@@ -177,6 +93,10 @@ class Optimizer:
     #: (only comparisons of costs are used); ``"scale"`` -- the same asks when the costs are
     #: multiplied by a positive constant; ``"none"`` -- cost values enter the search.
     invariance: str = "none"
+    #: True: ``ask`` clips the points of ``_ask`` into the cube (a service to the built-in
+    #: optimizers, whose moves may step a rounding error outside); False: a point outside the
+    #: cube is an error (set on every plug-in by :func:`optimizers.plugins.guard`).
+    clip_asks: bool = True
 
     def __init__(self, dim, budget: int, seed=None):
         if isinstance(dim, Box):
@@ -230,6 +150,16 @@ class Optimizer:
             # a subclass contract, not user input, but it must survive python -O
             raise RuntimeError(f"{type(self).__name__}._ask() must return shape (k >= 1, "
                                f"{self.dim}), got {U.shape}")
+        bad = np.flatnonzero(~np.all(np.isfinite(U), axis=1))
+        if bad.size:
+            raise RuntimeError(f"{type(self).__name__}._ask() returned non-finite points in rows "
+                               f"{bad.tolist()} (e.g. {U[bad[0]].tolist()})")
+        if not self.clip_asks:
+            out = np.flatnonzero(np.any((U < 0.0) | (U > 1.0), axis=1))
+            if out.size:
+                raise RuntimeError(f"{type(self).__name__}._ask() returned points outside the "
+                                   f"unit cube [0, 1]^{self.dim} in rows {out.tolist()} "
+                                   f"(e.g. {U[out[0]].tolist()})")
         self._pending_full = U.shape[0]
         U = np.clip(U[: self.budget - self.n_evals], 0.0, 1.0)
         U.setflags(write=False)

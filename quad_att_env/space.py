@@ -9,33 +9,22 @@ vector is the same float whichever path produced it:
 
 with ``u`` clipped to [0, 1] first and the value clipped to [lower, upper] after (rounding can
 step one ulp outside). ``to_unit`` / ``to_symmetric`` are the inverses (not clipped).
+
+The map is the optimizers' :mod:`optimizers.box` (a leaf module: numpy and numba, no registry,
+no optimizer), so ``optimizers.Box`` and this space round identically; importing it is the one
+place the core touches the ``optimizers`` package.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from optimizers.box import unit_to_value, units_to_values, value_to_unit
 
 from .params import GainLayout
 
-
-@njit(inline="always", cache=True, nogil=True)
-def unit_to_value(u, lower, upper, log):
-    """One coordinate of the map above (``log`` a bool or 0/1 flag)."""
-    u = min(max(u, 0.0), 1.0)
-    if log:
-        v = lower * (upper / lower) ** u
-    else:
-        v = lower + u * (upper - lower)
-    return min(max(v, lower), upper)
-
-
-@njit(cache=True, nogil=True)
-def _rows_to_values(u, lower, upper, log, out):
-    for i in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            out[i, j] = unit_to_value(u[i, j], lower[j], upper[j], log[j])
+__all__ = ["Space", "unit_to_value"]
 
 
 @dataclass(frozen=True)
@@ -63,17 +52,10 @@ class Space:
         if u.shape[-1:] != (self.dim,):
             raise ValueError(f"points must have {self.dim} coordinates {list(self.names)} on "
                              f"the last axis, got shape {u.shape}")
-        flat = np.ascontiguousarray(u.reshape(-1, self.dim))
-        out = np.empty_like(flat)
-        _rows_to_values(flat, self.lower, self.upper, self.log, out)
-        return out.reshape(u.shape)
+        return units_to_values(u, self.lower, self.upper, self.log)
 
     def to_unit(self, x) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        lin = (x - self.lower) / (self.upper - self.lower)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            geo = np.log(x / self.lower) / np.log(self.upper / self.lower)
-        return np.where(self.log, geo, lin)
+        return value_to_unit(x, self.lower, self.upper, self.log)
 
     def from_symmetric(self, a) -> np.ndarray:
         """[-1, 1] (the env's action box) -> gains, through :meth:`from_unit`."""

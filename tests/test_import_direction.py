@@ -3,7 +3,9 @@
 ``quad_att_env`` (the model, kernel, tasks and envs) imports neither ``optimizers`` nor
 ``experiments``; ``optimizers`` imports neither ``quad_att_env`` nor ``experiments``. Checked
 statically (every import statement of every module) and at run time (what importing the
-package and making the env actually loads).
+package and making the env actually loads). One exception, :data:`ALLOWED`: the core's
+``space.py`` uses the optimizers' leaf module ``optimizers.box`` (the one unit-cube map), which
+loads no registry and no optimizer.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FORBIDDEN = {"quad_att_env": {"optimizers", "experiments"},
              "optimizers": {"quad_att_env", "experiments"}}
+ALLOWED = {("quad_att_env/space.py", "optimizers.box")}
 
 
 def _imports(path: pathlib.Path):
@@ -32,7 +35,8 @@ def test_no_import_statement_points_the_wrong_way(package):
     files = sorted((ROOT / package).rglob("*.py"))
     assert len(files) >= 5, files
     bad = [(str(p.relative_to(ROOT)), m) for p in files for m in _imports(p)
-           if m.split(".")[0] in FORBIDDEN[package]]
+           if m.split(".")[0] in FORBIDDEN[package]
+           and (str(p.relative_to(ROOT)), m) not in ALLOWED]
     assert bad == []
 
 
@@ -54,4 +58,4 @@ def test_importing_the_core_and_making_the_env_loads_neither():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "[]"
+    assert r.stdout.strip() == "['optimizers', 'optimizers.box']"   # the map only
