@@ -184,3 +184,79 @@ def test_make_builds_any_prefixed_name_without_listing_it():
         assert "test:3" not in optimizers.available()
     finally:
         _PREFIXES.pop("test:")
+
+
+# ---- one unit-cube map ---------------------------------------------------------------------
+def test_box_is_the_core_space_map_bit_for_bit_and_near_the_old_exp_form():
+    import quad_att_env
+
+    sp = quad_att_env.make_task("paper-step", horizon=0.1).space
+    box = Box(sp.names, sp.lower, sp.upper, log=sp.log)
+    u = np.random.default_rng(0).random((2000, sp.dim))
+    x = box.from_unit(u)
+    np.testing.assert_array_equal(x, sp.from_unit(u))            # one implementation
+    # the closed form lower * (upper / lower) ** u with Python floats (C pow), clipped
+    i, j = 17, 3
+    ref = sp.lower[j] * (sp.upper[j] / sp.lower[j]) ** float(u[i, j])
+    assert x[i, j] == min(max(ref, sp.lower[j]), sp.upper[j])
+    # the map Box used before (exp of the log-linear interpolation): within 8 ulp
+    lo, hi = np.log(sp.lower), np.log(sp.upper)
+    old = np.exp(lo + u * (hi - lo))
+    assert np.max(np.abs(old - x) / np.spacing(x)) <= 8
+    assert np.all((x >= sp.lower) & (x <= sp.upper))
+    assert np.all(box.from_unit(np.array([[-0.5] * 12, [1.5] * 12])) == [sp.lower, sp.upper])
+
+
+def test_import_optimizers_loads_nothing_until_used():
+    import subprocess
+    import sys
+
+    code = ("import sys, optimizers\n"
+            "a = sorted(m for m in sys.modules if m.startswith('optimizers'))\n"
+            "optimizers.Box\n"
+            "b = sorted(m for m in sys.modules if m.startswith('optimizers'))\n"
+            "n = len(optimizers.available())\n"
+            "print(a, b, 'optimizers.cmaes' in sys.modules, n > 15)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                       cwd=pathlib.Path(__file__).resolve().parents[2])
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["['optimizers']", "['optimizers',", "'optimizers.box']", "True",
+                                "True"]
+
+
+def test_rng_sandbox_keeps_the_callers_globals_and_its_own_stream():
+    import random
+
+    from optimizers import RNGSandbox
+
+    sb = RNGSandbox(5)
+    random.seed(1)
+    np.random.seed(1)
+    caller = (random.getstate(), np.random.get_state()[1].copy())
+    with sb:
+        a = (random.random(), np.random.random())
+    np.random.random(3)                               # the caller draws in between
+    with sb:
+        b = (random.random(), np.random.random())
+    random.seed(5)
+    np.random.seed(5)
+    assert a == (random.random(), np.random.random()) and b == (random.random(),
+                                                                np.random.random())
+    random.setstate(caller[0])
+    keep = RNGSandbox()                               # no seed: save and restore only
+    with keep:
+        random.seed(99)
+    assert random.getstate() == caller[0]
+    with pytest.raises(RuntimeError, match="not re-entrant"), sb, sb:
+        pass
+
+
+def test_a_subclass_asking_nan_is_refused_not_passed_on():
+    class NaNAsk(optimizers.RandomSearch):
+        def _ask(self):
+            U = super()._ask()
+            U[0, 1] = np.nan
+            return U
+
+    with pytest.raises(RuntimeError, match=r"non-finite points in rows \[0\]"):
+        NaNAsk(3, 10, 0).ask()

@@ -100,3 +100,41 @@ def test_a_crash_inside_nevergrad_leaves_no_thread():
     except TypeError:
         pass
     assert threading.active_count() == n0
+
+
+# ---- the plan's Nevergrad names on the shapes they meet (NumPy >= 2.4 compatibility) --------
+PLAN_NG = [n for n in ("ng:NGOpt", "ng:TwoPointsDE", "ng:PSO") if n in optimizers.available()]
+
+
+@pytest.mark.parametrize("budget", [60, 400, 2000])
+@pytest.mark.parametrize("name", PLAN_NG)
+def test_plan_nevergrad_names_run_12d_at_plan_budgets_with_batch_asks(name, budget):
+    import threading
+
+    n0 = threading.active_count()
+    opt = optimizers.make(name, dim=12, budget=budget, seed=0)
+    res = optimizers.minimize(lambda X: ((X - 0.3) ** 2).sum(axis=1), opt)
+    assert res.n_evals == budget and res.n_calls == -(-budget // 8)   # batches of 8
+    assert res.cost < 12 * 0.3**2                                     # better than the corner
+    assert threading.active_count() == n0
+
+
+@pytest.mark.skipif("ng:NGOpt" not in optimizers.available(), reason="needs nevergrad")
+def test_the_metamodel_shim_is_needed_and_scoped(monkeypatch):
+    import contextlib
+
+    from nevergrad.optimization import metamodel
+
+    from optimizers import peers
+
+    def run():
+        return optimizers.minimize(lambda X: ((X - 0.3) ** 2).sum(axis=1),
+                                   optimizers.make("ng:NGOpt", dim=12, budget=400, seed=0))
+
+    run()
+    assert "float" not in vars(metamodel)            # removed after the calls
+    if np.lib.NumpyVersion(np.__version__) >= "2.4.0":
+        monkeypatch.setattr(peers, "_numpy_compat", contextlib.nullcontext)
+        with pytest.raises(TypeError, match="0-dimensional arrays"):
+            run()
+    assert peers._float_compat(np.array([2.5])) == 2.5 and peers._float_compat("3") == 3.0
