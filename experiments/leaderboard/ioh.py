@@ -75,6 +75,9 @@ def _problem_class():
                       else (sp.lower, sp.upper))
             bounds = ioh.iohcpp.RealBounds(list(map(float, lo)), list(map(float, hi)))
             super().__init__(f"quadatt-{spec.name}", sp.dim, run + 1, True, bounds)
+            # ioh 0.4.2's constructor keeps only the first entry of each bound: set them again
+            self.bounds.lb = np.array(lo, dtype=float)
+            self.bounds.ub = np.array(hi, dtype=float)
             self.set_id(function_id(spec))
 
         def gains(self, x) -> np.ndarray:
@@ -128,7 +131,8 @@ def attach_analyzer(problem, root: str, algorithm_name: str, *, folder_name: str
                     algorithm_info: str = ""):
     """An ``ioh.logger.Analyzer`` writing to ``root/folder_name``, attached to ``problem``,
     with the task spec (:func:`task_attributes`) and the run's scenarios as experiment
-    attributes (the training gust seeds and inertia scales as JSON lists) and the run index
+    attributes (the training gust seeds space-separated, the inertia scales as ``"a b c; ..."``,
+    plain strings that readers do not evaluate into lists) and the run index
     and plan seed as run attributes; one Analyzer per problem (the scenarios are the run's).
     Close it (``logger.close()``) after ``problem.reset()``."""
     ioh = _ioh()
@@ -136,8 +140,9 @@ def attach_analyzer(problem, root: str, algorithm_name: str, *, folder_name: str
                               algorithm_name=algorithm_name, algorithm_info=algorithm_info)
     info = problem.run_info
     for k, v in {**task_attributes(problem.spec), "coordinates": info["coordinates"],
-                 "train_seeds": json.dumps(info["train_seeds"]),
-                 "train_inertia_scales": json.dumps(info["train_inertia"])}.items():
+                 "train_seeds": " ".join(map(str, info["train_seeds"])),
+                 "train_inertia_scales": "none" if info["train_inertia"] is None else "; ".join(
+                     " ".join(map(repr, v)) for v in info["train_inertia"])}.items():
         log.add_experiment_attribute(k, str(v))
     log.add_run_attributes(problem, ["run", "plan_seed"])
     problem.attach_logger(log)
