@@ -16,9 +16,10 @@ for the robust task, an inertia variant drawn per episode from [0.8, 1.2]^3.
 from __future__ import annotations
 
 import importlib
-from contextlib import contextmanager
 
 import numpy as np
+
+from optimizers import RNGSandbox
 
 from . import tasks as T
 
@@ -72,26 +73,6 @@ def act(agent, obs):
     if isinstance(out, tuple):
         out = out[0]
     return np.asarray(out, dtype=np.float32)
-
-
-@contextmanager
-def _own_global_rng():
-    """SB3 seeds Python's, numpy's and torch's global generators; restore the caller's."""
-    import random
-
-    py, npst = random.getstate(), np.random.get_state()
-    try:
-        import torch
-        tst = torch.random.get_rng_state()
-    except ImportError:
-        torch, tst = None, None
-    try:
-        yield
-    finally:
-        random.setstate(py)
-        np.random.set_state(npst)
-        if torch is not None:
-            torch.random.set_rng_state(tst)
 
 
 def _make_env(task, mode):
@@ -166,7 +147,7 @@ def train_or_load(kind, obj, spec, mode, timesteps, seed, plan_seed, load=None):
     if kind != "sb3":
         return obj, 0, 0
     env = _training_env(spec, mode, plan_seed, seed)
-    with _own_global_rng():
+    with RNGSandbox(torch="auto"):  # SB3 seeds the global generators
         if load:
             model = obj.load(load, env=env)
         else:

@@ -7,6 +7,7 @@
 """
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -37,6 +38,9 @@ def add_parser(sub):
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--seed", type=A.nonnegative_int, default=0,
                    help="plan seed (scenarios, optimizer seeds)")
+    p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"),
+                   help="also write the stored runs for other tools: 'ioh DIR' (IOHprofiler "
+                        "format, read by IOHanalyzer)")
     p.set_defaults(func=run_leaderboard_cli)
 
     a = sub.add_parser("evaluate-agent", help="score an external policy on the held-out bank")
@@ -67,6 +71,14 @@ def run_leaderboard_cli(args, out=None) -> int:
     from .plan import build_plan
     from .store import Store, StoreError
 
+    if args.export and args.export[0] not in EXPORT_FORMATS:
+        return A.fail(PROG, f"--export format {args.export[0]!r} is not known; allowed: "
+                            f"{list(EXPORT_FORMATS)}")
+    try:
+        if args.export:
+            A.writable_dir(args.export[1])
+    except argparse.ArgumentTypeError as exc:
+        return A.fail(PROG, f"--export {args.export[0]} DIR: {exc}")
     try:
         plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
                           runs=args.runs, budget=args.budget, seed=args.seed,
@@ -101,6 +113,8 @@ def run_leaderboard_cli(args, out=None) -> int:
         res = (collect(plan, store) if executor is None else
                run(plan, store, executor, progress=bar, retry_failed=args.retry_failed, log=say))
         files = res.report(args.out)
+        if args.export:
+            _export(res, args.export, say)
     finally:
         bar.close()
         if executor is not None:
@@ -108,6 +122,19 @@ def run_leaderboard_cli(args, out=None) -> int:
         store.close()
     _summary(res, args.out, files, say)
     return 0
+
+
+EXPORT_FORMATS = ("ioh",)
+
+
+def _export(res, export, say) -> None:
+    from .export import export_ioh
+
+    fmt, out_dir = export
+    done = export_ioh(res.rows, out_dir, res.policies)
+    say(f"exported {done['runs']} runs and {done['policies']} policies in the {fmt} format to "
+        f"{out_dir}/" + (f"; skipped {len(done['skipped'])}: " + "; ".join(done["skipped"])
+                         if done["skipped"] else ""))
 
 
 def _dry_run(plan, say) -> int:

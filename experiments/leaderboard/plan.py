@@ -166,12 +166,13 @@ class Plan:
 
 
 # ------------------------------------------------------------------------------------------------
-def installed_optimizers() -> tuple[list[str], list[str]]:
-    """(names whose dependencies import, ``name: reason`` of the others)."""
+def installed_optimizers(names=None) -> tuple[list[str], list[str]]:
+    """(names whose dependencies import, ``name: reason`` of the others), of ``names``
+    (default: every available optimizer)."""
     import optimizers
 
     ok, missing = [], []
-    for name in optimizers.available():
+    for name in optimizers.available() if names is None else names:
         try:
             optimizers.make(name, dim=2, budget=1, seed=0).close()
             ok.append(name)
@@ -183,12 +184,11 @@ def installed_optimizers() -> tuple[list[str], list[str]]:
 
 
 def optimizer_params(name: str) -> str:
-    from optimizers import registry
+    """The optimizer's identity in the cell hash (``optimizers.identity``: factory and
+    defaults; a plug-in's module, attribute, distribution version and file hash too)."""
+    import optimizers
 
-    s = registry.spec(name)
-    f = s.factory
-    return json.dumps({"factory": f"{f.__module__}.{getattr(f, '__qualname__', repr(f))}",
-                       "defaults": s.defaults}, sort_keys=True, default=repr)
+    return json.dumps(optimizers.identity(name), sort_keys=True, default=repr)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -328,8 +328,11 @@ def _check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
     for t in tasks or ():
         T.get_spec(t)
     for o in optimizers or ():
-        if o not in opt_pkg.available():
-            raise ValueError(f"unknown optimizer {o!r}; allowed: {opt_pkg.available()}")
+        try:
+            opt_pkg.spec(o)  # registered, an installed plug-in, ng:<Name> or module:attr
+        except ValueError as exc:
+            raise ValueError(f"unknown optimizer {o!r} ({exc}); allowed: "
+                             f"{opt_pkg.available()}, ng:<Nevergrad name> or module:attr") from None
     return PLANS[name]
 
 
@@ -337,7 +340,7 @@ def _optimizers(cfg: PlanConfig, optimizers) -> tuple[list[str], list[str]]:
     """(the plan's optimizers that can run here, ``name: reason`` of those that cannot)."""
     import optimizers as opt_pkg
 
-    installed, missing = installed_optimizers()
+    installed, missing = installed_optimizers(optimizers)
     if optimizers:
         bad = [o for o in optimizers if o not in installed]
         if bad:

@@ -337,14 +337,22 @@ def test_installed_plugins_are_listed_with_distribution_and_broken_ones_apart(tm
     assert out["n"] == 200 and out["cost"] < out["random"]      # a real search, installed
 
 
-@pytest.mark.skip(reason="needs --optimizers module:attr in plan.py (integrator)")
 def test_quick_leaderboard_with_a_plugin_and_random(tmp_path):
+    """A module:attr plug-in (never named in the package) is ranked beside random, and the
+    stored runs of both are exported for IOHanalyzer."""
+    name = "quadatt_plugin_example.compass:CompassSearch"
     r = subprocess.run(
         [sys.executable, "-m", "experiments.cli", "leaderboard", "--plan", "quick",
-         "--optimizers", "quadatt_plugin_example.compass:CompassSearch,random",
-         "--tasks", "paper-step", "--runs", "1", "--budget", "20", "--workers", "1",
-         "--store", str(tmp_path / "lb.db"), "--out", str(tmp_path / "out"), "--quiet"],
+         "--optimizers", f"{name},random",
+         "--tasks", "paper-step", "--runs", "2", "--budget", "20", "--workers", "1",
+         "--store", str(tmp_path / "lb.db"), "--out", str(tmp_path / "out"), "--quiet",
+         "--export", "ioh", str(tmp_path / "ioh")],
         capture_output=True, text=True, timeout=600, cwd=ROOT,
         env={"PYTHONPATH": f"{ROOT}:{EXAMPLE}", "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0, r.stderr
-    assert "2 done, 0 failed" in r.stdout
+    assert "4 done, 0 failed" in r.stdout
+    assert "exported 4 runs" in r.stdout
+    md = (tmp_path / "out" / "leaderboard.md").read_text()
+    assert f"| {name} |" in md and "| random *(reference)* |" in md
+    folders = sorted(p.name for p in (tmp_path / "ioh").iterdir() if p.is_dir())
+    assert folders == sorted([name.replace(":", "_"), "random"]), folders
