@@ -17,13 +17,22 @@ family (``experiments/leaderboard/stats.py``): *holds* when the adjusted p is be
 :data:`ALPHA` in the claimed direction, *does not hold* when it is below ALPHA in the other
 direction, *undecided* otherwise (the difference is inside the seed spread; with 3 seeds the
 smallest two-sided p is 0.25, so a quick report is always undecided).
+
+Trends. :func:`trend_verdict` tests "y decreases with x" with Spearman's rank correlation
+(``scipy.stats.spearmanr``): *holds* when p < ALPHA and rho < 0, *does not hold* when p < ALPHA
+and rho > 0, *undecided* otherwise.
+
+Every rule returns a frozen value (:class:`NumberVerdict`, :class:`OrderVerdict`,
+:class:`TrendVerdict`) whose ``verdict`` is one of the words below.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from scipy import stats as ss
 
 from experiments.leaderboard import stats as S
 
@@ -35,6 +44,10 @@ DIVERGED_VALUE = 1e9
 
 REPRODUCED, DIFFERS, DIVERGED = "reproduced", "differs", "diverged"
 HOLDS, NOT_HOLDS, UNDECIDED = "holds", "does not hold", "undecided"
+#: the outcome of a number (:func:`number_verdict`)
+NumberWord = Literal["reproduced", "differs", "diverged"]
+#: the outcome of an ordering or a trend (:func:`order_family`, :func:`combine`, ...)
+OrderWord = Literal["holds", "does not hold", "undecided"]
 
 
 @dataclass(frozen=True)
@@ -82,7 +95,7 @@ def tolerance(printed: str, percent: bool = False) -> float:
 
 @dataclass(frozen=True)
 class NumberVerdict:
-    verdict: str
+    verdict: NumberWord
     paper: float
     ours: Summary
     tol: float
@@ -115,13 +128,19 @@ def number_verdict(paper: str, values, diverged=None, percent: bool = False) -> 
 
 @dataclass(frozen=True)
 class OrderVerdict:
-    verdict: str
+    verdict: OrderWord
     p_holm: float
     median_diff: float   # median of a - b over the pairs
     n: int
 
     def text(self) -> str:
         return f"{self.verdict} (median diff {self.median_diff:+.3g}, Holm p {self.p_holm:.2g})"
+
+    def reversed(self) -> OrderVerdict:
+        """The verdict on the opposite claim ("b < a" for "a < b"), same test."""
+        flip = {HOLDS: NOT_HOLDS, NOT_HOLDS: HOLDS}
+        return OrderVerdict(flip.get(self.verdict, self.verdict), self.p_holm,
+                            -self.median_diff, self.n)
 
 
 def paired_p(a, b) -> tuple[float, float]:
@@ -155,7 +174,7 @@ def order_verdict(a, b, lower: bool = True) -> OrderVerdict:
     return order_family([(a, b)], lower)[0]
 
 
-def combine(verdicts) -> str:
+def combine(verdicts) -> OrderWord:
     """A claim made of several orderings: holds if all hold, does not hold if any fails."""
     vs = [v.verdict if hasattr(v, "verdict") else v for v in verdicts]
     if vs and all(v == HOLDS for v in vs):
@@ -189,7 +208,7 @@ def crossings(grid, a, b) -> list[float]:
     return out
 
 
-def interval_claim(grid, per_point: list[OrderVerdict], lo: float, hi: float) -> str:
+def interval_claim(grid, per_point: list[OrderVerdict], lo: float, hi: float) -> OrderWord:
     """"X is stronger on [lo, hi]": holds if the ordering holds at every grid point inside,
     does not hold if it fails significantly at any, undecided otherwise (or no grid point)."""
     inside = [v for x, v in zip(grid, per_point, strict=True) if lo * (1 - 1e-9) <= x
@@ -197,3 +216,20 @@ def interval_claim(grid, per_point: list[OrderVerdict], lo: float, hi: float) ->
     if not inside:
         return UNDECIDED
     return combine(inside)
+
+
+@dataclass(frozen=True)
+class TrendVerdict:
+    verdict: OrderWord
+    rho: float           # Spearman's rank correlation (0 when undefined)
+    p: float
+
+
+def trend_verdict(x, y) -> TrendVerdict:
+    """"y decreases as x grows" by Spearman's rho (see the module docstring)."""
+    rho, p = ss.spearmanr(x, y)
+    if not np.isfinite(rho):
+        return TrendVerdict(UNDECIDED, 0.0, 1.0)
+    v = HOLDS if (p < ALPHA and rho < 0) else NOT_HOLDS if (p < ALPHA and rho > 0) \
+        else UNDECIDED
+    return TrendVerdict(v, float(rho), float(p))
