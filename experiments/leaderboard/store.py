@@ -149,6 +149,11 @@ class Store:
                             f"VALUES ({', '.join('?' * len(names))})",
                             [row.get(c) for c in names])
 
+    def block_stats(self) -> tuple[int, float]:
+        """(count, total wall s) of the stored Case 2/3 blocks of `quadatt paper`."""
+        return tuple(self.db.execute("SELECT COUNT(*), COALESCE(SUM(wall_s), 0.0) "
+                                     "FROM paper_evals").fetchone())
+
     def policies(self) -> list[dict]:
         names = [c for c, _ in POLICY_COLUMNS]
         rows = self.db.execute(f"SELECT {', '.join(names)} FROM policies ORDER BY task, "
