@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from experiments.cli import main
+from experiments.paper import analysis as A
 from experiments.paper import cases as C
 from experiments.paper import report as R
 from experiments.paper import verdict as V
@@ -126,17 +127,17 @@ def _case3_payload(rmse, n=10, seed=0):
 
 def test_case3_analysis_orders_and_ratios_on_synthetic_results():
     s = C.settings(C.get_config(True))[0]
-    an = R.analyse_case3(_case3_payload((0.0056, 0.0084, 0.0069)), s)
-    cl = {c["id"]: c for c in an["claims"]}
-    assert cl["t3-order-rmse"]["v"] == V.HOLDS
-    assert cl["t3-ratio-smc-leso"]["v"] == V.REPRODUCED          # 66.7 %
-    assert cl["t3-ratio-ladrc"]["v"] == V.REPRODUCED             # 81.2 %
-    assert an["numbers"][("rmse", "ladrc")].verdict == V.REPRODUCED
-    assert an["numbers"][("robustness", "ladrc")].verdict == V.DIFFERS   # 97 vs 99.1 %
-    an2 = R.analyse_case3(_case3_payload((0.0067, 0.0181, 0.0022)), s)   # LADRC best
-    cl2 = {c["id"]: c for c in an2["claims"]}
-    assert cl2["t3-order-rmse"]["v"] == V.NOT_HOLDS
-    assert cl2["t3-ratio-ladrc"]["v"] == V.DIFFERS
+    an = A.analyse_case3(_case3_payload((0.0056, 0.0084, 0.0069)), s)
+    cl = {c.id: c for c in an.claims}
+    assert cl["t3-order-rmse"].verdict == V.HOLDS
+    assert cl["t3-ratio-smc-leso"].verdict == V.REPRODUCED          # 66.7 %
+    assert cl["t3-ratio-ladrc"].verdict == V.REPRODUCED             # 81.2 %
+    assert an.numbers[("rmse", "ladrc")].verdict == V.REPRODUCED
+    assert an.numbers[("robustness", "ladrc")].verdict == V.DIFFERS   # 97 vs 99.1 %
+    an2 = A.analyse_case3(_case3_payload((0.0067, 0.0181, 0.0022)), s)   # LADRC best
+    cl2 = {c.id: c for c in an2.claims}
+    assert cl2["t3-order-rmse"].verdict == V.NOT_HOLDS
+    assert cl2["t3-ratio-ladrc"].verdict == V.DIFFERS
 
 
 # ------------------------------------------------------------------------------------------------

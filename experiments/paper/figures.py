@@ -1,0 +1,163 @@
+"""The paper report's PNGs, drawn from a :class:`.analysis.PaperAnalysis` (nothing here decides
+a claim). Each writer returns the file names it wrote. The response figures (Figs. 4-7 and
+9-10) simulate one episode per curve with the compiled kernel; nothing else simulates.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from . import cases as C
+from .analysis import Case1, Case2, PaperAnalysis
+from .claims import TABLE3
+
+DPI = 80
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out_dir, name, dpi=DPI) -> list[str]:
+    plt = _plt()
+    fig.savefig(os.path.join(out_dir, name), dpi=dpi)
+    plt.close(fig)
+    return [name]
+
+
+def fig3(case1: Case1, cfg, out_dir) -> list[str]:
+    """Fig. 3 rerun: median best-so-far training cost per optimizer, IQR band."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    for o, H in case1.curves.items():
+        ls = "-" if o in C.PAPER_OPTIMIZERS else ":"
+        ax.plot(case1.grid, np.nanmedian(H, axis=0), ls, label=o)
+        ax.fill_between(case1.grid, np.nanpercentile(H, 25, axis=0),
+                        np.nanpercentile(H, 75, axis=0), alpha=0.15)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("best training cost (sum of ITSE)")
+    ax.set_title(f"Fig. 3 rerun: median best-so-far over {cfg.runs} runs (band: IQR); dotted: "
+                 "our readings", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.14, top=0.9)
+    return _save(fig, out_dir, "fig3_iteration.png")
+
+
+def fig4_7(case1: Case1, out_dir) -> list[str]:
+    """Figs. 4-7 rerun: the episode of each best run of :attr:`.Case1.responses` on the first
+    gust seed of the held-out bank (plan seed 0)."""
+    from experiments.leaderboard.tasks import Objective, Scenarios, heldout_scenarios
+    from quad_att_env.plots import episode_figure
+
+    if not case1.responses:
+        return []
+    _plt()
+    seed = heldout_scenarios(case1.spec, 0).gusts[0]
+    task = Objective(case1.spec, Scenarios((seed,))).nominal_task()
+    written = []
+    for b in case1.responses:
+        res = task.simulate(np.array(b.gains), seed=seed)
+        fig = episode_figure(res, f"Figs. 4-7 rerun: best {b.optimizer} gains, held-out gust "
+                                  f"seed {seed} (ITSE sum {res.cost:.4g})")
+        fig.set_size_inches(10, 6.2)
+        for ax in fig.axes:
+            ax.tick_params(labelsize=7)
+            ax.title.set_fontsize(8)
+            ax.yaxis.label.set_fontsize(7)
+        written += _save(fig, out_dir, f"fig4-7_best_{b.label}.png", DPI - 10)
+    return written
+
+
+def fig8(an: Case2, cfg, out_dir) -> list[str]:
+    """Fig. 8 rerun: median pitch robustness of LESO and ESO vs gust amplitude, IQR band."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    for s, lab in ((an.leso, "LESO"), (an.eso, "ESO")):
+        ax.plot(an.amps, [x.median for x in s], "o-", ms=3, label=f"{lab} (median)")
+        ax.fill_between(an.amps, [x.q25 for x in s], [x.q75 for x in s], alpha=0.25)
+    for c in an.cross:
+        ax.axvline(c, color="k", lw=0.6, ls=":")
+    ax.set_xscale("log")
+    ax.set_xlabel("gust amplitude (x eq. (7) torque)")
+    ax.set_ylabel("pitch robustness [%]")
+    ax.set_title(f"Fig. 8 rerun: median over {cfg.seeds2} gust seeds (band: IQR), as printed",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.15, top=0.9)
+    return _save(fig, out_dir, "fig8_robustness.png")
+
+
+def fig9_10(out_dir) -> list[str]:
+    """Figs. 9-10 rerun: roll and roll torque of the three controllers (their table gains)
+    on eq. (52)'s reference, gust seed 0, as printed."""
+    import quad_att_env as qa
+
+    results = {c: qa.make_task("paper-cosine", controller=c).simulate(qa.paper_gains(c), seed=0)
+               for c in C.CONTROLLERS}
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True)
+    for c, res in results.items():
+        t = res.traces["t"]
+        a1.plot(t, res.traces["angle"][:, 0], lw=1, label=c)
+        a2.plot(t, res.traces["torque"][:, 0], lw=0.8, label=c)
+    t = next(iter(results.values())).traces
+    a1.plot(t["t"], t["reference"][:, 0], "k--", lw=0.8, label="reference eq. (52)")
+    a1.set_ylabel("roll [rad] (Fig. 9)")
+    a2.set_ylabel("roll torque [N m] (Fig. 10)")
+    a2.set_yscale("symlog", linthresh=1.0)
+    a2.set_xlabel("t [s]")
+    a1.legend(fontsize=7)
+    a1.set_title("Figs. 9-10 rerun: gust seed 0, as printed", fontsize=9)
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.1, top=0.93, hspace=0.08)
+    return _save(fig, out_dir, "fig9-10_case3.png")
+
+
+def limit_sweep(an: PaperAnalysis) -> list[float]:
+    """The uniform torque limits of the sweep whose Case 3 block is in the store."""
+    return [u for u in an.cfg.uniform_limits if f"uniform-{u:g}" in an.case3]
+
+
+def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
+    """Case 3 roll RMSE per controller vs the uniform torque limit (two limits or more)."""
+    limits = limit_sweep(an)
+    if len(limits) < 2:
+        return []
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.0, 3.4))
+    for c in C.CONTROLLERS:
+        s = [an.case3[f"uniform-{u:g}"].numbers[("rmse", c)].ours for u in limits]
+        ax.plot(limits, [x.median for x in s], "o-", ms=3, label=c)
+        ax.fill_between(limits, [x.q25 for x in s], [x.q75 for x in s], alpha=0.2)
+    for p in TABLE3["rmse"]:
+        ax.axhline(float(p), lw=0.6, ls=":", color="k")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks(limits, [f"{u:g}" for u in limits])
+    ax.set_xlabel("uniform torque limit on all channels [N m]")
+    ax.set_ylabel("Case 3 roll RMSE [rad]")
+    ax.set_title("Case 3 roll RMSE vs torque limit (NaN: failed); dotted: Table 3", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.subplots_adjust(left=0.17, right=0.97, bottom=0.15, top=0.9)
+    return _save(fig, out_dir, "sens_case3_limit.png")
+
+
+def write_figures(an: PaperAnalysis, out_dir) -> list[str]:
+    """Every figure the analysis has data for; the file names written."""
+    out = []
+    if an.case1 is not None:
+        out += fig3(an.case1, an.cfg, out_dir) + fig4_7(an.case1, out_dir)
+    if an.base in an.case2:
+        out += fig8(an.case2[an.base], an.cfg, out_dir)
+    if an.base in an.case3:
+        out += fig9_10(out_dir)
+    if an.case3:
+        out += fig_limits(an, out_dir)
+    return out
