@@ -21,7 +21,7 @@ RATIOS3 = {"smc-leso": "66.67", "ladrc": "81.16"}          # RMSE of NFTSMC-LESO
 #: docs/model.md entries a claim's reading rests on, as the report's section texts name them
 #: (Case 1: the cost, #23; Case 2: pitch and the ESO numbers, #21 and #17; Case 3: the
 #: channels and metrics on roll, #20). The statistics issue completes them per claim.
-READINGS = {"fig3": ("#23",), "fig8": ("#21", "#17"), "t3": ("#20",)}
+MODEL_ENTRIES = {"fig3": ("#23",), "fig8": ("#21", "#17"), "t3": ("#20",)}
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,6 @@ class Claim:
 
 def claim(cid: str, text: str, paper: str, ours: str, verdict: str,
           verdict_text: str | None = None) -> Claim:
-    """A :class:`Claim` with the readings of its family (the id's prefix, :data:`READINGS`)."""
+    """A :class:`Claim` with the readings of its family (the id's prefix, :data:`MODEL_ENTRIES`)."""
     return Claim(cid, text, paper, ours, verdict, verdict_text,
-                 READINGS.get(cid.split("-", 1)[0], ()))
+                 MODEL_ENTRIES.get(cid.split("-", 1)[0], ()))
