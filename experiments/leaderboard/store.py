@@ -181,6 +181,11 @@ class Store:
             self._db.execute(_replace("policies", POLICY_COLUMNS),
                              [row.get(c) for c, _ in POLICY_COLUMNS])
 
+    def block_stats(self) -> tuple[int, float]:
+        """(count, total wall s) of the stored Case 2/3 blocks of `quadatt paper`."""
+        return tuple(self.db.execute("SELECT COUNT(*), COALESCE(SUM(wall_s), 0.0) "
+                                     "FROM paper_evals").fetchone())
+
     def policies(self) -> list[dict]:
         names = [c for c, _ in POLICY_COLUMNS]
         return [dict(zip(names, r, strict=True)) for r in
