@@ -16,9 +16,9 @@ import numpy as np
 from .analysis import OptimizerStats, TaskStats, eval_grid, targets_for, task_stats
 from .figures import FIGURES as _FIGURES
 from .figures import write_figures
-from .tasks import Scenarios, TaskSpec, digest
+from .tasks import TaskSpec
 
-__all__ = ["FIGURES", "RUN_FIELDS", "SUMMARY_FIELDS", "eval_grid", "heldout_hash", "markdown",
+__all__ = ["FIGURES", "RUN_FIELDS", "SUMMARY_FIELDS", "eval_grid", "markdown",
            "runs_table", "spec_of", "summarize", "targets_for", "task_groups", "stats_of",
            "write_csv", "write_report"]
 
@@ -37,10 +37,6 @@ def spec_of(row) -> TaskSpec:
     d = dict(row["task_spec"])
     d["overrides"] = tuple(tuple(kv) for kv in d["overrides"])
     return TaskSpec(**d)
-
-
-def heldout_hash(sc: Scenarios) -> str:
-    return digest(sc.to_json())
 
 
 # ------------------------------------------------------------------------------------------------

@@ -122,12 +122,6 @@ class Store:
             raise StoreError(f"store {self.path!r} is an SQLite file but not a leaderboard store "
                              f"(tables {sorted(tables)}); use another --store")
 
-    @property
-    def db(self) -> sqlite3.Connection:
-        """The connection. Transitional: ``experiments/paper/report.py`` (``_timing``) reads
-        it until its rewrite (branch ``report``) calls :meth:`block_stats`; then it goes."""
-        return self._db
-
     def transaction(self) -> _Txn:
         return _Txn(self._db)
 
@@ -180,11 +174,6 @@ class Store:
         with self.transaction():
             self._db.execute(_replace("policies", POLICY_COLUMNS),
                              [row.get(c) for c, _ in POLICY_COLUMNS])
-
-    def block_stats(self) -> tuple[int, float]:
-        """(count, total wall s) of the stored Case 2/3 blocks of `quadatt paper`."""
-        return tuple(self.db.execute("SELECT COUNT(*), COALESCE(SUM(wall_s), 0.0) "
-                                     "FROM paper_evals").fetchone())
 
     def policies(self) -> list[dict]:
         names = [c for c, _ in POLICY_COLUMNS]

@@ -11,7 +11,6 @@ from experiments.leaderboard import agents, engine, plan  # noqa: E402
 from experiments.leaderboard.cli import cell_row  # noqa: E402
 from experiments.leaderboard.export import export_ioh  # noqa: E402
 from experiments.leaderboard.ioh import function_id  # noqa: E402
-from experiments.leaderboard.report import heldout_hash  # noqa: E402
 from experiments.leaderboard.store import Store  # noqa: E402
 from experiments.leaderboard.tasks import TASKS, heldout_scenarios  # noqa: E402
 
@@ -32,7 +31,7 @@ def store(tmp_path_factory):
     cost, n = agents.heldout_cost(Centre(), spec, 0, "gains")
     s.put_policy({"policy_id": "p1", "agent": "tests:Centre", "mode": "gains",
                   "task": spec.name, "task_hash": spec.hash,
-                  "heldout_hash": heldout_hash(heldout_scenarios(spec, 0)), "plan_seed": 0,
+                  "heldout_hash": heldout_scenarios(spec, 0).hash, "plan_seed": 0,
                   "seed": 0, "timesteps": 0, "train_steps": 0, "train_episodes": 0,
                   "heldout_cost": cost, "heldout_episodes": n, "version": "test",
                   "status": "done"})

@@ -19,9 +19,8 @@ SQL = re.compile(r"\b(SELECT|INSERT|CREATE TABLE|PRAGMA)\b")
 MAX_LINES = 60
 #: rule -> files allowed to break it until their rewrite lands (being split, see branch report)
 PENDING = {
-    "sql": {"experiments/paper/report.py"},     # _timing: store.db.execute; -> block_stats()
-    "length": {"experiments/leaderboard/report.py", "experiments/paper/report.py",
-               "experiments/bench/kernel.py"},
+    "sql": set(),
+    "length": {"experiments/bench/kernel.py"},
 }
 
 
