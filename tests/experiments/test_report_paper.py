@@ -186,7 +186,6 @@ def paper_store(tmp_path_factory):
     d = tmp_path_factory.mktemp("paper_synth")
     spec = TASKS["paper-step"].with_horizon(0.2)
     store = Store(str(d / "p.db"))
-    C.ensure_table(store)
     rows = case1_rows(spec)
     for r in rows:
         store.put_run({**r, "task_spec": spec.to_json()})
