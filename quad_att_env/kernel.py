@@ -2,9 +2,8 @@
 
 Every path of the project (``Task.evaluate``, ``Task.simulate``, the Gymnasium env, the paper
 reproductions) calls :func:`advance` / :func:`advance_serial` / :func:`advance_sequential` /
-:func:`run_traced` below; the only
-other copy of these equations is the readable plain-Python reference in :mod:`quad_att_env.pyref`,
-which the tests hold this kernel against.
+:func:`run_traced` below; the only other copy of these equations is the readable plain-Python
+reference in :mod:`quad_att_env.pyref`, which the tests hold this kernel against.
 
 Layouts (all float64 unless noted)
 ----------------------------------
@@ -25,22 +24,36 @@ Layouts (all float64 unless noted)
            three points per step (kind ``icfg[I_GUST]``, node spacing ``cfg[C_GUST_STEP]``).
 ``gidx``   (B,) int64 scenario row of ``gust`` for each episode.
 ``cfg``/``icfg`` scalar configuration, indices ``C_*`` / ``I_*`` below.
+Inside the kernel these eleven arrays travel together as one :data:`Batch`.
 
 The true lumped disturbance of eq. (8) is ``f = angle_ddot - b_nom u`` (coupling + gust +
 inertia mismatch), evaluated at each stage.
 
 Batches run in *lanes* (:func:`_advance_lanes`): 8 to 32 episodes at the same step advance in
 lockstep on one thread, each formula applied across them in a loop that LLVM vectorizes. The
-lanes call the same per-channel helpers as :func:`_advance_one`, in the same order, so their
+lanes call the same scalar helpers as :func:`_advance_one`, in the same order, so their
 numbers are bit-identical to one episode at a time (tests/core/test_lanes.py); a lone episode
-(the single env) takes :func:`_advance_one` directly.
+(the single env) takes :func:`_advance_one` directly. tanh is :func:`_tanh`, our own
+branch-free arithmetic (libm's is a call, which keeps a loop scalar), in both paths.
+
+Compiled entry points: :func:`advance_range` (lanes and one at a time, traces; the public
+functions :func:`advance`, :func:`advance_serial`, :func:`run_traced` call it from Python,
+``advance`` on a thread pool) and :func:`advance_sequential` (one at a time, the env's step).
+Numba re-optimizes every compiled entry point with all it calls, so the lanes are reached
+through one entry point only.
 """
 from __future__ import annotations
 
 import math
+import os
+import threading
+from collections import namedtuple
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from .gusts import GUST_DENSE, GUST_HOLD, HOLD_EPS
 
@@ -90,6 +103,70 @@ MODE_CONTINUOUS, MODE_SAMPLED, MODE_TORQUE, MODE_RESIDUAL = 0, 1, 2, 3
 SIG_TANH, SIG_SIGN = 0, 1
 
 _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+#: The arrays of a batch as the kernel passes them around (the layouts above).
+Batch = namedtuple("Batch", ("x", "uh", "acc", "k", "status", "gains", "gidx", "ref", "gust",
+                             "cfg", "icfg"))
+
+
+# --- tanh --------------------------------------------------------------------------------------
+# tanh(x) = (e^y - 1) / (e^y + 1), y = 2|x|, sign restored at the end. e^y = 2^k e^r with
+# k = round(y / ln 2), r = y - k ln 2 (Cody-Waite: ln 2 in two parts, k ln2_hi exact), and
+# e^r = (2 + r + R) / (2 - r + R), R = r^2 P(r^2), the rational form of fdlibm's e_exp.c (its
+# P1..P5, |error| < 2^-59 on |r| <= ln2 / 2). Written out, tanh = num / den with
+#   num = 2 (s - 1) + (r (s + 1) + R (s - 1)),  den = 2 (s + 1) + (r (s - 1) + R (s + 1)),
+# s = 2^k: one division, no cancellation (at k = 0, num = 2 r exactly), no branch. Max error
+# 2.4 ulp against mpmath (tests/core/test_tanh.py); y is capped at 40, where tanh is 1 to
+# the last bit. The rounding of k uses the 1.5 * 2^52 shifter, whose low bits then hold k.
+TANH_Y_MAX = 40.0
+_SHIFTER = 6755399441055744.0  # 1.5 * 2^52: y / ln2 + _SHIFTER rounds y / ln2 to an integer
+_INV_LN2 = 1.44269504088896338700e+00
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 to 32 bits: k * _LN2_HI is exact for k < 2^21
+_LN2_LO = 1.90821492927058770002e-10
+_EXP_P1 = 1.66666666666666019037e-01
+_EXP_P2 = -2.77777777770155933842e-03
+_EXP_P3 = 6.61375632143793436117e-05
+_EXP_P4 = -1.65339022054652515390e-06
+_EXP_P5 = 4.13813679705723846039e-08
+
+
+@intrinsic
+def _pow2_shifted(typingctx, sh):
+    """2^k as a float64 for ``sh = k + 1.5 * 2^52`` (0 <= k < 3072): the low bits of ``sh``
+    hold k, so ``(bits(sh) + 1023) << 52`` is the IEEE pattern of 2^k (integer operations
+    LLVM vectorizes, where ``math.ldexp`` would be a call)."""
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        bits = builder.bitcast(args[0], i64)
+        bits = builder.shl(builder.add(bits, ir.Constant(i64, 1023)), ir.Constant(i64, 52))
+        return builder.bitcast(bits, ir.DoubleType())
+    return types.float64(types.float64), codegen
+
+
+@njit(inline="always", **_JIT)
+def _tanh(x):
+    """tanh(x), branch-free (see the notes above); NaN gives NaN, +-inf +-1, -0.0 -0.0."""
+    y = 2.0 * abs(x)
+    y = TANH_Y_MAX if y > TANH_Y_MAX else y  # NaN stays NaN
+    sh = y * _INV_LN2 + _SHIFTER
+    kf = sh - _SHIFTER
+    r = (y - kf * _LN2_HI) - kf * _LN2_LO
+    t = r * r
+    t2 = t * t
+    rr = t * ((_EXP_P1 + t * _EXP_P2) + t2 * ((_EXP_P3 + t * _EXP_P4) + t2 * _EXP_P5))
+    s = _pow2_shifted(sh)
+    sm = s - 1.0
+    sp = s + 1.0
+    num = 2.0 * sm + (r * sp + rr * sm)
+    den = 2.0 * sp + (r * sm + rr * sp)
+    return math.copysign(num / den, x)
+
+
+@njit(**_JIT)
+def tanh_array(v, out):
+    """:func:`_tanh` of every element of the 1-D ``v`` into ``out`` (tests and bench)."""
+    for i in range(v.size):
+        out[i] = _tanh(v[i])
 
 
 @njit(inline="always", **_JIT)
@@ -142,7 +219,7 @@ def _gust_index(m, kind, step, dt, k, pt):
 def _shape(v, sig_mode):
     """The shape function of sig: tanh(v) (eq. 25, Remark 6) or sign(v) (docs/model.md #11)."""
     if sig_mode == SIG_TANH:
-        return math.tanh(v)
+        return _tanh(v)
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
@@ -155,21 +232,45 @@ def _sig(v, a, fast_sqrt, sig_mode):
 
 
 @njit(inline="always", **_JIT)
-def _nft_surface(e, ed, th, beta):
-    """Fast path (gamma 1.5, p 0.5) of eq. (25) from e, e_dot and th = shape(e_dot):
-    (s, sig(e_dot)^(2 - gamma))."""
-    aed = abs(ed)
-    sq = math.sqrt(aed)
-    sig_g = aed * sq * th  # sig(e_dot)^gamma
-    return e + beta * sig_g, sq * th  # eq. (25); sig(e_dot)^(2 - gamma)
-
-
-@njit(inline="always", **_JIT)
 def _nft_torque(s, sig_p, sig_2g, z3, rdd, g2, g3, inv_bg, inv_b):
     """eq. (26)-(29): u from the surface s, sig(s)^p and sig(e_dot)^(2 - gamma)."""
     u_e = sig_2g * inv_bg + rdd - z3  # eq. (26), docs/model.md #12: -x3hat
     u_r = g2 * s + g3 * sig_p  # eq. (28)
     return (u_e + u_r) * inv_b  # eq. (29)
+
+
+@njit(inline="always", **_JIT)
+def _nftsmc_fast(e, ed, z3, rdd, beta, g2, g3, inv_bg, inv_b, sig_mode):
+    """NFTSMC torque, eq. (25)-(29), for gamma = 1.5, p = 0.5 (sqrt instead of pow); e, ed:
+    the tracking error and its rate against the observer (docs/model.md #10)."""
+    aed = abs(ed)
+    sq = math.sqrt(aed)
+    th = _shape(ed, sig_mode)
+    s = e + beta * (aed * sq * th)  # eq. (25), sig(e_dot)^gamma = |e_dot| sqrt|e_dot| th
+    return _nft_torque(s, _sig(s, 0.5, True, sig_mode), sq * th, z3, rdd, g2, g3, inv_bg, inv_b)
+
+
+@njit(inline="always", **_JIT)
+def _nftsmc_pow(e, ed, z3, rdd, beta, g2, g3, inv_bg, inv_b, gamma, p, sig_mode):
+    """NFTSMC torque, eq. (25)-(29), any gamma and p."""
+    s = e + beta * _sig(ed, gamma, False, sig_mode)  # eq. (25)
+    return _nft_torque(s, _sig(s, p, False, sig_mode), _sig(ed, 2.0 - gamma, False, sig_mode),
+                       z3, rdd, g2, g3, inv_bg, inv_b)
+
+
+@njit(inline="always", **_JIT)
+def _smc(z1, z2, z3, r, rd, rdd, c, k, inv_b):
+    """eq. (55) with docs/model.md #15: e = x1hat - x_r, S = e_dot + c e."""
+    e = z1 - r
+    ed = z2 - rd
+    S = ed + c * e
+    return (-k * S - c * ed + rdd - z3) * inv_b
+
+
+@njit(inline="always", **_JIT)
+def _ladrc(z1, z2, z3, r, wc, inv_b):
+    """LADRC eq. (56), docs/model.md #16: u = (w_c^2 (x_r - x1hat) - 2 w_c x2hat - x3hat)/b."""
+    return (wc * wc * (r - z1) - 2.0 * wc * z2 - z3) * inv_b
 
 
 @njit(inline="always", **_JIT)
@@ -180,28 +281,13 @@ def _law(ctrl, z1, z2, z3, r, rd, rdd, g1, g2, g3, inv_bg, inv_b, gamma, p, sig_
     """
     if ctrl == CTRL_NFTSMC:
         # eq. (25)-(29), docs/model.md #10 (e = x_r - x1hat, e_dot = x_r_dot - x2hat), #12, #13
-        beta = g1
-        e = r - z1
-        ed = rd - z2
-        if fast:  # gamma = 1.5, p = 0.5: sqrt instead of pow
-            s, sig_2g = _nft_surface(e, ed, _shape(ed, sig_mode), beta)
-            sig_p = _sig(s, 0.5, True, sig_mode)
-        else:
-            sig_g = _sig(ed, gamma, False, sig_mode)
-            sig_2g = _sig(ed, 2.0 - gamma, False, sig_mode)
-            s = e + beta * sig_g  # eq. (25)
-            sig_p = _sig(s, p, False, sig_mode)
-        return _nft_torque(s, sig_p, sig_2g, z3, rdd, g2, g3, inv_bg, inv_b)
+        if fast:
+            return _nftsmc_fast(r - z1, rd - z2, z3, rdd, g1, g2, g3, inv_bg, inv_b, sig_mode)
+        return _nftsmc_pow(r - z1, rd - z2, z3, rdd, g1, g2, g3, inv_bg, inv_b, gamma, p,
+                           sig_mode)
     if ctrl == CTRL_SMC:
-        # eq. (55) with docs/model.md #15: e = x1hat - x_r, S = e_dot + c e
-        c = g1
-        e = z1 - r
-        ed = z2 - rd
-        S = ed + c * e
-        return (-g2 * S - c * ed + rdd - z3) * inv_b
-    # LADRC eq. (56), docs/model.md #16: standard u = (w_c^2 (x_r - x1hat) - 2 w_c x2hat - x3hat)/b
-    wc = g1
-    return (wc * wc * (r - z1) - 2.0 * wc * z2 - z3) * inv_b
+        return _smc(z1, z2, z3, r, rd, rdd, g1, g2, inv_b)
+    return _ladrc(z1, z2, z3, r, g1, inv_b)
 
 
 @njit(inline="always", **_JIT)
@@ -225,6 +311,115 @@ def _gains(g, gamma):
     return out
 
 
+@njit(inline="always", **_JIT)
+def _accel(u0, u1, u2, p, q, r, d0, d1, d2, P):
+    """eq. (2): angular accelerations from the torques, the rates p, q, r and the gust torques
+    d (N m; d_i of eq. (7) times I)."""
+    ixx = P[P_I]
+    iyy = P[P_I + 1]
+    izz = P[P_I + 2]
+    return ((u0 + q * r * (iyy - izz) + d0) * P[P_INV_I],
+            (u1 + p * r * (izz - ixx) + d1) * P[P_INV_I + 1],
+            (u2 + p * q * (ixx - iyy) + d2) * P[P_INV_I + 2])
+
+
+@njit(inline="always", **_JIT)
+def _leso(y, z1, z2, z3, bu, l1, l2, l3):
+    """eq. (13)-(15): LESO derivative, L = (3 w_o, 3 w_o^2, w_o^3), y = angle (docs/model.md
+    #8, #9); bu = b u."""
+    ey = y - z1
+    return z2 + l1 * ey, z3 + bu + l2 * ey, l3 * ey
+
+
+@njit(inline="always", **_JIT)
+def _eso(y, z1, z2, z3, bu, l1, l2, l3, alpha1, alpha2, delta):
+    """eq. (53)-(54), docs/model.md #17: ESO derivative, beta = (3 w_o, 3 w_o^2, w_o^3),
+    b0 = b; bu = b u."""
+    e = z1 - y
+    return (z2 - l1 * e, z3 - l2 * _fal(e, alpha1, delta) + bu, -l3 * _fal(e, alpha2, delta))
+
+
+@njit(inline="always", **_JIT)
+def _clamp(u, lim):
+    """docs/model.md #7: the optional actuator limit |u| <= lim."""
+    if u > lim:
+        return lim
+    if u < -lim:
+        return -lim
+    return u
+
+
+@njit(inline="always", **_JIT)
+def _integrands(t, e, f, fh):
+    """Integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (docs/model.md #22), in
+    the accumulator order A_ITSE .. A_SFFH; e = r - angle, f true and fh = x3hat estimated
+    disturbance."""
+    return t * e * e, e * e, e, abs(e), f, fh, f * f, fh * fh, f * fh
+
+
+@njit(inline="always", **_JIT)
+def _running_max(m, v):
+    """max(m, v) as the per-sample metrics take it (m kept when v is NaN)."""
+    return v if v > m else m
+
+
+@njit(inline="always", **_JIT)
+def _rk4_sum(s, k):
+    """The RK4 sum of the stage slopes so far plus a midpoint stage's (weight 2)."""
+    return s + 2.0 * k
+
+
+@njit(inline="always", **_JIT)
+def _rk4_end(x, s, k4, w):
+    """x + dt / 6 (k1 + 2 k2 + 2 k3 + k4), with s = k1 + 2 k2 + 2 k3 and w = dt / 6."""
+    return x + w * (s + k4)
+
+
+@njit(inline="always", **_JIT)
+def _channel_status(angle, rate, z1, z2, z3, e, ed, amax, rmax, emax, edmax):
+    """One channel's part of the status after a step (the state at its end t_(k+1)).
+
+    DIVERGED, the numerical guard: |angle| beyond amax, |rate| beyond rmax, or an observer
+    state beyond 1e200 or non-finite (NaN fails every test). LOST, the loss-of-control rule
+    (docs/model.md #26): the tracking error e = r - angle beyond emax or its rate
+    e_dot = r_dot - angle_dot beyond edmax, r and r_dot being the step end's left limits.
+    Else RUNNING. (Helpers called in the hot loops take scalars only: an inlined helper with
+    array arguments can cost numba an atomic reference-count pair per call.)
+    """
+    if not (abs(angle) <= amax and abs(rate) <= rmax and abs(z1) < 1e200 and abs(z2) < 1e200
+            and abs(z3) < 1e200):
+        return DIVERGED
+    if not (abs(e) <= emax and abs(ed) <= edmax):
+        return LOST
+    return RUNNING
+
+
+@njit(inline="always", **_JIT)
+def _worse(s1, s2):
+    """The status of a run from its channels' (RUNNING, DIVERGED or LOST): the numerical
+    guard first, then the loss of control."""
+    if s1 == DIVERGED or s2 == DIVERGED:
+        return DIVERGED
+    return LOST if s1 == LOST or s2 == LOST else RUNNING
+
+
+@njit(inline="always", **_JIT)
+def _consts(cfg):
+    """The P tuple (offsets ``P_*``) of the scalar configuration."""
+    b0, b1, b2 = cfg[C_B0], cfg[C_B0 + 1], cfg[C_B0 + 2]
+    i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
+    return (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
+            cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P],
+            cfg[C_ALPHA1], cfg[C_ALPHA2], cfg[C_DELTA])
+
+
+@njit(inline="always", **_JIT)
+def _flags(icfg):
+    """The F tuple (offsets ``F_*``) of the integer configuration."""
+    return (icfg[I_CTRL], icfg[I_MODE], icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
+
+
+# --- one episode at a time ---------------------------------------------------------------------
 @njit(inline="always", **_JIT)
 def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
     """Closed-loop derivative at time t (step kk, point pt); fills dx, integrands q, u, f.
@@ -266,58 +461,12 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
                                                 G[g + G_L1], G[g + G_L2], G[g + G_L3])
         else:
             dx[z], dx[z + 1], dx[z + 2] = _eso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
-                                               G[g + G_L1], G[g + G_L2], G[g + G_L3], P)
+                                               G[g + G_L1], G[g + G_L2], G[g + G_L3],
+                                               P[P_ALPHA1], P[P_ALPHA2], P[P_DELTA])
         o = NQ * c
         (q[o + A_ITSE], q[o + A_ISE], q[o + A_IE], q[o + A_IAE], q[o + A_SF], q[o + A_SFH],
          q[o + A_SFF], q[o + A_SFHFH], q[o + A_SFFH]) = _integrands(
             t, ref[kk, pt, c, 0] - x[X_ANGLE + c], f, z3)
-
-
-@njit(inline="always", **_JIT)
-def _accel(u0, u1, u2, p, q, r, d0, d1, d2, P):
-    """eq. (2): angular accelerations from the torques, the rates p, q, r and the gust torques
-    d (N m; d_i of eq. (7) times I)."""
-    ixx = P[P_I]
-    iyy = P[P_I + 1]
-    izz = P[P_I + 2]
-    return ((u0 + q * r * (iyy - izz) + d0) * P[P_INV_I],
-            (u1 + p * r * (izz - ixx) + d1) * P[P_INV_I + 1],
-            (u2 + p * q * (ixx - iyy) + d2) * P[P_INV_I + 2])
-
-
-@njit(inline="always", **_JIT)
-def _leso(y, z1, z2, z3, bu, l1, l2, l3):
-    """eq. (13)-(15): LESO derivative, L = (3 w_o, 3 w_o^2, w_o^3), y = angle (docs/model.md
-    #8, #9); bu = b u."""
-    ey = y - z1
-    return z2 + l1 * ey, z3 + bu + l2 * ey, l3 * ey
-
-
-@njit(inline="always", **_JIT)
-def _eso(y, z1, z2, z3, bu, l1, l2, l3, P):
-    """eq. (53)-(54), docs/model.md #17: ESO derivative, beta = (3 w_o, 3 w_o^2, w_o^3),
-    b0 = b; bu = b u."""
-    e = z1 - y
-    return (z2 - l1 * e, z3 - l2 * _fal(e, P[P_ALPHA1], P[P_DELTA]) + bu,
-            -l3 * _fal(e, P[P_ALPHA2], P[P_DELTA]))
-
-
-@njit(inline="always", **_JIT)
-def _clamp(u, lim):
-    """docs/model.md #7: the optional actuator limit |u| <= lim."""
-    if u > lim:
-        return lim
-    if u < -lim:
-        return -lim
-    return u
-
-
-@njit(inline="always", **_JIT)
-def _integrands(t, e, f, fh):
-    """Integrands of eq. (50), (51) and the RMSE/MeanE/MAE integrals (docs/model.md #22), in
-    the accumulator order A_ITSE .. A_SFFH; e = r - angle, f true and fh = x3hat estimated
-    disturbance."""
-    return t * e * e, e * e, e, abs(e), f, fh, f * f, fh * fh, f * fh
 
 
 @njit(inline="always", **_JIT)
@@ -326,10 +475,8 @@ def _sample(acc, k, uo, e0, e1, e2):
     for c in range(3):
         o = NA * c
         e = e0 if c == 0 else (e1 if c == 1 else e2)
-        if abs(e) > acc[o + A_ME]:
-            acc[o + A_ME] = abs(e)
-        if abs(uo[c]) > acc[o + A_MAXU]:
-            acc[o + A_MAXU] = abs(uo[c])
+        acc[o + A_ME] = _running_max(acc[o + A_ME], abs(e))
+        acc[o + A_MAXU] = _running_max(acc[o + A_MAXU], abs(uo[c]))
         if k > 0:
             acc[o + A_TVU] += abs(uo[c] - acc[A_UPREV + c])
         acc[A_UPREV + c] = uo[c]
@@ -361,491 +508,548 @@ def _held_law(x, ref, kk, pt, G, P, F, uh):
 
 @njit(inline="always", **_JIT)
 def _state_status(x, ref, kk, cfg):
-    """Status after step kk, from the state x at its end t_(kk+1).
-
-    DIVERGED (numerical guard, checked first, :func:`_guarded`): an angle beyond C_ANGLE_MAX, a
-    rate beyond C_RATE_MAX, or an observer state beyond 1e200 or non-finite. LOST (loss of
-    control, :func:`_in_control`, docs/model.md #26): some channel's tracking error
-    e = r - angle or its rate e_dot = r_dot - angle_dot beyond C_E_MAX + c or C_EDOT_MAX + c,
-    with r, r_dot the step end's left limits. Else RUNNING.
-    """
-    amax = cfg[C_ANGLE_MAX]
-    rmax = cfg[C_RATE_MAX]
+    """Status after step kk from the state x at its end: :func:`_channel_status` of the three
+    channels, combined by :func:`_worse`."""
+    st = RUNNING
     for c in range(3):
-        if not _guarded(x[X_ANGLE + c], x[X_RATE + c], amax, rmax):
-            return DIVERGED
-    for i in range(X_Z, NX):
-        if _unbounded(x[i]):
-            return DIVERGED
+        z = X_Z + 3 * c
+        a = x[X_ANGLE + c]
+        w = x[X_RATE + c]
+        st = _worse(st, _channel_status(a, w, x[z], x[z + 1], x[z + 2], ref[kk, 2, c, 0] - a,
+                                        ref[kk, 2, c, 1] - w, cfg[C_ANGLE_MAX], cfg[C_RATE_MAX],
+                                        cfg[C_E_MAX + c], cfg[C_EDOT_MAX + c]))
+    return st
+
+
+@njit(inline="always", **_JIT)
+def _one_update(x, uh, acc, k, ref, gv, G, P, F, rk4, dt, work):
+    """The rest of one step of one episode after its first stage (slopes in work[0],
+    integrands in work[5]): RK4's stages 2-4 and the update of the state and the integrals,
+    or Euler's update. work rows: stage slopes k1..k4, stage state, stage integrands q1..q4,
+    u, f."""
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    q1, q2, q3, q4, uo, fo = work[5], work[6], work[7], work[8], work[9], work[10]
+    if not rk4:
+        for i in range(NX):
+            x[i] += dt * k1[i]
+        for c in range(3):
+            for j in range(NQ):
+                acc[NA * c + j] += dt * q1[NQ * c + j]
+        return
+    t = k * dt
+    h2 = 0.5 * dt
+    for i in range(NX):
+        xs[i] = x[i] + h2 * k1[i]
+    _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k2, q2, uo, fo)
+    for i in range(NX):
+        xs[i] = x[i] + h2 * k2[i]
+    _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k3, q3, uo, fo)
+    for i in range(NX):
+        xs[i] = x[i] + dt * k3[i]
+    _deriv(xs, t + dt, ref, k, 2, gv, G, P, F, uh, k4, q4, uo, fo)
+    w = dt / 6.0
+    for i in range(NX):
+        x[i] = _rk4_end(x[i], _rk4_sum(_rk4_sum(k1[i], k2[i]), k3[i]), k4[i], w)
     for c in range(3):
-        if not _in_control(ref[kk, 2, c, 0] - x[X_ANGLE + c], ref[kk, 2, c, 1] - x[X_RATE + c],
-                           cfg[C_E_MAX + c], cfg[C_EDOT_MAX + c]):
-            return LOST
-    return RUNNING
-
-
-@njit(inline="always", **_JIT)
-def _guarded(angle, rate, amax, rmax):
-    """Numerical guard on one channel: |angle| <= amax and |rate| <= rmax (NaN fails).
-    (Helpers called in the hot loops take scalars only: an inlined helper with array
-    arguments can cost numba an atomic reference-count pair per call.)"""
-    return abs(angle) <= amax and abs(rate) <= rmax
-
-
-@njit(inline="always", **_JIT)
-def _in_control(e, ed, emax, edmax):
-    """The loss-of-control rule on one channel (docs/model.md #26): |e| <= E, |e_dot| <= Edot."""
-    return abs(e) <= emax and abs(ed) <= edmax
-
-
-@njit(inline="always", **_JIT)
-def _unbounded(z):
-    """Numerical guard on one observer state: beyond 1e200 or non-finite (DIVERGED)."""
-    return not (abs(z) < 1e200)
-
-
-@njit(inline="always", **_JIT)
-def _consts(cfg):
-    """The P tuple (offsets ``P_*``) of the scalar configuration."""
-    b0, b1, b2 = cfg[C_B0], cfg[C_B0 + 1], cfg[C_B0 + 2]
-    i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
-    return (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
-            cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P],
-            cfg[C_ALPHA1], cfg[C_ALPHA2], cfg[C_DELTA])
-
-
-@njit(inline="always", **_JIT)
-def _flags(icfg):
-    """The F tuple (offsets ``F_*``) of the integer configuration."""
-    return (icfg[I_CTRL], icfg[I_MODE], icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
+        for j in range(NQ):
+            m = NQ * c + j
+            acc[NA * c + j] = _rk4_end(acc[NA * c + j], _rk4_sum(_rk4_sum(q1[m], q2[m]), q3[m]),
+                                       q4[m], w)
 
 
 @njit(**_JIT)
-def _advance_one(x, uh, acc, kst, g, nsteps, ref, gust, gi, cfg, icfg, rec, recording, work):
-    """Advance one episode by up to nsteps steps; returns (status, step index reached)."""
-    n = icfg[I_N]
-    dt = cfg[C_DT]
-    hold = icfg[I_HOLD]
+def _advance_one(bt, b, nsteps, rec, recording, work):
+    """Advance episode ``b`` of the batch ``bt`` by up to nsteps steps (its status and step
+    index written back); ``recording``: its trace at every grid point into ``rec``."""
+    x, uh, acc, ref, cfg, icfg = bt.x[b], bt.uh[b], bt.acc[b], bt.ref, bt.cfg, bt.icfg
+    n, hold, mode, gkind = icfg[I_N], icfg[I_HOLD], icfg[I_MODE], icfg[I_GUST]
+    dt, gstep = cfg[C_DT], cfg[C_GUST_STEP]
     rk4 = icfg[I_INTEG] == INTEG_RK4
-    mode = icfg[I_MODE]
     # scalar configuration as tuples: constants in registers inside the hot loop
-    G = _gains(g, cfg[C_GAMMA])
+    G = _gains(bt.gains[b], cfg[C_GAMMA])
     P = _consts(cfg)
     F = _flags(icfg)
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    xs = work[4]
-    q1 = work[5]
-    q2 = work[6]
-    q3 = work[7]
-    q4 = work[8]
-    uo = work[9]
-    fo = work[10]
-    gv = work[11]
-    gkind = icfg[I_GUST]
-    gstep = cfg[C_GUST_STEP]
-    h2 = 0.5 * dt
-    w = dt / 6.0
-    k = kst
-    kend = min(n, kst + nsteps)
+    uo, fo, gv = work[9], work[10], work[11]
+    k = bt.k[b]
+    kend = min(n, k + nsteps)
     while k < kend:
-        t = k * dt
         if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
             _held_law(x, ref, k, 0, G, P, F, uh)
         for pt in range(3):
-            _gust_at(gust, gi, gkind, gstep, dt, k, pt, gv, 3 * pt)
-        _deriv(x, t, ref, k, 0, gv, G, P, F, uh, k1, q1, uo, fo)
+            _gust_at(bt.gust, bt.gidx[b], gkind, gstep, dt, k, pt, gv, 3 * pt)
+        t = k * dt
+        _deriv(x, t, ref, k, 0, gv, G, P, F, uh, work[0], work[5], uo, fo)
         _sample(acc, k, uo, ref[k, 0, 0, 0] - x[X_ANGLE], ref[k, 0, 1, 0] - x[X_ANGLE + 1],
                 ref[k, 0, 2, 0] - x[X_ANGLE + 2])
         if recording:
             _record(rec, k, t, ref, k, 0, x, fo, uo)
-        if rk4:
-            for i in range(NX):
-                xs[i] = x[i] + h2 * k1[i]
-            _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k2, q2, uo, fo)
-            for i in range(NX):
-                xs[i] = x[i] + h2 * k2[i]
-            _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k3, q3, uo, fo)
-            for i in range(NX):
-                xs[i] = x[i] + dt * k3[i]
-            _deriv(xs, t + dt, ref, k, 2, gv, G, P, F, uh, k4, q4, uo, fo)
-            for i in range(NX):
-                x[i] += w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            for c in range(3):
-                for j in range(NQ):
-                    acc[NA * c + j] += w * (q1[NQ * c + j] + 2.0 * q2[NQ * c + j]
-                                            + 2.0 * q3[NQ * c + j] + q4[NQ * c + j])
-        else:
-            for i in range(NX):
-                x[i] += dt * k1[i]
-            for c in range(3):
-                for j in range(NQ):
-                    acc[NA * c + j] += dt * q1[NQ * c + j]
+        _one_update(x, uh, acc, k, ref, gv, G, P, F, rk4, dt, work)
         k += 1
         # numerical guard, then the loss-of-control rule: either ends the run at t_k
         st = _state_status(x, ref, k - 1, cfg)
         if st != RUNNING:
             acc[A_TDIV] = k * dt
-            return st, k
+            bt.status[b] = st
+            bt.k[b] = k
+            return
+    bt.k[b] = k
     if k >= n:
         # final grid point t_N: one more evaluation for max|e|, max|u|, TV(u) and the trace
         if mode == MODE_SAMPLED and n % hold == 0:
             _held_law(x, ref, n - 1, 2, G, P, F, uh)
-        _gust_at(gust, gi, gkind, gstep, dt, n - 1, 2, gv, 6)
-        _deriv(x, n * dt, ref, n - 1, 2, gv, G, P, F, uh, k1, q1, uo, fo)
+        _gust_at(bt.gust, bt.gidx[b], gkind, gstep, dt, n - 1, 2, gv, 6)
+        _deriv(x, n * dt, ref, n - 1, 2, gv, G, P, F, uh, work[0], work[5], uo, fo)
         _sample(acc, n, uo, ref[n - 1, 2, 0, 0] - x[X_ANGLE], ref[n - 1, 2, 1, 0] - x[X_ANGLE + 1],
                 ref[n - 1, 2, 2, 0] - x[X_ANGLE + 2])
         if recording:
             _record(rec, n, n * dt, ref, n - 1, 2, x, fo, uo)
         acc[A_TDIV] = n * dt
-        return DONE, k
-    return RUNNING, k
+        bt.status[b] = DONE
 
 
 @njit(**_JIT)
 def _work():
     return np.zeros((12, NX + 3 * NQ))
 
+
 # --- episode lanes ---------------------------------------------------------------------------
 # Up to LANES episodes that stand at the same step advance in lockstep on one thread: every
-# quantity of the step is a row of the work array W[row, lane], and each formula above is
-# applied across the lanes in a loop over the lane index, which LLVM vectorizes (AVX2/AVX-512:
-# 4-8 episodes per instruction) wherever the loop holds no call. The calls (libm tanh, pow) get
-# loops of their own, so the lanes' independent calls overlap. Every lane performs exactly the
-# operations of :func:`_advance_one`, in the same order: results are bit-identical to one
-# episode at a time (tests/core/test_lanes.py), whatever the grouping.
+# quantity of the step is a row of the work array W, and each formula above is applied across
+# the lanes in a loop over the lane index that holds no call, which LLVM vectorizes (AVX2:
+# 4 episodes per instruction). Every lane performs exactly the operations of
+# :func:`_advance_one`, in the same order: results are bit-identical to one episode at a time
+# (tests/core/test_lanes.py), whatever the grouping.
+#
+# W is flat: row f of channel c's block, lane ln, at W[(LC c + f) LANES + ln]. With the row
+# length a compile-time constant and every loop touching one channel's rows (or named rows of
+# all three), any two rows a loop reads and writes lie a constant multiple of LANES apart, so
+# LLVM proves the loop free of overlap and needs no run-time alias checks.
 LANES = 32
 # below LANES_MIN lanes a group runs slower than one episode at a time (the loops run their
 # scalar remainders): measured 0.56x at 2 lanes, 0.87x at 4, 1.13x at 8 (one thread, batch = group)
 LANES_MIN = 8
-W_X = 0  # state (NX rows), then the 4 stage derivatives, the stage state, the 4 stage integrands
-W_K = W_X + NX
-W_XS = W_K + 4 * NX
-W_Q = W_XS + NX
-W_ACC = W_Q + 4 * 3 * NQ  # accumulators (NACC rows)
-W_G = W_ACC + NACC  # gain tuple of _gains (3 NG rows)
-W_UH = W_G + 3 * NG  # held torque (3)
-W_GV = W_UH + 3  # the step's gust torques (9)
-W_U = W_GV + 9  # the stage's torques (3)
-W_E, W_ED, W_TH, W_S, W_S2G, W_TH2 = (W_U + 3 + 3 * i for i in range(6))  # law temporaries (3)
-NW = W_U + 3 + 18
-
-
-@njit(**_JIT)
-def _lane_law(W, nl, src, ref, kk, pt, P, F, dst):
-    """Each lane's control torque of the three channels (unclamped) into rows dst .. dst + 2."""
-    ctrl = F[F_CTRL]
-    sig_mode = F[F_SIG]
-    fast = F[F_FAST]
-    for c in range(3):
-        r = ref[kk, pt, c, 0]
-        rd = ref[kk, pt, c, 1]
-        rdd = ref[kk, pt, c, 2]
-        z = src + X_Z + 3 * c
-        g = W_G + NG * c
-        inv_b = P[P_INV_B + c]
-        if ctrl == CTRL_NFTSMC and fast == 1:
-            # _law's fast path, split at its two shape functions
-            for ln in range(nl):
-                W[W_E + c, ln] = r - W[z, ln]
-                W[W_ED + c, ln] = rd - W[z + 1, ln]
-            for ln in range(nl):
-                W[W_TH + c, ln] = _shape(W[W_ED + c, ln], sig_mode)
-            for ln in range(nl):
-                W[W_S + c, ln], W[W_S2G + c, ln] = _nft_surface(
-                    W[W_E + c, ln], W[W_ED + c, ln], W[W_TH + c, ln], W[g + G_G1, ln])
-            for ln in range(nl):
-                W[W_TH2 + c, ln] = _shape(W[W_S + c, ln], sig_mode)
-            for ln in range(nl):
-                sv = W[W_S + c, ln]
-                W[dst + c, ln] = _nft_torque(sv, math.sqrt(abs(sv)) * W[W_TH2 + c, ln],
-                                             W[W_S2G + c, ln], W[z + 2, ln], rdd,
-                                             W[g + G_G2, ln], W[g + G_G3, ln],
-                                             W[g + G_INV_BG, ln], inv_b)
-        else:
-            for ln in range(nl):
-                W[dst + c, ln] = _law(ctrl, W[z, ln], W[z + 1, ln], W[z + 2, ln], r, rd, rdd,
-                                      W[g + G_G1, ln], W[g + G_G2, ln], W[g + G_G3, ln],
-                                      W[g + G_INV_BG, ln], inv_b, P[P_GAMMA], P[P_P], sig_mode,
-                                      fast == 1)
-
-
-@njit(**_JIT)
-def _lane_deriv(W, nl, src, dst, qo, t, ref, kk, pt, P, F):
-    """:func:`_deriv` for every lane: state rows src, derivative rows dst, integrands rows qo,
-    torques rows W_U."""
-    mode = F[F_MODE]
-    obs = F[F_OBS]
-    if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
-        _lane_law(W, nl, src, ref, kk, pt, P, F, W_U)
-        if mode == MODE_RESIDUAL:
-            for c in range(3):
-                for ln in range(nl):
-                    W[W_U + c, ln] += W[W_UH + c, ln]
-        for c in range(3):
-            lim = P[P_LIM + c]
-            for ln in range(nl):
-                W[W_U + c, ln] = _clamp(W[W_U + c, ln], lim)
-    else:
-        for c in range(3):
-            lim = P[P_LIM + c]
-            for ln in range(nl):
-                W[W_U + c, ln] = _clamp(W[W_UH + c, ln], lim)
-    gp = W_GV + 3 * pt
-    xr = src + X_RATE
-    dr = dst + X_RATE
-    for ln in range(nl):
-        W[dr, ln], W[dr + 1, ln], W[dr + 2, ln] = _accel(
-            W[W_U, ln], W[W_U + 1, ln], W[W_U + 2, ln], W[xr, ln], W[xr + 1, ln],
-            W[xr + 2, ln], W[gp, ln], W[gp + 1, ln], W[gp + 2, ln], P)
-    for c in range(3):
-        b = P[P_B + c]
-        r = ref[kk, pt, c, 0]
-        z = src + X_Z + 3 * c
-        dz = dst + X_Z + 3 * c
-        g = W_G + NG * c
-        o = qo + NQ * c
-        for ln in range(nl):
-            acc = W[dr + c, ln]
-            u = W[W_U + c, ln]
-            W[dst + X_ANGLE + c, ln] = W[xr + c, ln]
-            f = acc - b * u  # eq. (8)
-            y = W[src + X_ANGLE + c, ln]
-            z1 = W[z, ln]
-            z2 = W[z + 1, ln]
-            z3 = W[z + 2, ln]
-            if obs == OBS_LESO:
-                W[dz, ln], W[dz + 1, ln], W[dz + 2, ln] = _leso(
-                    y, z1, z2, z3, b * u, W[g + G_L1, ln], W[g + G_L2, ln], W[g + G_L3, ln])
-            else:
-                W[dz, ln], W[dz + 1, ln], W[dz + 2, ln] = _eso(
-                    y, z1, z2, z3, b * u, W[g + G_L1, ln], W[g + G_L2, ln], W[g + G_L3, ln], P)
-            (W[o + A_ITSE, ln], W[o + A_ISE, ln], W[o + A_IE, ln], W[o + A_IAE, ln],
-             W[o + A_SF, ln], W[o + A_SFH, ln], W[o + A_SFF, ln], W[o + A_SFHFH, ln],
-             W[o + A_SFFH, ln]) = _integrands(t, r - y, f, z3)
+NXC = 5  # a channel's state in a lane block: angle, rate, z1, z2, z3
+L_X = 0  # the state (NXC rows)
+L_XS = L_X + NXC  # the stage's state
+L_KS = L_XS + NXC  # the stage's slope
+L_KSUM = L_KS + NXC  # the RK4 sum of the slopes so far (k1 + 2 k2 + 2 k3)
+L_QS = L_KSUM + NXC  # the stage's integrands (NQ rows)
+L_QSUM = L_QS + NQ
+L_ACC = L_QSUM + NQ  # the channel's NA accumulators, then u_prev
+L_UPREV = L_ACC + NA
+L_G = L_UPREV + 1  # the channel's gain tuple (NG rows)
+L_UH = L_G + NG  # held torque
+L_U = L_UH + 1  # the stage's torque
+L_GS = L_U + 1  # gust torque at the stage's point
+LC = L_GS + 1  # rows of a channel block
+NW = 3 * LC
 
 
 @njit(inline="always", **_JIT)
-def _lane_sample(W, nl, k, ref, kk, pt):
-    """:func:`_sample` for every lane (errors from the state rows W_X, torques from W_U)."""
+def _row(c, f):
+    """W index of row ``f`` of channel ``c``'s block for lane 0 (lane ln: + ln)."""
+    return (LC * c + f) * LANES
+
+
+@njit(inline="always", **_JIT)
+def _xi(c, i):
+    """Index in a state row ``x[b]`` of row ``L_X + i`` of channel c's lane block."""
+    return X_ANGLE + c if i == 0 else (X_RATE + c if i == 1 else X_Z + 3 * c + i - 2)
+
+
+@njit(inline="always", **_JIT)
+def _lane_load(bt, rows, nl, W, GI):
+    """Episodes ``rows[:nl]`` into lanes 0 .. nl - 1 (gust rows into GI)."""
+    for ln in range(nl):
+        b = rows[ln]
+        G = _gains(bt.gains[b], bt.cfg[C_GAMMA])
+        GI[ln] = bt.gidx[b]
+        for c in range(3):
+            for i in range(NXC):
+                W[_row(c, L_X + i) + ln] = bt.x[b, _xi(c, i)]
+            for j in range(NA):
+                W[_row(c, L_ACC + j) + ln] = bt.acc[b, NA * c + j]
+            W[_row(c, L_UPREV) + ln] = bt.acc[b, A_UPREV + c]
+            W[_row(c, L_UH) + ln] = bt.uh[b, c]
+            for j in range(NG):
+                W[_row(c, L_G + j) + ln] = G[NG * c + j]
+
+
+@njit(inline="always", **_JIT)
+def _lane_store(bt, W, ln, b):
+    """Lane ln back into episode b's rows (state, accumulators, held torque)."""
     for c in range(3):
-        r = ref[kk, pt, c, 0]
-        o = W_ACC + NA * c
-        for ln in range(nl):
-            e = abs(r - W[W_X + X_ANGLE + c, ln])
-            if e > W[o + A_ME, ln]:
-                W[o + A_ME, ln] = e
-            au = abs(W[W_U + c, ln])
-            if au > W[o + A_MAXU, ln]:
-                W[o + A_MAXU, ln] = au
-        if k > 0:
+        for i in range(NXC):
+            bt.x[b, _xi(c, i)] = W[_row(c, L_X + i) + ln]
+        for j in range(NA):
+            bt.acc[b, NA * c + j] = W[_row(c, L_ACC + j) + ln]
+        bt.acc[b, A_UPREV + c] = W[_row(c, L_UPREV) + ln]
+        bt.uh[b, c] = W[_row(c, L_UH) + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_copy(W, nl, dst, src):
+    """Rows src .. src + NXC - 1 of every channel block into rows dst .. (a stage's state)."""
+    for c in range(3):
+        for i in range(NXC):
+            d = _row(c, dst + i)
+            s = _row(c, src + i)
             for ln in range(nl):
-                W[o + A_TVU, ln] += abs(W[W_U + c, ln] - W[W_ACC + A_UPREV + c, ln])
+                W[d + ln] = W[s + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_stage(W, nl, h):
+    """The next stage's state x + h k from the last stage's slope (as :func:`_one_update`)."""
+    for c in range(3):
+        for i in range(NXC):
+            x = _row(c, L_X + i)
+            xs = _row(c, L_XS + i)
+            ks = _row(c, L_KS + i)
+            for ln in range(nl):
+                W[xs + ln] = W[x + ln] + h * W[ks + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_sums(W, nl, first):
+    """The RK4 sums of the slopes and integrands after a stage: the first stage's, or plus a
+    midpoint stage's (:func:`_rk4_sum`)."""
+    for c in range(3):
+        for i in range(NXC + NQ):  # the slope rows, then the integrand rows (L_QS follows)
+            f = L_KS + i if i < NXC else L_QS + i - NXC
+            s = L_KSUM + i if i < NXC else L_QSUM + i - NXC
+            kr = _row(c, f)
+            sr = _row(c, s)
+            if first:
+                for ln in range(nl):
+                    W[sr + ln] = W[kr + ln]
+            else:
+                for ln in range(nl):
+                    W[sr + ln] = _rk4_sum(W[sr + ln], W[kr + ln])
+
+
+@njit(inline="always", **_JIT)
+def _lane_update(W, nl, rk4, dt):
+    """The step's update of the state and the integrals from the sums (:func:`_rk4_end`),
+    or Euler's from the one stage."""
+    w = dt / 6.0
+    for c in range(3):
+        for i in range(NXC + NQ):
+            x = _row(c, L_X + i if i < NXC else L_ACC + i - NXC)
+            ks = _row(c, L_KS + i if i < NXC else L_QS + i - NXC)
+            s = _row(c, L_KSUM + i if i < NXC else L_QSUM + i - NXC)
+            if rk4:
+                for ln in range(nl):
+                    W[x + ln] = _rk4_end(W[x + ln], W[s + ln], W[ks + ln], w)
+            else:
+                for ln in range(nl):
+                    W[x + ln] += dt * W[ks + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_gust(W, nl, gust, GI, kk, pt, dt, gkind, gstep):
+    """Each lane's gust torques at point pt of step kk (:func:`_gust_at`) into rows L_GS."""
+    j, interp, tg, x0, x1 = _gust_index(gust.shape[1], gkind, gstep, dt, kk, pt)
+    for c in range(3):
+        o = _row(c, L_GS)
+        if interp:
+            for ln in range(nl):
+                W[o + ln] = _gust_lerp(gust[GI[ln], j, c], gust[GI[ln], j + 1, c], tg, x0, x1)
+        else:
+            for ln in range(nl):
+                W[o + ln] = gust[GI[ln], j, c]
+
+
+@njit(inline="always", **_JIT)
+def _lane_law(W, nl, refp, P, F):
+    """:func:`_law` for every lane, from the stage's state into rows L_U (unclamped); one loop
+    per controller (and shape function) so that no loop branches on a flag. ``refp``: the
+    reference at the stage's point, ``ref[kk, pt]``."""
+    ctrl, sig_mode, fast = F[F_CTRL], F[F_SIG], F[F_FAST] == 1
+    for c in range(3):
+        r, rd, rdd = refp[c, 0], refp[c, 1], refp[c, 2]
+        inv_b = P[P_INV_B + c]
+        z1, z2, z3, u = _row(c, L_XS + 2), _row(c, L_XS + 3), _row(c, L_XS + 4), _row(c, L_U)
+        g1, g2, g3 = _row(c, L_G + G_G1), _row(c, L_G + G_G2), _row(c, L_G + G_G3)
+        gb = _row(c, L_G + G_INV_BG)
+        if ctrl == CTRL_NFTSMC and fast and sig_mode == SIG_TANH:
+            for ln in range(nl):
+                W[u + ln] = _nftsmc_fast(r - W[z1 + ln], rd - W[z2 + ln], W[z3 + ln], rdd,
+                                         W[g1 + ln], W[g2 + ln], W[g3 + ln], W[gb + ln], inv_b,
+                                         SIG_TANH)
+        elif ctrl == CTRL_NFTSMC and fast:
+            for ln in range(nl):
+                W[u + ln] = _nftsmc_fast(r - W[z1 + ln], rd - W[z2 + ln], W[z3 + ln], rdd,
+                                         W[g1 + ln], W[g2 + ln], W[g3 + ln], W[gb + ln], inv_b,
+                                         SIG_SIGN)
+        elif ctrl == CTRL_NFTSMC:
+            for ln in range(nl):
+                W[u + ln] = _nftsmc_pow(r - W[z1 + ln], rd - W[z2 + ln], W[z3 + ln], rdd,
+                                        W[g1 + ln], W[g2 + ln], W[g3 + ln], W[gb + ln], inv_b,
+                                        P[P_GAMMA], P[P_P], sig_mode)
+        elif ctrl == CTRL_SMC:
+            for ln in range(nl):
+                W[u + ln] = _smc(W[z1 + ln], W[z2 + ln], W[z3 + ln], r, rd, rdd, W[g1 + ln],
+                                 W[g2 + ln], inv_b)
+        else:
+            for ln in range(nl):
+                W[u + ln] = _ladrc(W[z1 + ln], W[z2 + ln], W[z3 + ln], r, W[g1 + ln], inv_b)
+
+
+@njit(inline="always", **_JIT)
+def _lane_torque(W, nl, mode, P):
+    """The stage's applied torques (as :func:`_deriv`): the law (rows L_U), plus the held
+    torque in MODE_RESIDUAL, or the held torque alone; clamped (docs/model.md #7)."""
+    for c in range(3):
+        lim = P[P_LIM + c]
+        u = _row(c, L_U)
+        uh = _row(c, L_UH)
+        if mode == MODE_CONTINUOUS:
+            for ln in range(nl):
+                W[u + ln] = _clamp(W[u + ln], lim)
+        elif mode == MODE_RESIDUAL:
+            for ln in range(nl):
+                W[u + ln] = _clamp(W[u + ln] + W[uh + ln], lim)
+        else:
+            for ln in range(nl):
+                W[u + ln] = _clamp(W[uh + ln], lim)
+
+
+@njit(inline="always", **_JIT)
+def _lane_plant(W, nl, P):
+    """The slopes of the angles and rates, eq. (2) (:func:`_accel`)."""
+    u0, u1, u2 = _row(0, L_U), _row(1, L_U), _row(2, L_U)
+    r0, r1, r2 = _row(0, L_XS + 1), _row(1, L_XS + 1), _row(2, L_XS + 1)
+    d0, d1, d2 = _row(0, L_GS), _row(1, L_GS), _row(2, L_GS)
+    a0, a1, a2 = _row(0, L_KS + 1), _row(1, L_KS + 1), _row(2, L_KS + 1)
+    for ln in range(nl):
+        W[a0 + ln], W[a1 + ln], W[a2 + ln] = _accel(
+            W[u0 + ln], W[u1 + ln], W[u2 + ln], W[r0 + ln], W[r1 + ln], W[r2 + ln],
+            W[d0 + ln], W[d1 + ln], W[d2 + ln], P)
+    for c in range(3):
+        da = _row(c, L_KS)
+        xr = _row(c, L_XS + 1)
         for ln in range(nl):
-            W[W_ACC + A_UPREV + c, ln] = W[W_U + c, ln]
+            W[da + ln] = W[xr + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_observer(W, nl, obs, P):
+    """The observer's slopes (:func:`_leso` or :func:`_eso`) of every lane."""
+    for c in range(3):
+        b = P[P_B + c]
+        y, z1, z2, z3 = _row(c, L_XS), _row(c, L_XS + 2), _row(c, L_XS + 3), _row(c, L_XS + 4)
+        d1, d2, d3 = _row(c, L_KS + 2), _row(c, L_KS + 3), _row(c, L_KS + 4)
+        u = _row(c, L_U)
+        l1, l2, l3 = _row(c, L_G + G_L1), _row(c, L_G + G_L2), _row(c, L_G + G_L3)
+        if obs == OBS_LESO:
+            for ln in range(nl):
+                W[d1 + ln], W[d2 + ln], W[d3 + ln] = _leso(
+                    W[y + ln], W[z1 + ln], W[z2 + ln], W[z3 + ln], b * W[u + ln], W[l1 + ln],
+                    W[l2 + ln], W[l3 + ln])
+        else:
+            for ln in range(nl):
+                W[d1 + ln], W[d2 + ln], W[d3 + ln] = _eso(
+                    W[y + ln], W[z1 + ln], W[z2 + ln], W[z3 + ln], b * W[u + ln], W[l1 + ln],
+                    W[l2 + ln], W[l3 + ln], P[P_ALPHA1], P[P_ALPHA2], P[P_DELTA])
+
+
+@njit(inline="always", **_JIT)
+def _lane_integrands(W, nl, t, refp, P):
+    """The stage's integrands (:func:`_integrands`) of every lane into rows L_QS."""
+    for c in range(3):
+        b = P[P_B + c]
+        r = refp[c, 0]
+        y, z3, a, u = _row(c, L_XS), _row(c, L_XS + 4), _row(c, L_KS + 1), _row(c, L_U)
+        q = _row(c, L_QS)
+        L = LANES
+        for ln in range(nl):
+            (W[q + ln], W[q + L + ln], W[q + 2 * L + ln], W[q + 3 * L + ln], W[q + 4 * L + ln],
+             W[q + 5 * L + ln], W[q + 6 * L + ln], W[q + 7 * L + ln], W[q + 8 * L + ln]) = \
+                _integrands(t, r - W[y + ln], W[a + ln] - b * W[u + ln], W[z3 + ln])  # eq. (8)
 
 
 @njit(**_JIT)
-def _advance_lanes(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, rows, nl,
-                   W):
-    """Advance episodes ``rows[:nl]`` (RUNNING, all at the same step) by up to nsteps steps in
-    lockstep; a lane whose run ends leaves the group at once (its row written back, the last
-    lane moved into its place), the rest go on while there are LANES_MIN of them. Returns the
-    number of lanes handed back RUNNING (their rows in ``rows[:nl]``, at the group's step)."""
-    n = icfg[I_N]
-    dt = cfg[C_DT]
-    hold = icfg[I_HOLD]
-    rk4 = icfg[I_INTEG] == INTEG_RK4
-    mode = icfg[I_MODE]
-    P = _consts(cfg)
-    F = _flags(icfg)
-    amax = cfg[C_ANGLE_MAX]
-    rmax = cfg[C_RATE_MAX]
-    gkind = icfg[I_GUST]
-    gstep = cfg[C_GUST_STEP]
-    ng = gust.shape[1]
-    h2 = 0.5 * dt
-    w = dt / 6.0
-    kk = k[rows[0]]
-    kend = min(n, kk + nsteps)
-    for ln in range(nl):
-        b = rows[ln]
-        for i in range(NX):
-            W[W_X + i, ln] = x[b, i]
-        for i in range(NACC):
-            W[W_ACC + i, ln] = acc[b, i]
-        for c in range(3):
-            W[W_UH + c, ln] = uh[b, c]
-        G = _gains(gains[b], cfg[C_GAMMA])
-        for i in range(3 * NG):
-            W[W_G + i, ln] = G[i]
-    while kk < kend and nl >= LANES_MIN:
-        t = kk * dt
-        if mode == MODE_SAMPLED and kk % hold == 0:
-            _lane_law(W, nl, W_X, ref, kk, 0, P, F, W_UH)
-        for pt in range(3):  # as in _advance_one
-            j, interp, tg, x0, x1 = _gust_index(ng, gkind, gstep, dt, kk, pt)
+def _lane_deriv(W, nl, t, refp, P, F):
+    """:func:`_deriv` for every lane: from the stage's state rows into its slope, torque and
+    integrand rows (gusts in rows L_GS; ``refp`` the reference at the stage's point). A call,
+    not inlined: its four uses share one compiled body (and no argument is a literal, which
+    numba would compile a version for)."""
+    mode = F[F_MODE]
+    if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
+        _lane_law(W, nl, refp, P, F)
+    _lane_torque(W, nl, mode, P)
+    _lane_plant(W, nl, P)
+    _lane_observer(W, nl, F[F_OBS], P)
+    _lane_integrands(W, nl, t, refp, P)
+
+
+@njit(inline="always", **_JIT)
+def _lane_sample(W, nl, kk, ref):
+    """:func:`_sample` for every lane (errors from the state rows, torques from rows L_U)."""
+    for c in range(3):
+        r = ref[kk, 0, c, 0]
+        x, u, up = _row(c, L_X), _row(c, L_U), _row(c, L_UPREV)
+        me, mu, tv = _row(c, L_ACC + A_ME), _row(c, L_ACC + A_MAXU), _row(c, L_ACC + A_TVU)
+        for ln in range(nl):
+            W[me + ln] = _running_max(W[me + ln], abs(r - W[x + ln]))
+            W[mu + ln] = _running_max(W[mu + ln], abs(W[u + ln]))
+        if kk > 0:
             for ln in range(nl):
-                gi = gidx[rows[ln]]
-                for c in range(3):
-                    f0 = gust[gi, j, c]
-                    W[W_GV + 3 * pt + c, ln] = (_gust_lerp(f0, gust[gi, j + 1, c], tg, x0, x1)
-                                                if interp else f0)
-        _lane_deriv(W, nl, W_X, W_K, W_Q, t, ref, kk, 0, P, F)
-        _lane_sample(W, nl, kk, ref, kk, 0)
-        if rk4:
-            for i in range(NX):
-                for ln in range(nl):
-                    W[W_XS + i, ln] = W[W_X + i, ln] + h2 * W[W_K + i, ln]
-            _lane_deriv(W, nl, W_XS, W_K + NX, W_Q + 3 * NQ, t + h2, ref, kk, 1, P, F)
-            for i in range(NX):
-                for ln in range(nl):
-                    W[W_XS + i, ln] = W[W_X + i, ln] + h2 * W[W_K + NX + i, ln]
-            _lane_deriv(W, nl, W_XS, W_K + 2 * NX, W_Q + 6 * NQ, t + h2, ref, kk, 1, P, F)
-            for i in range(NX):
-                for ln in range(nl):
-                    W[W_XS + i, ln] = W[W_X + i, ln] + dt * W[W_K + 2 * NX + i, ln]
-            _lane_deriv(W, nl, W_XS, W_K + 3 * NX, W_Q + 9 * NQ, t + dt, ref, kk, 2, P, F)
-            for i in range(NX):
-                for ln in range(nl):
-                    W[W_X + i, ln] += w * (W[W_K + i, ln] + 2.0 * W[W_K + NX + i, ln]
-                                           + 2.0 * W[W_K + 2 * NX + i, ln]
-                                           + W[W_K + 3 * NX + i, ln])
-            for c in range(3):
-                for j in range(NQ):
-                    m = NQ * c + j
-                    a = W_ACC + NA * c + j
-                    for ln in range(nl):
-                        W[a, ln] += w * (W[W_Q + m, ln] + 2.0 * W[W_Q + 3 * NQ + m, ln]
-                                         + 2.0 * W[W_Q + 6 * NQ + m, ln]
-                                         + W[W_Q + 9 * NQ + m, ln])
-        else:
-            for i in range(NX):
-                for ln in range(nl):
-                    W[W_X + i, ln] += dt * W[W_K + i, ln]
-            for c in range(3):
-                for j in range(NQ):
-                    for ln in range(nl):
-                        W[W_ACC + NA * c + j, ln] += dt * W[W_Q + NQ * c + j, ln]
-        kk += 1
-        # a lane whose run ends is written back and replaced by the last lane
-        ln = 0
-        while ln < nl:
-            st = RUNNING  # _state_status of the lane
-            for c in range(3):
-                if not _guarded(W[W_X + X_ANGLE + c, ln], W[W_X + X_RATE + c, ln], amax, rmax):
-                    st = DIVERGED
-            for i in range(X_Z, NX):
-                if _unbounded(W[W_X + i, ln]):
-                    st = DIVERGED
-            if st == RUNNING:
-                for c in range(3):
-                    if not _in_control(ref[kk - 1, 2, c, 0] - W[W_X + X_ANGLE + c, ln],
-                                       ref[kk - 1, 2, c, 1] - W[W_X + X_RATE + c, ln],
-                                       cfg[C_E_MAX + c], cfg[C_EDOT_MAX + c]):
-                        st = LOST
-            if st == RUNNING:
-                ln += 1
-                continue
-            W[W_ACC + A_TDIV, ln] = kk * dt
-            _lane_store(W, ln, rows[ln], x, uh, acc)
-            status[rows[ln]] = st
-            k[rows[ln]] = kk
-            nl -= 1
-            if ln < nl:
-                for i in range(NW):
-                    W[i, ln] = W[i, nl]
-                rows[ln] = rows[nl]
+                W[tv + ln] += abs(W[u + ln] - W[up + ln])
+        for ln in range(nl):
+            W[up + ln] = W[u + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_step(W, GI, nl, kk, bt, P, F):
+    """Step kk of every lane (as :func:`_advance_one`'s loop body, up to the status)."""
+    icfg, dt, gstep, gust, ref = bt.icfg, bt.cfg[C_DT], bt.cfg[C_GUST_STEP], bt.gust, bt.ref
+    gkind = icfg[I_GUST]
+    rk4 = icfg[I_INTEG] == INTEG_RK4
+    t = kk * dt
+    h2 = 0.5 * dt
+    _lane_copy(W, nl, L_XS, L_X)
+    if F[F_MODE] == MODE_SAMPLED and kk % icfg[I_HOLD] == 0:  # sample and hold
+        _lane_law(W, nl, ref[kk, 0], P, F)
+        for c in range(3):
+            _lane_copy_row(W, nl, _row(c, L_UH), _row(c, L_U))
+    _lane_gust(W, nl, gust, GI, kk, 0, dt, gkind, gstep)
+    _lane_deriv(W, nl, t, ref[kk, 0], P, F)
+    _lane_sample(W, nl, kk, ref)
+    if rk4:
+        _lane_sums(W, nl, True)
+        _lane_stage(W, nl, h2)
+        _lane_gust(W, nl, gust, GI, kk, 1, dt, gkind, gstep)
+        _lane_deriv(W, nl, t + h2, ref[kk, 1], P, F)
+        _lane_sums(W, nl, False)
+        _lane_stage(W, nl, h2)
+        _lane_deriv(W, nl, t + h2, ref[kk, 1], P, F)
+        _lane_sums(W, nl, False)
+        _lane_stage(W, nl, dt)
+        _lane_gust(W, nl, gust, GI, kk, 2, dt, gkind, gstep)
+        _lane_deriv(W, nl, t + dt, ref[kk, 2], P, F)
+    _lane_update(W, nl, rk4, dt)
+
+
+@njit(inline="always", **_JIT)
+def _lane_copy_row(W, nl, dst, src):
     for ln in range(nl):
-        _lane_store(W, ln, rows[ln], x, uh, acc)
-        k[rows[ln]] = kk
+        W[dst + ln] = W[src + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_status(W, S, nl, ref, kk, cfg):
+    """Every lane's status after step kk (:func:`_channel_status`, :func:`_worse`) into S;
+    returns how many runs ended."""
+    amax, rmax = cfg[C_ANGLE_MAX], cfg[C_RATE_MAX]
+    for ln in range(nl):
+        S[ln] = RUNNING
+    for c in range(3):
+        r, rd = ref[kk, 2, c, 0], ref[kk, 2, c, 1]
+        emax, edmax = cfg[C_E_MAX + c], cfg[C_EDOT_MAX + c]
+        a, w, z1, z2 = _row(c, L_X), _row(c, L_X + 1), _row(c, L_X + 2), _row(c, L_X + 3)
+        z3 = _row(c, L_X + 4)
+        for ln in range(nl):
+            S[ln] = _worse(S[ln], _channel_status(
+                W[a + ln], W[w + ln], W[z1 + ln], W[z2 + ln], W[z3 + ln], r - W[a + ln],
+                rd - W[w + ln], amax, rmax, emax, edmax))
+    ended = 0
+    for ln in range(nl):
+        ended += S[ln] != RUNNING
+    return ended
+
+
+@njit(inline="always", **_JIT)
+def _lane_retire(bt, W, GI, S, rows, nl, kk):
+    """Write every lane whose run ended back (status, step, t_div) and move the last lane into
+    its place; returns the number of lanes left."""
+    ln = 0
+    while ln < nl:
+        if S[ln] == RUNNING:
+            ln += 1
+            continue
+        b = rows[ln]
+        _lane_store(bt, W, ln, b)
+        bt.acc[b, A_TDIV] = kk * bt.cfg[C_DT]
+        bt.status[b] = S[ln]
+        bt.k[b] = kk
+        nl -= 1
+        if ln < nl:
+            for i in range(NW):
+                W[i * LANES + ln] = W[i * LANES + nl]
+            GI[ln], S[ln], rows[ln] = GI[nl], S[nl], rows[nl]
     return nl
 
 
 @njit(inline="always", **_JIT)
-def _lane_store(W, ln, b, x, uh, acc):
-    for i in range(NX):
-        x[b, i] = W[W_X + i, ln]
-    for i in range(NACC):
-        acc[b, i] = W[W_ACC + i, ln]
-    for c in range(3):
-        uh[b, c] = W[W_UH + c, ln]
+def _advance_lanes(bt, nsteps, rows, nl, W, GI, S):
+    """Advance episodes ``rows[:nl]`` (RUNNING, all at the same step) by up to nsteps steps in
+    lockstep; a lane whose run ends leaves the group at once (its row written back, the last
+    lane moved into its place), the rest go on while there are LANES_MIN of them. Returns the
+    number of lanes handed back RUNNING (their rows in ``rows[:nl]``, at the group's step)."""
+    P = _consts(bt.cfg)
+    F = _flags(bt.icfg)
+    kk = bt.k[rows[0]]
+    kend = min(bt.icfg[I_N], kk + nsteps)
+    _lane_load(bt, rows, nl, W, GI)
+    while kk < kend and nl >= LANES_MIN:
+        _lane_step(W, GI, nl, kk, bt, P, F)
+        kk += 1
+        if _lane_status(W, S, nl, bt.ref, kk - 1, bt.cfg) > 0:
+            nl = _lane_retire(bt, W, GI, S, rows, nl, kk)
+    for ln in range(nl):
+        _lane_store(bt, W, ln, rows[ln])
+        bt.k[rows[ln]] = kk
+    return nl
 
 
-
+# --- entry points ----------------------------------------------------------------------------
 @njit(inline="always", **_JIT)
-def _sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1):
-    """Episodes b0 .. b1 - 1 one after another through :func:`_advance_one`."""
-    rec = np.zeros((1, NREC))
-    work = _work()
-    for b in range(b0, b1):
-        if status[b] == RUNNING:
-            status[b], k[b] = _advance_one(x[b], uh[b], acc[b], k[b], gains[b], nsteps, ref,
-                                           gust, gidx[b], cfg, icfg, rec, False, work)
+def _group(status, k, b, b1, rows):
+    """Up to LANES RUNNING episodes from b on (b RUNNING) at b's step, skipping finished ones,
+    into rows; returns (their number, the index after the last one looked at)."""
+    nl = 1
+    rows[0] = b
+    e = b + 1
+    while e < b1 and nl < LANES and (status[e] != RUNNING or k[e] == k[b]):
+        if status[e] == RUNNING:
+            rows[nl] = e
+            nl += 1
+        e += 1
+    return nl, e
 
 
 @njit(**_JIT)
-def _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1):
-    """Episodes b0 .. b1 - 1 by up to nsteps steps each.
+def advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1, rec):
+    """Episodes b0 .. b1 - 1 by up to nsteps steps each; the compiled entry point of
+    :func:`advance`, :func:`advance_serial` and :func:`run_traced`.
 
     Consecutive RUNNING episodes at the same step go in groups of LANES_MIN .. LANES lanes
     (:func:`_advance_lanes`); fewer, and whatever a group hands back (its last LANES_MIN - 1
     lanes, and every finished run's final grid point t_N), go one at a time through
-    :func:`_advance_one`. The results do not depend on the grouping.
+    :func:`_advance_one`. The results do not depend on the grouping. ``rec``: a (N + 1, NREC)
+    buffer to record episode b0's trace into (b1 = b0 + 1), or (0, NREC) for none.
     """
-    if b1 - b0 < LANES_MIN:
-        _sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1)
-        return
-    rec = np.zeros((1, NREC))
+    bt = Batch(x, uh, acc, k, status, gains, gidx, ref, gust, cfg, icfg)
+    recording = rec.shape[0] > 0
     work = _work()
     rows = np.empty(LANES, dtype=np.int64)
-    W = np.empty((NW, LANES))
-    n = icfg[I_N]
+    GI = np.empty(LANES, dtype=np.int64)
+    S = np.empty(LANES, dtype=np.int64)
+    W = np.empty(NW * LANES)
     b = b0
     while b < b1:
         if status[b] != RUNNING:
             b += 1
             continue
-        nl = 1
-        rows[0] = b
-        e = b + 1
-        while e < b1 and nl < LANES and (status[e] != RUNNING or k[e] == k[b]):
-            if status[e] == RUNNING:
-                rows[nl] = e
-                nl += 1
-            e += 1
-        target = min(n, k[b] + nsteps)
+        nl, e = _group(status, k, b, b1, rows)
+        target = min(icfg[I_N], k[b] + nsteps)
         if nl >= LANES_MIN:
-            nl = _advance_lanes(x, uh, acc, k, status, gains, target - k[b], ref, gust, gidx,
-                                cfg, icfg, rows, nl, W)
+            nl = _advance_lanes(bt, target - k[b], rows, nl, W, GI, S)
         for ln in range(nl):  # to the target step, and the final grid point if it is t_N
-            r = rows[ln]
-            status[r], k[r] = _advance_one(x[r], uh[r], acc[r], k[r], gains[r], target - k[r],
-                                           ref, gust, gidx[r], cfg, icfg, rec, False, work)
+            _advance_one(bt, rows[ln], target - k[rows[ln]], rec, recording, work)
         b = e
-
-
-@njit(parallel=True, **_JIT)
-def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nchunks):
-    """Advance a batch of episodes by nsteps steps each, in parallel over ``nchunks`` chunks.
-
-    Call it with ``numba.set_parallel_chunksize(1)`` (as ``Simulator`` does) and chunks are
-    handed out one at a time, so a thread whose core is busy with another process takes fewer
-    of them; results never depend on the schedule.
-    """
-    nb = x.shape[0]
-    for ch in prange(nchunks):
-        b0 = (ch * nb) // nchunks
-        b1 = ((ch + 1) * nb) // nchunks
-        _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1)
-
-
-@njit(**_JIT)
-def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
-    """Same as :func:`advance` on the calling thread (lowest call overhead: the env's path)."""
-    _advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0, x.shape[0])
 
 
 @njit(**_JIT)
@@ -853,17 +1057,69 @@ def advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cf
     """:func:`advance_serial` without lanes: one episode after another through
     :func:`_advance_one` (the single env's path, and the baseline the tests and
     ``quadatt bench`` hold the lanes against)."""
-    _sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0, x.shape[0])
+    bt = Batch(x, uh, acc, k, status, gains, gidx, ref, gust, cfg, icfg)
+    rec = np.zeros((0, NREC))
+    recording = rec.shape[0] > 0  # False, but not a literal (numba would compile a version)
+    work = _work()
+    for b in range(x.shape[0]):
+        if status[b] == RUNNING:
+            _advance_one(bt, b, nsteps, rec, recording, work)
 
 
-@njit(**_JIT)
+_NO_REC = np.zeros((0, NREC))
+_POOLS: dict = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(nthreads: int) -> ThreadPoolExecutor:
+    """This process's thread pool of ``nthreads`` workers (a forked child makes its own)."""
+    key = (os.getpid(), nthreads)
+    with _POOLS_LOCK:
+        pool = _POOLS.get(key)
+        if pool is None:
+            pool = _POOLS[key] = ThreadPoolExecutor(nthreads, thread_name_prefix="quad-kernel")
+    return pool
+
+
+def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nchunks,
+            nthreads=None):
+    """Advance a batch of episodes by nsteps steps each, in ``nchunks`` chunks over
+    ``nthreads`` threads (default ``numba.get_num_threads()``).
+
+    Each chunk is one :func:`advance_range` call (compiled ``nogil``) on a thread pool that
+    hands the chunks out one at a time, so a thread whose core is busy with another process
+    takes fewer of them; results never depend on the schedule. (A Python pool rather than
+    ``numba.prange``: a parallel numba entry point would compile the whole kernel once more.)
+    """
+    if nthreads is None:
+        import numba
+
+        nthreads = numba.get_num_threads()
+    nb = x.shape[0]
+    cuts = [(ch * nb) // nchunks for ch in range(nchunks + 1)]
+
+    def chunk(ch):
+        advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg,
+                      cuts[ch], cuts[ch + 1], _NO_REC)
+
+    if nthreads <= 1 or nchunks <= 1:
+        for ch in range(nchunks):
+            chunk(ch)
+        return
+    for _ in _pool(nthreads).map(chunk, range(nchunks)):
+        pass
+
+
+def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
+    """Same as :func:`advance` on the calling thread."""
+    advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0,
+                  x.shape[0], _NO_REC)
+
+
 def run_traced(x, uh, acc, k, status, gains, ref, gust, gidx, cfg, icfg, rec):
     """Run one episode (row 0) to the end, recording the trace at every grid point into rec."""
-    work = _work()
-    st, kb = _advance_one(x[0], uh[0], acc[0], k[0], gains[0], icfg[I_N], ref, gust, gidx[0],
-                          cfg, icfg, rec, True, work)
-    status[0] = st
-    k[0] = kb
+    advance_range(x, uh, acc, k, status, gains, int(icfg[I_N]), ref, gust, gidx, cfg, icfg, 0, 1,
+                  rec)
 
 
 @njit(**_JIT)

@@ -359,12 +359,8 @@ class Simulator:
         if parallel is None:
             parallel = b > 1 and nthreads > 1
         if parallel:
-            old = numba.set_parallel_chunksize(1)
-            try:
-                K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
-                          st.gust, st.gidx, self.cfg, icfg, n_chunks(b, nthreads))
-            finally:
-                numba.set_parallel_chunksize(old)
+            K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
+                      st.gust, st.gidx, self.cfg, icfg, n_chunks(b, nthreads), nthreads)
         else:
             K.advance_serial(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
                              st.gust, st.gidx, self.cfg, icfg)
