@@ -420,9 +420,22 @@ def _flags(icfg):
 
 
 # --- one episode at a time ---------------------------------------------------------------------
+# work rows of _advance_one: stage s's slope (NX) then integrands (3 NQ) in row s (s < 4), then
+# the stage state, the stage torques u, the disturbance f and the step's gust torques
+WK_XS, WK_U, WK_F, WK_GV = 4, 5, 6, 7
+NWK = 8
+
+
 @njit(inline="always", **_JIT)
-def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
-    """Closed-loop derivative at time t (step kk, point pt); fills dx, integrands q, u, f.
+def _stage_h(s, dt):
+    """RK4 stage s's offset in time and its state's step from x: 0, dt/2, dt/2, dt."""
+    return 0.0 if s == 0 else (0.5 * dt if s < 3 else dt)
+
+
+@njit(inline="always", **_JIT)
+def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, wk, s, uo, fo):
+    """Closed-loop derivative at time t (step kk, point pt) into row s of wk (the slope in
+    columns 0 .. NX - 1, the integrands after them); also u, f.
 
     ``gv``: the step's gust torques, point ``pt`` channel ``c`` at ``3 pt + c`` (_gust_at).
     G: gain tuple of :func:`_gains` (offsets ``NG c + G_*``); P: physical constants (offsets
@@ -446,8 +459,8 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
                         gv[gp + 1], gv[gp + 2], P)
     for c in range(3):
         acc = a0 if c == 0 else (a1 if c == 1 else a2)
-        dx[X_ANGLE + c] = x[X_RATE + c]
-        dx[X_RATE + c] = acc
+        wk[s, X_ANGLE + c] = x[X_RATE + c]
+        wk[s, X_RATE + c] = acc
         b = P[P_B + c]
         f = acc - b * uo[c]  # true lumped disturbance, eq. (8)
         fo[c] = f
@@ -457,16 +470,16 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, dx, q, uo, fo):
         z2 = x[z + 1]
         z3 = x[z + 2]
         if obs == OBS_LESO:
-            dx[z], dx[z + 1], dx[z + 2] = _leso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
-                                                G[g + G_L1], G[g + G_L2], G[g + G_L3])
+            wk[s, z], wk[s, z + 1], wk[s, z + 2] = _leso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
+                                                         G[g + G_L1], G[g + G_L2], G[g + G_L3])
         else:
-            dx[z], dx[z + 1], dx[z + 2] = _eso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
-                                               G[g + G_L1], G[g + G_L2], G[g + G_L3],
-                                               P[P_ALPHA1], P[P_ALPHA2], P[P_DELTA])
-        o = NQ * c
-        (q[o + A_ITSE], q[o + A_ISE], q[o + A_IE], q[o + A_IAE], q[o + A_SF], q[o + A_SFH],
-         q[o + A_SFF], q[o + A_SFHFH], q[o + A_SFFH]) = _integrands(
-            t, ref[kk, pt, c, 0] - x[X_ANGLE + c], f, z3)
+            wk[s, z], wk[s, z + 1], wk[s, z + 2] = _eso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
+                                                        G[g + G_L1], G[g + G_L2], G[g + G_L3],
+                                                        P[P_ALPHA1], P[P_ALPHA2], P[P_DELTA])
+        o = NX + NQ * c
+        (wk[s, o + A_ITSE], wk[s, o + A_ISE], wk[s, o + A_IE], wk[s, o + A_IAE],
+         wk[s, o + A_SF], wk[s, o + A_SFH], wk[s, o + A_SFF], wk[s, o + A_SFHFH],
+         wk[s, o + A_SFFH]) = _integrands(t, ref[kk, pt, c, 0] - x[X_ANGLE + c], f, z3)
 
 
 @njit(inline="always", **_JIT)
@@ -522,94 +535,76 @@ def _state_status(x, ref, kk, cfg):
 
 
 @njit(inline="always", **_JIT)
-def _one_update(x, uh, acc, k, ref, gv, G, P, F, rk4, dt, work):
-    """The rest of one step of one episode after its first stage (slopes in work[0],
-    integrands in work[5]): RK4's stages 2-4 and the update of the state and the integrals,
-    or Euler's update. work rows: stage slopes k1..k4, stage state, stage integrands q1..q4,
-    u, f."""
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    q1, q2, q3, q4, uo, fo = work[5], work[6], work[7], work[8], work[9], work[10]
-    if not rk4:
-        for i in range(NX):
-            x[i] += dt * k1[i]
-        for c in range(3):
-            for j in range(NQ):
-                acc[NA * c + j] += dt * q1[NQ * c + j]
-        return
-    t = k * dt
-    h2 = 0.5 * dt
-    for i in range(NX):
-        xs[i] = x[i] + h2 * k1[i]
-    _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k2, q2, uo, fo)
-    for i in range(NX):
-        xs[i] = x[i] + h2 * k2[i]
-    _deriv(xs, t + h2, ref, k, 1, gv, G, P, F, uh, k3, q3, uo, fo)
-    for i in range(NX):
-        xs[i] = x[i] + dt * k3[i]
-    _deriv(xs, t + dt, ref, k, 2, gv, G, P, F, uh, k4, q4, uo, fo)
+def _one_update(x, acc, wk, stages, dt):
+    """The step's update of the state and of the integrals from the stages' rows of wk:
+    RK4 (:func:`_rk4_sum`, :func:`_rk4_end`) or Euler."""
     w = dt / 6.0
-    for i in range(NX):
-        x[i] = _rk4_end(x[i], _rk4_sum(_rk4_sum(k1[i], k2[i]), k3[i]), k4[i], w)
-    for c in range(3):
-        for j in range(NQ):
-            m = NQ * c + j
-            acc[NA * c + j] = _rk4_end(acc[NA * c + j], _rk4_sum(_rk4_sum(q1[m], q2[m]), q3[m]),
-                                       q4[m], w)
+    for i in range(NX + 3 * NQ):
+        a = i if i < NX else NA * ((i - NX) // NQ) + (i - NX) % NQ  # x, or acc's integral
+        v = x[i] if i < NX else acc[a]
+        if stages == 4:
+            v = _rk4_end(v, _rk4_sum(_rk4_sum(wk[0, i], wk[1, i]), wk[2, i]), wk[3, i], w)
+        else:
+            v += dt * wk[0, i]
+        if i < NX:
+            x[i] = v
+        else:
+            acc[a] = v
 
 
 @njit(**_JIT)
-def _advance_one(bt, b, nsteps, rec, recording, work):
+def _advance_one(bt, b, nsteps, rec, recording, wk):
     """Advance episode ``b`` of the batch ``bt`` by up to nsteps steps (its status and step
-    index written back); ``recording``: its trace at every grid point into ``rec``."""
+    index written back), then, at the horizon, evaluate the final grid point t_N (max|e|,
+    max|u|, TV(u), the trace); ``recording``: the trace at every grid point into ``rec``.
+    One stage loop, so that the loop body (and its compile time) holds one _deriv."""
     x, uh, acc, ref, cfg, icfg = bt.x[b], bt.uh[b], bt.acc[b], bt.ref, bt.cfg, bt.icfg
     n, hold, mode, gkind = icfg[I_N], icfg[I_HOLD], icfg[I_MODE], icfg[I_GUST]
     dt, gstep = cfg[C_DT], cfg[C_GUST_STEP]
-    rk4 = icfg[I_INTEG] == INTEG_RK4
+    stages = 4 if icfg[I_INTEG] == INTEG_RK4 else 1
     # scalar configuration as tuples: constants in registers inside the hot loop
-    G = _gains(bt.gains[b], cfg[C_GAMMA])
-    P = _consts(cfg)
-    F = _flags(icfg)
-    uo, fo, gv = work[9], work[10], work[11]
+    G, P, F = _gains(bt.gains[b], cfg[C_GAMMA]), _consts(cfg), _flags(icfg)
+    xs, uo, fo, gv = wk[WK_XS], wk[WK_U], wk[WK_F], wk[WK_GV]
     k = bt.k[b]
     kend = min(n, k + nsteps)
-    while k < kend:
+    while k < kend or k == n:
+        final = k == n  # t_N: the step n - 1's end point, stage 1 only
+        kk, pt0 = (n - 1, 2) if final else (k, 0)
         if mode == MODE_SAMPLED and k % hold == 0:  # digital controller: sample and hold
-            _held_law(x, ref, k, 0, G, P, F, uh)
+            _held_law(x, ref, kk, pt0, G, P, F, uh)
         for pt in range(3):
-            _gust_at(bt.gust, bt.gidx[b], gkind, gstep, dt, k, pt, gv, 3 * pt)
-        t = k * dt
-        _deriv(x, t, ref, k, 0, gv, G, P, F, uh, work[0], work[5], uo, fo)
-        _sample(acc, k, uo, ref[k, 0, 0, 0] - x[X_ANGLE], ref[k, 0, 1, 0] - x[X_ANGLE + 1],
-                ref[k, 0, 2, 0] - x[X_ANGLE + 2])
-        if recording:
-            _record(rec, k, t, ref, k, 0, x, fo, uo)
-        _one_update(x, uh, acc, k, ref, gv, G, P, F, rk4, dt, work)
+            _gust_at(bt.gust, bt.gidx[b], gkind, gstep, dt, kk, pt, gv, 3 * pt)
+        for s in range(stages):
+            h = _stage_h(s, dt)
+            for i in range(NX):
+                xs[i] = x[i] + h * wk[s - 1, i] if s > 0 else x[i]
+            _deriv(xs, k * dt + h, ref, kk, pt0 if s == 0 else (1 if s < 3 else 2), gv, G, P,
+                   F, uh, wk, s, uo, fo)
+            if s == 0:
+                _sample(acc, k, uo, ref[kk, pt0, 0, 0] - x[X_ANGLE],
+                        ref[kk, pt0, 1, 0] - x[X_ANGLE + 1], ref[kk, pt0, 2, 0] - x[X_ANGLE + 2])
+                if recording:
+                    _record(rec, k, k * dt, ref, kk, pt0, x, fo, uo)
+                if final:
+                    break
+        if final:
+            acc[A_TDIV] = n * dt
+            bt.status[b] = DONE
+            break
+        _one_update(x, acc, wk, stages, dt)
         k += 1
         # numerical guard, then the loss-of-control rule: either ends the run at t_k
         st = _state_status(x, ref, k - 1, cfg)
         if st != RUNNING:
             acc[A_TDIV] = k * dt
             bt.status[b] = st
-            bt.k[b] = k
-            return
+            break
     bt.k[b] = k
-    if k >= n:
-        # final grid point t_N: one more evaluation for max|e|, max|u|, TV(u) and the trace
-        if mode == MODE_SAMPLED and n % hold == 0:
-            _held_law(x, ref, n - 1, 2, G, P, F, uh)
-        _gust_at(bt.gust, bt.gidx[b], gkind, gstep, dt, n - 1, 2, gv, 6)
-        _deriv(x, n * dt, ref, n - 1, 2, gv, G, P, F, uh, work[0], work[5], uo, fo)
-        _sample(acc, n, uo, ref[n - 1, 2, 0, 0] - x[X_ANGLE], ref[n - 1, 2, 1, 0] - x[X_ANGLE + 1],
-                ref[n - 1, 2, 2, 0] - x[X_ANGLE + 2])
-        if recording:
-            _record(rec, n, n * dt, ref, n - 1, 2, x, fo, uo)
-        acc[A_TDIV] = n * dt
-        bt.status[b] = DONE
 
 
 @njit(**_JIT)
 def _work():
-    return np.zeros((12, NX + 3 * NQ))
+    return np.zeros((NWK, NX + 3 * NQ))
 
 
 # --- episode lanes ---------------------------------------------------------------------------
@@ -760,11 +755,12 @@ def _lane_gust(W, nl, gust, GI, kk, pt, dt, gkind, gstep):
                 W[o + ln] = gust[GI[ln], j, c]
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _lane_law(W, nl, refp, P, F):
     """:func:`_law` for every lane, from the stage's state into rows L_U (unclamped); one loop
     per controller (and shape function) so that no loop branches on a flag. ``refp``: the
-    reference at the stage's point, ``ref[kk, pt]``."""
+    reference at the stage's point, ``ref[kk, pt]``. A call (from :func:`_lane_deriv` and the
+    sampled law): one compiled body."""
     ctrl, sig_mode, fast = F[F_CTRL], F[F_SIG], F[F_FAST] == 1
     for c in range(3):
         r, rd, rdd = refp[c, 0], refp[c, 1], refp[c, 2]
@@ -906,30 +902,25 @@ def _lane_step(W, GI, nl, kk, bt, P, F):
     """Step kk of every lane (as :func:`_advance_one`'s loop body, up to the status)."""
     icfg, dt, gstep, gust, ref = bt.icfg, bt.cfg[C_DT], bt.cfg[C_GUST_STEP], bt.gust, bt.ref
     gkind = icfg[I_GUST]
-    rk4 = icfg[I_INTEG] == INTEG_RK4
-    t = kk * dt
-    h2 = 0.5 * dt
+    stages = 4 if icfg[I_INTEG] == INTEG_RK4 else 1
     _lane_copy(W, nl, L_XS, L_X)
     if F[F_MODE] == MODE_SAMPLED and kk % icfg[I_HOLD] == 0:  # sample and hold
         _lane_law(W, nl, ref[kk, 0], P, F)
         for c in range(3):
             _lane_copy_row(W, nl, _row(c, L_UH), _row(c, L_U))
-    _lane_gust(W, nl, gust, GI, kk, 0, dt, gkind, gstep)
-    _lane_deriv(W, nl, t, ref[kk, 0], P, F)
-    _lane_sample(W, nl, kk, ref)
-    if rk4:
-        _lane_sums(W, nl, True)
-        _lane_stage(W, nl, h2)
-        _lane_gust(W, nl, gust, GI, kk, 1, dt, gkind, gstep)
-        _lane_deriv(W, nl, t + h2, ref[kk, 1], P, F)
-        _lane_sums(W, nl, False)
-        _lane_stage(W, nl, h2)
-        _lane_deriv(W, nl, t + h2, ref[kk, 1], P, F)
-        _lane_sums(W, nl, False)
-        _lane_stage(W, nl, dt)
-        _lane_gust(W, nl, gust, GI, kk, 2, dt, gkind, gstep)
-        _lane_deriv(W, nl, t + dt, ref[kk, 2], P, F)
-    _lane_update(W, nl, rk4, dt)
+    for s in range(stages):
+        pt = 0 if s == 0 else (1 if s < 3 else 2)
+        h = _stage_h(s, dt)
+        if s > 0:
+            _lane_stage(W, nl, h)
+        if s != 2:  # stages 2 and 3 share the midpoint
+            _lane_gust(W, nl, gust, GI, kk, pt, dt, gkind, gstep)
+        _lane_deriv(W, nl, kk * dt + h, ref[kk, pt], P, F)
+        if s == 0:
+            _lane_sample(W, nl, kk, ref)
+        if s < stages - 1:
+            _lane_sums(W, nl, s == 0)
+    _lane_update(W, nl, stages == 4, dt)
 
 
 @njit(inline="always", **_JIT)
