@@ -5,9 +5,9 @@ The baseline is :func:`kernel.advance_sequential`, which runs every episode thro
 configuration family the lanes handle (NFTSMC fast path with tanh and sign, the general pow
 path, SMC, LADRC, LESO and ESO, RK4 and Euler, continuous, sampled and torque modes, torque
 limits, every gust kind), with runs that lose control or diverge inside a group, with episodes
-resumed in chunks, with groups split by different steps, and over parallel chunks.
+resumed in chunks, with groups split by different steps, over chunks on a thread pool, and
+through ``run_traced`` (the same compiled entry point, recording).
 """
-import numba
 import numpy as np
 import pytest
 
@@ -114,19 +114,37 @@ def test_lanes_split_by_step_and_torque_mode():
 
 
 def test_parallel_chunks_equal_serial():
+    """advance: chunks over a thread pool, any number of chunks and threads, the same numbers."""
     sim = Simulator(SimConfig(horizon=1.0))
     gains = _batch(sim, 100, seed=2)
     seeds = list(range(100))
     one = _run(sim, gains, seeds, K.advance_sequential)
-    for nchunks in (1, 3, 8):
+    for nchunks, nthreads in ((1, 2), (3, 2), (8, 2), (8, 3), (5, 1)):
         st = sim.reset_batch(gains, seeds)
-        old = numba.set_parallel_chunksize(1)
-        try:
-            K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, sim.config.n_steps,
-                      sim.ref, st.gust, st.gidx, sim.cfg, sim.icfg, nchunks)
-        finally:
-            numba.set_parallel_chunksize(old)
+        K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, sim.config.n_steps, sim.ref,
+                  st.gust, st.gidx, sim.cfg, sim.icfg, nchunks, nthreads)
         _assert_same(st, one)
+
+
+def test_traced_run_is_the_batch_run():
+    """run_traced (the same entry point, recording) gives the numbers of the batch, lost runs
+    included, and records every grid point it reached."""
+    sim = Simulator(SimConfig(horizon=3.0, torque_limit="paper"))
+    gains = _batch(sim, 40, seed=3)
+    one = _run(sim, gains, list(range(40)), K.advance_sequential)
+    ended = np.flatnonzero(one.status != K.DONE)[:6]
+    assert ended.size == 6
+    for b in [0, 1, 2, *ended]:
+        st = sim.reset_batch(gains[b:b + 1], [b])
+        rec = np.full((sim.config.n_steps + 1, K.NREC), np.nan)
+        K.run_traced(st.x, st.uh, st.acc, st.k, st.status, st.gains, sim.ref, st.gust, st.gidx,
+                     sim.cfg, sim.icfg, rec)
+        for f in FIELDS:
+            np.testing.assert_array_equal(getattr(st, f)[0], getattr(one, f)[b], err_msg=f)
+        kb = int(st.k[0])
+        last = kb if st.status[0] == K.DONE else kb - 1  # t_N is recorded, a lost step not
+        assert np.all(np.isfinite(rec[:last + 1])) and np.all(np.isnan(rec[last + 1:]))
+        np.testing.assert_array_equal(rec[:last + 1, K.R_T], np.arange(last + 1) * 1e-3)
 
 
 def test_chunking_keeps_lane_groups():
