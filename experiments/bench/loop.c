@@ -7,7 +7,10 @@
  * (gain-derived constants 3 w_o, 3 w_o^2, w_o^3, 1/(beta gamma), 1/b, 1/I hoisted out of the
  * loop, multiplications by reciprocals as in the kernel), so that, compiled without
  * floating-point contraction (-ffp-contract=off; numba does not fuse either), the results
- * equal the kernel's to rounding; tanh and sqrt are libm's (math.h).
+ * equal the kernel's to rounding. sqrt is libm's (math.h); tanh is libm's as a C programmer
+ * would write it (the speed baseline of `quadatt bench`), or, compiled with -DQUAD_OWN_TANH,
+ * the kernel's own (kernel._tanh, operation by operation), with which the results equal the
+ * kernel's to the last bit (tests/test_c_loop.py).
  *
  * Layouts (float64, C order), as in kernel.py:
  *   ref   (N, 3, 3, 3)  [step, point, channel, (r, r_dot, r_ddot)]
@@ -19,6 +22,8 @@
  * Returns the status (0 running, 1 done, 2 diverged); *kout = step index reached.
  */
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 #define NX 15
 #define NA 12
@@ -40,6 +45,37 @@ typedef struct {
 #define REF(L, k, pt, c, j) ((L)->ref[(((long)(k) * 3 + (pt)) * 3 + (c)) * 3 + (j)])
 #define GUST(L, k, pt, c) ((L)->gust[((long)(k) * 3 + (pt)) * 3 + (c)])
 
+#ifdef QUAD_OWN_TANH
+/* kernel._tanh: tanh(x) = (e^y - 1) / (e^y + 1), y = 2|x|, e^y = 2^k e^r, e^r from fdlibm's
+ * rational form; the constants and the order of operations are the kernel's. */
+static inline double own_tanh(double x)
+{
+    double y = 2.0 * fabs(x);
+    y = y > 40.0 ? 40.0 : y;
+    double sh = y * 1.44269504088896338700e+00 + 6755399441055744.0;
+    double kf = sh - 6755399441055744.0;
+    double r = (y - kf * 6.93147180369123816490e-01) - kf * 1.90821492927058770002e-10;
+    double t = r * r;
+    double t2 = t * t;
+    double rr = t * ((1.66666666666666019037e-01 + t * -2.77777777770155933842e-03)
+                     + t2 * ((6.61375632143793436117e-05 + t * -1.65339022054652515390e-06)
+                             + t2 * 4.13813679705723846039e-08));
+    uint64_t bits;
+    memcpy(&bits, &sh, sizeof bits);
+    bits = (bits + 1023) << 52;
+    double s;
+    memcpy(&s, &bits, sizeof s);
+    double sm = s - 1.0;
+    double sp = s + 1.0;
+    double num = 2.0 * sm + (r * sp + rr * sm);
+    double den = 2.0 * sp + (r * sm + rr * sp);
+    return copysign(num / den, x);
+}
+#define TANH own_tanh
+#else
+#define TANH tanh
+#endif
+
 /* _law, NFTSMC branch, fast sqrt path, tanh */
 static inline double law(const loop_t *L, int c, double z1, double z2, double z3,
                          double r, double rd, double rdd)
@@ -50,11 +86,11 @@ static inline double law(const loop_t *L, int c, double z1, double z2, double z3
     double ed = rd - z2;
     double aed = fabs(ed);
     double sq = sqrt(aed);
-    double th = tanh(ed);
+    double th = TANH(ed);
     double sig_g = aed * sq * th;
     double sig_2g = sq * th;
     double s = e + beta * sig_g;
-    double sig_p = sqrt(fabs(s)) * tanh(s);
+    double sig_p = sqrt(fabs(s)) * TANH(s);
     double u_e = sig_2g * G[7] + rdd - z3;
     double u_r = G[5] * s + G[6] * sig_p;
     return (u_e + u_r) * L->inv_b[c];
