@@ -19,7 +19,7 @@ TARGETED = ("afoa", "afoa-scaled", "foa", "foa-direct", "iga", "random", "sobol"
 
 
 def optimizer_rows(episode_seconds: float | None, repeats: int) -> list[dict]:
-    from optimizers.bench import overhead_rows
+    from .overhead import overhead_rows
 
     names = ["afoa", "afoa-scaled", "foa", "foa-direct", "iga", "random", "sobol", "de", "cmaes",
              "cmaes-ipop", "one-plus-one-es"]

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from optimizers.bench import overhead_rows
-from optimizers.bias import main as bias_main
-from optimizers.bias import structural_bias
+from experiments.bench.bias import main as bias_main
+from experiments.bench.bias import structural_bias
+from experiments.bench.overhead import overhead_rows
 
 
 def test_foa_is_biased_towards_a_corner_and_random_is_not():

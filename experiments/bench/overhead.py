@@ -1,7 +1,8 @@
 """Optimizer overhead per evaluation (ask + tell; the objective excluded).
 
 Costs are precomputed random numbers, so only the optimizer's own work is timed.
-``python -m optimizers.bench [--dim D] [--budget N] [--repeats R] [names...]`` prints a table.
+``python -m experiments.bench.overhead [--dim D] [--budget N] [--repeats R] [names...]``
+prints a table.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import time
 
 import numpy as np
 
-from .registry import available, make
+from optimizers import available, make
 
 __all__ = ["overhead_rows", "main"]
 
@@ -58,7 +59,7 @@ def overhead_rows(dim: int = 12, budget: int = 2000, names=None, repeats: int = 
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m optimizers.bench")
+    ap = argparse.ArgumentParser(prog="python -m experiments.bench.overhead")
     ap.add_argument("names", nargs="*")
     ap.add_argument("--dim", type=int, default=12)
     ap.add_argument("--budget", type=int, default=2000)

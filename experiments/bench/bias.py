@@ -6,7 +6,7 @@ uniformly in the cube: mean normalised position 0.5 and a small Kolmogorov-Smirn
 the pooled coordinates from ``U(0, 1)`` (Kononova et al. 2015, "Structural bias in
 population-based algorithms").
 
-``python -m optimizers.bias [--budget N] [--seeds S] [--dim D] [names...]`` prints a table
+``python -m experiments.bench.bias [--budget N] [--seeds S] [--dim D] [names...]`` prints a table
 for every registered optimizer (or the names given).
 """
 
@@ -19,8 +19,7 @@ from typing import Iterable
 import numpy as np
 from scipy import stats
 
-from .base import minimize
-from .registry import available, make
+from optimizers import available, make, minimize
 
 __all__ = ["structural_bias", "main"]
 
@@ -51,7 +50,7 @@ def structural_bias(name: str, dim: int = 12, budget: int = 1000,
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m optimizers.bias",
+    ap = argparse.ArgumentParser(prog="python -m experiments.bench.bias",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("names", nargs="*", help="optimizers (default: all registered)")
     ap.add_argument("--dim", type=int, default=12)

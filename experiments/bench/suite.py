@@ -9,7 +9,7 @@ Functions (``d``-dimensional, minimum 0), searched in the unit cube through
 * ``rosenbrock``  ``sum 100 (z_{i+1} - z_i^2)^2 + (1 - z_i)^2``,    ``z = x - x_opt + 1``
 * ``rastrigin``   ``10 d + sum z_i^2 - 10 cos(2 pi z_i)``
 
-``python -m optimizers.suite --budget 2000 --seeds 10 --dim 10 [names...]`` prints a markdown
+``python -m experiments.bench.suite --budget 2000 --seeds 10 --dim 10 [names...]`` prints a markdown
 table (one row per optimizer, one column per function: median [IQR] of the best cost after the
 budget, over seeds ``0..S-1``). ``--jsonl FILE`` appends one JSON line per run (so slow
 optimizers can run in separate chunks), ``--table FILE...`` prints the table from such files.
@@ -25,8 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from .base import minimize
-from .registry import available, make
+from optimizers import available, make, minimize
 
 __all__ = ["FUNCTIONS", "x_opt", "run_one", "table", "main"]
 
@@ -102,7 +101,7 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m optimizers.suite",
+    ap = argparse.ArgumentParser(prog="python -m experiments.bench.suite",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("names", nargs="*", help="optimizers (default: all registered)")
     ap.add_argument("--dim", type=int, default=10)
