@@ -1,9 +1,20 @@
 """`quadatt bench`: every speed figure of the project, as ratios against baselines measured in
 the same command (machines here are shared and noisy: medians and ratios, never one time).
 
-Sections: ``kernel`` (single episode, batches of 20 and 1000, the plain-Python reference,
-scipy's solve_ivp, an equivalent C -O3 loop), ``env`` (single env vs CartPole-v1, vector env vs
-the batch kernel), ``optimizers`` (ask + tell overhead per evaluation vs one simulated episode).
+Sections (:data:`SECTIONS`, each a function ``(quick) -> list of cases``): ``kernel`` (single
+episode, batches, lanes against one at a time and against the scalar C loop, the plain-Python
+reference, scipy's solve_ivp, the C -O3 loop), ``env`` (single env vs CartPole-v1, vector env
+vs the batch kernel, vector env memory and make time), ``optimizers`` (ask + tell overhead per
+evaluation vs one simulated episode). All cases of one command run in one interleaved timer
+(:func:`experiments.bench.timer.measure`).
+
+Adding a row is adding a :class:`~experiments.bench.timer.Case` to a section's list; adding a
+section is one entry in :data:`SECTIONS`. Rows planned next take that shape: an ``rl`` section
+with "SB3 PPO collection steps/s, native-vector-env adapter vs DummyVecEnv (64 envs)" (a
+``speedup`` case whose subject and baseline each collect a fixed number of steps, ``per`` =
+steps, unit ``steps/s``), and a ``plan`` section with "quick plan cold and warm" (subject: a
+``quadatt leaderboard --plan quick`` subprocess, its ``before`` hook giving a cold run an empty
+``NUMBA_CACHE_DIR`` and a fresh store; baseline: the warm run).
 """
 from __future__ import annotations
 
@@ -12,50 +23,43 @@ import sys
 
 from .table import print_rows
 
-SECTIONS = ("kernel", "env", "optimizers")
-# optimizers held to the 100 us/eval overhead target (the batch-1 and library-backed ones
-# are reported, not targeted)
-TARGETED = ("afoa", "afoa-scaled", "foa", "foa-direct", "iga", "random", "sobol", "de")
+
+def _kernel(quick: bool) -> list:
+    from .kernel import kernel_cases
+
+    return kernel_cases(quick)
 
 
-def optimizer_rows(episode_seconds: float | None, repeats: int) -> list[dict]:
-    from .overhead import overhead_rows
+def _env(quick: bool) -> list:
+    from .env import env_cases
 
-    names = ["afoa", "afoa-scaled", "foa", "foa-direct", "iga", "random", "sobol", "de", "cmaes",
-             "cmaes-ipop", "one-plus-one-es"]
-    rows = []
-    for r in overhead_rows(dim=12, budget=2000, names=names, repeats=repeats):
-        us = float(r["us_per_eval"])
-        row = {"name": f"optimizer overhead {r['name']} (ask+tell, d=12, budget 2000)",
-               "value": us, "unit": "us/eval",
-               "target": 100.0 if r["name"] in TARGETED else None}
-        if episode_seconds:
-            row["baseline"] = f"1 episode = {episode_seconds * 1e6:.4g} us"
-            row["ratio"] = us * 1e-6 / episode_seconds  # share of one episode's cost
-        if row["target"]:
-            row["ok"] = us <= 100.0
-        rows.append(row)
-    return rows
+    return env_cases()
 
 
-def run_bench(sections=SECTIONS, repeats: int = 5, quick: bool = False) -> list[dict]:
-    rows: list[dict] = []
-    episode = None
-    if "kernel" in sections:
-        from .kernel import kernel_rows
+def _optimizers(quick: bool) -> list:
+    from .kernel import KernelBench
+    from .overhead import optimizer_cases
 
-        for r in kernel_rows(repeats=repeats, quick=quick, verbose=False):
-            rows.append({"section": "kernel", **r})
-            if episode is None and r["name"].startswith("kernel: 1 episode"):
-                episode = float(r["value"]) * 1e-3  # ms/episode -> s
-    if "env" in sections:
-        from .env import env_rows
+    return optimizer_cases(KernelBench(quick).episode())
 
-        rows += [{"section": "env", **r} for r in env_rows(repeats=repeats)]
-    if "optimizers" in sections:
-        rows += [{"section": "optimizers", **r}
-                 for r in optimizer_rows(episode, repeats=max(3, repeats // 2))]
-    return rows
+
+SECTIONS = {"kernel": _kernel, "env": _env, "optimizers": _optimizers}
+
+
+def run_bench(sections=tuple(SECTIONS), repeats: int = 5, quick: bool = False,
+              say=print) -> list[dict]:
+    """The rows of ``sections`` (``quick``: at most 3 repetitions, fewer, shorter cases)."""
+    from .timer import measure
+
+    cases, owner = [], []
+    for s in sections:
+        got = SECTIONS[s](quick)
+        cases += got
+        owner += [s] * len(got)
+    section = {c.key: s for c, s in zip(cases, owner)}
+    rows = measure(cases, repeats=min(repeats, 3) if quick else repeats, quick=quick, say=say)
+    keys = [c.key for c in cases if c.quick or not quick]
+    return [{"section": section[k], **r} for k, r in zip(keys, rows)]
 
 
 def add_parser(sub):
@@ -76,7 +80,8 @@ def run(args) -> int:
         print(f"quadatt bench: error: sections must be among {list(SECTIONS)} and repeats >= 1, "
               f"got {args.only!r}, {args.repeats}", file=sys.stderr)
         return 2
-    rows = run_bench(sections, repeats=args.repeats, quick=args.quick)
+    rows = run_bench(sections, repeats=args.repeats, quick=args.quick,
+                     say=lambda m: print(m, file=sys.stderr))  # progress; the table on stdout
     print_rows(rows)
     if args.json:
         with open(args.json, "w") as fh:
