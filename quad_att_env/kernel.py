@@ -619,10 +619,10 @@ def _work():
 # length a compile-time constant and every loop touching one channel's rows (or named rows of
 # all three), any two rows a loop reads and writes lie a constant multiple of LANES apart, so
 # LLVM proves the loop free of overlap and needs no run-time alias checks.
-LANES = 32
-# below LANES_MIN lanes a group runs slower than one episode at a time (the loops run their
-# scalar remainders): measured 0.56x at 2 lanes, 0.87x at 4, 1.13x at 8 (one thread, batch = group)
-LANES_MIN = 8
+LANES = 64  # a multiple of 4 (see _lane_pad)
+# below LANES_MIN lanes a group runs slower than one episode at a time: measured (one thread,
+# batch = group, CPU time) 0.55x at 2 lanes, 0.64x at 3, 1.1-1.2x at 4, 1.9-2.0x at 8
+LANES_MIN = 4
 NXC = 5  # a channel's state in a lane block: angle, rate, z1, z2, z3
 L_X = 0  # the state (NXC rows)
 L_XS = L_X + NXC  # the stage's state
@@ -974,6 +974,19 @@ def _lane_retire(bt, W, GI, S, rows, nl, kk):
 
 
 @njit(inline="always", **_JIT)
+def _lane_pad(W, GI, nl):
+    """Lanes nl .. up to the next multiple of 4 become copies of lane 0 (their numbers are
+    never stored), so that the lane loops run whole vectors and no scalar remainder; returns
+    that count."""
+    npad = (nl + 3) // 4 * 4
+    for ln in range(nl, npad):
+        for i in range(NW):
+            W[i * LANES + ln] = W[i * LANES]
+        GI[ln] = GI[0]
+    return npad
+
+
+@njit(inline="always", **_JIT)
 def _advance_lanes(bt, nsteps, rows, nl, W, GI, S):
     """Advance episodes ``rows[:nl]`` (RUNNING, all at the same step) by up to nsteps steps in
     lockstep; a lane whose run ends leaves the group at once (its row written back, the last
@@ -984,11 +997,13 @@ def _advance_lanes(bt, nsteps, rows, nl, W, GI, S):
     kk = bt.k[rows[0]]
     kend = min(bt.icfg[I_N], kk + nsteps)
     _lane_load(bt, rows, nl, W, GI)
+    npad = _lane_pad(W, GI, nl)
     while kk < kend and nl >= LANES_MIN:
-        _lane_step(W, GI, nl, kk, bt, P, F)
+        _lane_step(W, GI, npad, kk, bt, P, F)
         kk += 1
         if _lane_status(W, S, nl, bt.ref, kk - 1, bt.cfg) > 0:
             nl = _lane_retire(bt, W, GI, S, rows, nl, kk)
+            npad = _lane_pad(W, GI, nl)
     for ln in range(nl):
         _lane_store(bt, W, ln, rows[ln])
         bt.k[rows[ln]] = kk
@@ -998,12 +1013,16 @@ def _advance_lanes(bt, nsteps, rows, nl, W, GI, S):
 # --- entry points ----------------------------------------------------------------------------
 @njit(inline="always", **_JIT)
 def _group(status, k, b, b1, rows):
-    """Up to LANES RUNNING episodes from b on (b RUNNING) at b's step, skipping finished ones,
-    into rows; returns (their number, the index after the last one looked at)."""
+    """RUNNING episodes from b on (b RUNNING) at b's step, skipping finished ones, into rows:
+    up to LANES of them, fewer when that evens out the groups of the rows left (66 rows and
+    64 lanes: 33 and 33, not 64 and 2 one at a time). Returns (their number, the index after
+    the last one looked at)."""
+    ngroups = (b1 - b + LANES - 1) // LANES
+    cap = (b1 - b + ngroups - 1) // ngroups
     nl = 1
     rows[0] = b
     e = b + 1
-    while e < b1 and nl < LANES and (status[e] != RUNNING or k[e] == k[b]):
+    while e < b1 and nl < cap and (status[e] != RUNNING or k[e] == k[b]):
         if status[e] == RUNNING:
             rows[nl] = e
             nl += 1

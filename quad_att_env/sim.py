@@ -403,13 +403,14 @@ class Simulator:
 def n_chunks(b: int, nthreads: int) -> int:
     """How many chunks :func:`kernel.advance` splits b episodes into on nthreads threads.
 
-    Up to 4 per thread, handed out dynamically, so that a core shared with another process
-    takes fewer of them; but while every thread can have a chunk of at least ``LANES_MIN``
-    episodes, chunks are kept at least ``LANES`` long (or one per thread), so that the kernel
-    can run them in lanes. Results never depend on the chunking.
+    While every thread can have a chunk of at least ``LANES_MIN`` episodes (so that the
+    kernel runs them in lanes), a multiple of nthreads: one chunk per thread, or up to 4 per
+    thread of at least ``LANES`` episodes each, handed out dynamically so that a core shared
+    with another process takes fewer of them. Fewer episodes: up to 4 chunks per thread.
+    Results never depend on the chunking.
     """
     if b >= K.LANES_MIN * nthreads:
-        return max(nthreads, min(4 * nthreads, b // K.LANES))
+        return nthreads * max(1, min(4, b // (K.LANES * nthreads)))
     return max(1, min(b, 4 * nthreads))
 
 

@@ -65,9 +65,9 @@ def _assert_same(a, b):
 @pytest.mark.parametrize("name", sorted(CONFIGS))
 def test_lanes_equal_one_at_a_time(name):
     sim = Simulator(SimConfig(horizon=2.0, **CONFIGS[name]))
-    assert 45 - K.LANES >= K.LANES_MIN  # two groups really run in lanes
-    gains = _batch(sim, 45)  # one group of 32, one of 13
-    seeds = list(range(45))
+    b = K.LANES + 13  # two groups, of sizes no multiple of 4 (padded lanes)
+    gains = _batch(sim, b)
+    seeds = list(range(b))
     lanes = _run(sim, gains, seeds, K.advance_serial)
     one = _run(sim, gains, seeds, K.advance_sequential)
     _assert_same(lanes, one)
@@ -76,7 +76,7 @@ def test_lanes_equal_one_at_a_time(name):
 
 def test_lanes_with_losses_inside_a_group_and_resumed_chunks():
     sim = Simulator(SimConfig(horizon=3.0, torque_limit="paper"))
-    gains = _batch(sim, 40, seed=3)  # groups of 32 and 8
+    gains = _batch(sim, 40, seed=3)  # one group that loses lanes at different steps
     seeds = [s % 7 for s in range(40)]  # shared gust rows
     chunks = (1, 7, 333, 1000, 1659)  # sums to N = 3000
     lanes = _run(sim, gains, seeds, K.advance_serial, chunks)
@@ -151,7 +151,9 @@ def test_chunking_keeps_lane_groups():
     assert n_chunks(20, 2) == 2  # two groups of 10 lanes
     assert n_chunks(64, 2) == 2
     assert n_chunks(1000, 2) == 8
-    assert n_chunks(10, 2) == 8  # too few for lanes: small chunks, handed out dynamically
+    assert n_chunks(200, 2) == 2 and n_chunks(260, 2) == 4  # whole multiples of the threads
+    assert n_chunks(10, 2) == 2
+    assert n_chunks(6, 2) == 6  # too few for lanes: small chunks, handed out dynamically
     assert n_chunks(1, 4) == 1
     for b in range(1, 300, 7):
         for t in (1, 2, 4, 8):
