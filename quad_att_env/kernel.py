@@ -624,12 +624,13 @@ LANES = 64  # a multiple of 4 (see _lane_pad)
 # batch = group, CPU time) 0.55x at 2 lanes, 0.64x at 3, 1.1-1.2x at 4, 1.9-2.0x at 8
 LANES_MIN = 4
 NXC = 5  # a channel's state in a lane block: angle, rate, z1, z2, z3
+# how a stage's integrands enter the integrals (_lane_integrands)
+FOLD_FIRST, FOLD_MID, FOLD_LAST, FOLD_EULER = 0, 1, 2, 3
 L_X = 0  # the state (NXC rows)
 L_XS = L_X + NXC  # the stage's state
 L_KS = L_XS + NXC  # the stage's slope
 L_KSUM = L_KS + NXC  # the RK4 sum of the slopes so far (k1 + 2 k2 + 2 k3)
-L_QS = L_KSUM + NXC  # the stage's integrands (NQ rows)
-L_QSUM = L_QS + NQ
+L_QSUM = L_KSUM + NXC  # the RK4 sum of the integrands so far (NQ rows)
 L_ACC = L_QSUM + NQ  # the channel's NA accumulators, then u_prev
 L_UPREV = L_ACC + NA
 L_G = L_UPREV + 1  # the channel's gain tuple (NG rows)
@@ -694,48 +695,31 @@ def _lane_copy(W, nl, dst, src):
 
 
 @njit(inline="always", **_JIT)
-def _lane_stage(W, nl, h):
-    """The next stage's state x + h k from the last stage's slope (as :func:`_one_update`)."""
+def _lane_stage(W, nl, h, first):
+    """The next stage's state x + h k from the last stage's slope k (as :func:`_advance_one`),
+    and the RK4 sum of the slopes: k after the first stage, plus 2 k after a midpoint stage
+    (:func:`_rk4_sum`)."""
     for c in range(3):
         for i in range(NXC):
-            x = _row(c, L_X + i)
-            xs = _row(c, L_XS + i)
-            ks = _row(c, L_KS + i)
+            x, xs = _row(c, L_X + i), _row(c, L_XS + i)
+            ks, ksum = _row(c, L_KS + i), _row(c, L_KSUM + i)
             for ln in range(nl):
-                W[xs + ln] = W[x + ln] + h * W[ks + ln]
-
-
-@njit(inline="always", **_JIT)
-def _lane_sums(W, nl, first):
-    """The RK4 sums of the slopes and integrands after a stage: the first stage's, or plus a
-    midpoint stage's (:func:`_rk4_sum`)."""
-    for c in range(3):
-        for i in range(NXC + NQ):  # the slope rows, then the integrand rows (L_QS follows)
-            f = L_KS + i if i < NXC else L_QS + i - NXC
-            s = L_KSUM + i if i < NXC else L_QSUM + i - NXC
-            kr = _row(c, f)
-            sr = _row(c, s)
-            if first:
-                for ln in range(nl):
-                    W[sr + ln] = W[kr + ln]
-            else:
-                for ln in range(nl):
-                    W[sr + ln] = _rk4_sum(W[sr + ln], W[kr + ln])
+                k = W[ks + ln]
+                W[xs + ln] = W[x + ln] + h * k
+                W[ksum + ln] = k if first else _rk4_sum(W[ksum + ln], k)
 
 
 @njit(inline="always", **_JIT)
 def _lane_update(W, nl, rk4, dt):
-    """The step's update of the state and the integrals from the sums (:func:`_rk4_end`),
-    or Euler's from the one stage."""
+    """The step's update of the state from the last stage's slope and the sum of the others
+    (:func:`_rk4_end`), or Euler's from the one stage."""
     w = dt / 6.0
     for c in range(3):
-        for i in range(NXC + NQ):
-            x = _row(c, L_X + i if i < NXC else L_ACC + i - NXC)
-            ks = _row(c, L_KS + i if i < NXC else L_QS + i - NXC)
-            s = _row(c, L_KSUM + i if i < NXC else L_QSUM + i - NXC)
+        for i in range(NXC):
+            x, ks, ksum = _row(c, L_X + i), _row(c, L_KS + i), _row(c, L_KSUM + i)
             if rk4:
                 for ln in range(nl):
-                    W[x + ln] = _rk4_end(W[x + ln], W[s + ln], W[ks + ln], w)
+                    W[x + ln] = _rk4_end(W[x + ln], W[ksum + ln], W[ks + ln], w)
             else:
                 for ln in range(nl):
                     W[x + ln] += dt * W[ks + ln]
@@ -851,33 +835,45 @@ def _lane_observer(W, nl, obs, P):
 
 
 @njit(inline="always", **_JIT)
-def _lane_integrands(W, nl, t, refp, P):
-    """The stage's integrands (:func:`_integrands`) of every lane into rows L_QS."""
+def _lane_integrands(W, nl, t, refp, P, fold, dt):
+    """The stage's integrands (:func:`_integrands`) of every lane, folded into the integrals
+    at once (as :func:`_advance_one`'s update): FOLD_FIRST, FOLD_MID into the RK4 sum rows
+    L_QSUM (q, or the sum plus 2 q), FOLD_LAST and FOLD_EULER into the accumulators."""
+    w = dt / 6.0 if fold == FOLD_LAST else dt
     for c in range(3):
         b = P[P_B + c]
         r = refp[c, 0]
         y, z3, a, u = _row(c, L_XS), _row(c, L_XS + 4), _row(c, L_KS + 1), _row(c, L_U)
-        q = _row(c, L_QS)
-        L = LANES
-        for ln in range(nl):
-            (W[q + ln], W[q + L + ln], W[q + 2 * L + ln], W[q + 3 * L + ln], W[q + 4 * L + ln],
-             W[q + 5 * L + ln], W[q + 6 * L + ln], W[q + 7 * L + ln], W[q + 8 * L + ln]) = \
-                _integrands(t, r - W[y + ln], W[a + ln] - b * W[u + ln], W[z3 + ln])  # eq. (8)
+        qsum, acc = _row(c, L_QSUM), _row(c, L_ACC)
+        if fold == FOLD_FIRST or fold == FOLD_MID:
+            for ln in range(nl):
+                q = _integrands(t, r - W[y + ln], W[a + ln] - b * W[u + ln], W[z3 + ln])  # (8)
+                for j in range(NQ):
+                    o = j * LANES + ln
+                    W[qsum + o] = q[j] if fold == FOLD_FIRST else _rk4_sum(W[qsum + o], q[j])
+        else:
+            for ln in range(nl):
+                q = _integrands(t, r - W[y + ln], W[a + ln] - b * W[u + ln], W[z3 + ln])
+                for j in range(NQ):
+                    o = j * LANES + ln
+                    W[acc + o] = (_rk4_end(W[acc + o], W[qsum + o], q[j], w)
+                                  if fold == FOLD_LAST else W[acc + o] + w * q[j])
 
 
 @njit(**_JIT)
-def _lane_deriv(W, nl, t, refp, P, F):
-    """:func:`_deriv` for every lane: from the stage's state rows into its slope, torque and
-    integrand rows (gusts in rows L_GS; ``refp`` the reference at the stage's point). A call,
-    not inlined: its four uses share one compiled body (and no argument is a literal, which
-    numba would compile a version for)."""
+def _lane_deriv(W, nl, t, refp, P, F, fold, dt):
+    """:func:`_deriv` for every lane: from the stage's state rows into its slope and torque
+    rows, its integrands folded into the integrals (``fold``, :func:`_lane_integrands`);
+    gusts in rows L_GS, ``refp`` the reference at the stage's point. A call, not inlined: its
+    four uses share one compiled body (and no argument is a literal, which numba would
+    compile a version for)."""
     mode = F[F_MODE]
     if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
         _lane_law(W, nl, refp, P, F)
     _lane_torque(W, nl, mode, P)
     _lane_plant(W, nl, P)
     _lane_observer(W, nl, F[F_OBS], P)
-    _lane_integrands(W, nl, t, refp, P)
+    _lane_integrands(W, nl, t, refp, P, fold, dt)
 
 
 @njit(inline="always", **_JIT)
@@ -912,14 +908,14 @@ def _lane_step(W, GI, nl, kk, bt, P, F):
         pt = 0 if s == 0 else (1 if s < 3 else 2)
         h = _stage_h(s, dt)
         if s > 0:
-            _lane_stage(W, nl, h)
+            _lane_stage(W, nl, h, s == 1)
         if s != 2:  # stages 2 and 3 share the midpoint
             _lane_gust(W, nl, gust, GI, kk, pt, dt, gkind, gstep)
-        _lane_deriv(W, nl, kk * dt + h, ref[kk, pt], P, F)
+        fold = FOLD_EULER if stages == 1 else (
+            FOLD_FIRST if s == 0 else (FOLD_MID if s < 3 else FOLD_LAST))
+        _lane_deriv(W, nl, kk * dt + h, ref[kk, pt], P, F, fold, dt)
         if s == 0:
             _lane_sample(W, nl, kk, ref)
-        if s < stages - 1:
-            _lane_sums(W, nl, s == 0)
     _lane_update(W, nl, stages == 4, dt)
 
 
