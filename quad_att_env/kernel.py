@@ -1077,13 +1077,13 @@ _POOLS: dict = {}
 _POOLS_LOCK = threading.Lock()
 
 
-def _pool(nthreads: int) -> ThreadPoolExecutor:
-    """This process's thread pool of ``nthreads`` workers (a forked child makes its own)."""
-    key = (os.getpid(), nthreads)
+def _pool(nworkers: int) -> ThreadPoolExecutor:
+    """This process's pool of ``nworkers`` threads (a forked child makes its own)."""
+    key = (os.getpid(), nworkers)
     with _POOLS_LOCK:
         pool = _POOLS.get(key)
         if pool is None:
-            pool = _POOLS[key] = ThreadPoolExecutor(nthreads, thread_name_prefix="quad-kernel")
+            pool = _POOLS[key] = ThreadPoolExecutor(nworkers, thread_name_prefix="quad-kernel")
     return pool
 
 
@@ -1092,10 +1092,11 @@ def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nc
     """Advance a batch of episodes by nsteps steps each, in ``nchunks`` chunks over
     ``nthreads`` threads (default ``numba.get_num_threads()``).
 
-    Each chunk is one :func:`advance_range` call (compiled ``nogil``) on a thread pool that
-    hands the chunks out one at a time, so a thread whose core is busy with another process
-    takes fewer of them; results never depend on the schedule. (A Python pool rather than
-    ``numba.prange``: a parallel numba entry point would compile the whole kernel once more.)
+    Each chunk is one :func:`advance_range` call (compiled ``nogil``). The calling thread and
+    ``nthreads - 1`` pool threads take the chunks one at a time from a shared counter, so a
+    thread whose core is busy with another process takes fewer of them; results never depend
+    on the schedule. (Python threads rather than ``numba.prange``: a parallel numba entry
+    point would compile the whole kernel once more.)
     """
     if nthreads is None:
         import numba
@@ -1103,17 +1104,18 @@ def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nc
         nthreads = numba.get_num_threads()
     nb = x.shape[0]
     cuts = [(ch * nb) // nchunks for ch in range(nchunks + 1)]
+    chunks = iter(range(nchunks))  # next() on it is atomic under the GIL
 
-    def chunk(ch):
-        advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg,
-                      cuts[ch], cuts[ch + 1], _NO_REC)
+    def work():
+        for ch in chunks:
+            advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg,
+                          cuts[ch], cuts[ch + 1], _NO_REC)
 
-    if nthreads <= 1 or nchunks <= 1:
-        for ch in range(nchunks):
-            chunk(ch)
-        return
-    for _ in _pool(nthreads).map(chunk, range(nchunks)):
-        pass
+    helpers = min(nthreads, nchunks) - 1
+    futures = [_pool(helpers).submit(work) for _ in range(helpers)] if helpers > 0 else []
+    work()
+    for f in futures:
+        f.result()
 
 
 def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
