@@ -1,21 +1,33 @@
-"""The statistics of one leaderboard task, computed once into a frozen :class:`TaskStats`.
+"""The statistics of one leaderboard task, computed once into a frozen :class:`TaskStats`, and
+of all tasks together (:class:`Overall`).
 
-:func:`task_stats` is the only place that calls :mod:`.stats` for the report: the markdown,
-summary.csv and every figure (:mod:`.figures`) read the value it returns and compute nothing
-(the split of rliable's ``metrics`` and ``plot_utils``). Runs are paired (run ``r`` of every
-optimizer saw the same training scenarios; every run is scored on the same held-out bank), so
-the comparisons use the (run x optimizer) table of held-out costs of the runs every optimizer
-finished (:func:`.stats.paired_table`).
+:func:`task_stats` is the only place that calls :mod:`.stats` for a task's report: the
+markdown, summary.csv and every figure (:mod:`.figures`) read the value it returns and compute
+nothing (the split of rliable's ``metrics`` and ``plot_utils``). A (task, run) is a block: run
+``r`` of every optimizer saw the same training scenarios and every run is scored on the same
+held-out bank. A failed run stays in its block at +inf (:data:`.stats.FAILED`): it ranks last
+there and counts as the worst value in its optimizer's median, IQM and success rate. Blocks some
+optimizer has no row for are listed as incomplete and left out of the comparisons.
+
+Tests, in Demsar's (2006) order: the omnibus Friedman test with Iman-Davenport's F; then paired
+Wilcoxon signed-rank families with Holm's correction against a control (the best by mean rank,
+``random`` and the paper's gains, each its own family), and over all pairs only where that
+family's floor (the smallest Holm-adjusted p its size allows) is below 0.05. Each family states
+its floor. The paper's gains (and, later, other fixed entries such as learned policies) are
+:class:`Entry` values: one held-out cost per block, compared with every optimizer.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import stats as S
 from .tasks import TaskSpec
+
+PAPER_ENTRY = "paper gains"
+REFERENCE = "random"
 
 
 def _frozen(x, dtype=float) -> np.ndarray:
@@ -41,15 +53,59 @@ def eval_grid(budget: int, n: int = 60) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PairTest:
-    """Paired Wilcoxon signed-rank test of ``a`` vs ``b`` (:func:`.stats.wilcoxon_pairs`)."""
+    """Paired Wilcoxon signed-rank test of ``a`` vs ``b`` over the blocks."""
 
     a: str
     b: str
     statistic: float
     p: float
-    p_holm: float           # Holm-adjusted over every pair of the task
+    p_holm: float           # Holm-adjusted over the test's family
     rank_biserial: float    # matched-pairs effect; negative: a lower than b
-    median_diff: float      # median of a - b over the paired runs
+    median_diff: float      # median of a - b over the blocks (+-inf: failures)
+    n: int = 0              # blocks not lost to two failures
+    poi: float = math.nan   # P(a_r < b_r), ties half
+    poi_ci: tuple[float, float] = (math.nan, math.nan)   # 95% percentile bootstrap
+
+
+@dataclass(frozen=True)
+class Family:
+    """One Holm family of paired tests: against a control, or every pair."""
+
+    label: str                  # e.g. "against the best by mean rank (cmaes)"
+    control: str | None         # None: all pairs
+    size: int                   # comparisons in the family
+    floor: float                # the smallest Holm-adjusted p this many blocks allow
+    tests: tuple[PairTest, ...]  # empty when the family cannot reject (not run)
+
+    @property
+    def can_reject(self) -> bool:
+        return self.floor < S.ALPHA
+
+
+@dataclass(frozen=True)
+class Omnibus:
+    """Friedman's chi^2 on the block ranks and Iman-Davenport's F (the p that decides)."""
+
+    chi2: float
+    p: float
+    F: float
+    p_F: float
+    floor: float        # smallest Friedman p for this many blocks and columns
+
+    @property
+    def rejects(self) -> bool:
+        return self.p_F < S.ALPHA
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A fixed contestant scored beside the optimizers (the paper's gains; later a learned
+    policy): one held-out cost per block of the table (NaN-free; +inf: failed)."""
+
+    name: str
+    kind: str                   # "reference" | "policy" | ...
+    costs: np.ndarray           # (blocks,) aligned with ``TaskStats.runs``
+    label: str = ""             # how a family's title names it (default: the name)
 
 
 @dataclass(frozen=True)
@@ -66,7 +122,8 @@ class Curves:
 class OptimizerStats:
     """One optimizer on one task: a summary.csv row, its targets, its gap, its curves.
 
-    The value fields are None when the optimizer has no done run (only failed ones).
+    Medians, IQRs, the IQM and the success rate count every run with a row, a failed one as
+    +inf (the worst); the curves, targets and gap read the done runs (None without one).
     """
 
     optimizer: str
@@ -80,14 +137,20 @@ class OptimizerStats:
     iqr_heldout: float | None = None
     iqm_heldout: float | None = None
     iqm_ci: tuple[float, float] | None = None    # 95% percentile bootstrap of the IQM
-    mean_rank: float | None = None               # in the paired table (None: not in it)
-    success_rate: float | None = None            # share of runs below the paper gains
+    mean_rank: float | None = None               # in the block table (None: not in it)
+    success_rate: float | None = None            # share of runs (failed ones too) below the paper
     median_wall_s: float | None = None
     median_episodes: float | None = None
     to_target: tuple[tuple[float, float | None], ...] = ()  # per target: share, median evals
-    gap: float | None = None                     # median over runs of held-out / final
+    gap: float | None = None                     # median over done runs of held-out / final
+    done_medians: tuple[float, float] | None = None  # (final, held-out) medians of done runs
     best_gains: tuple[float, ...] | None = None  # gains of the run with the lowest held-out
     curves: Curves | None = None
+
+    @property
+    def fail_share(self) -> float:
+        n = self.runs + self.failed
+        return self.failed / n if n else 0.0
 
 
 @dataclass(frozen=True)
@@ -97,15 +160,17 @@ class TaskStats:
     spec: TaskSpec
     paper: float | None                     # held-out cost of the paper's gains
     optimizers: tuple[OptimizerStats, ...]  # every optimizer with a row, by name
-    names: tuple[str, ...]                  # columns of the paired table (done optimizers)
-    runs: tuple[int, ...]                   # rows of the paired table (runs all finished)
-    M: np.ndarray                           # (runs, names) held-out costs
-    ranks: np.ndarray | None                # mean rank per column (None: no paired run)
-    poi: np.ndarray                         # (k, k) P(row run < column run); nan diagonal
-    friedman: tuple[float, float] | None    # (chi^2, p); None below 3 optimizers
-    cd: float | None                        # Nemenyi CD; None below 2 runs or 2 optimizers
+    names: tuple[str, ...]                  # columns of the block table
+    runs: tuple[int, ...]                   # complete blocks (every optimizer has a row)
+    M: np.ndarray                           # (runs, names) held-out costs, +inf: failed
+    incomplete: tuple[tuple[int, tuple[str, ...]], ...]   # (run, optimizers without a row)
+    entries: tuple[Entry, ...]              # fixed contestants (the paper's gains)
+    ranks: np.ndarray | None                # mean rank per column (None: no block)
+    poi: np.ndarray                         # (k, k) paired P(row run < column run); nan diag
+    omnibus: Omnibus | None                 # None below 3 optimizers or 2 blocks
+    cd: float | None                        # Nemenyi CD; None below 2 blocks or 2 optimizers
     groups: tuple[tuple[str, ...], ...]     # CD groups with no significant difference
-    pairs: tuple[PairTest, ...]             # every pair, Holm over the task
+    families: tuple[Family, ...]            # controls first, then all pairs
     targets: tuple[tuple[str, float], ...]  # (label, cost) of the evaluations-to-target table
     grid: np.ndarray | None                 # evaluation counts of the best-so-far curves
 
@@ -115,31 +180,97 @@ class TaskStats:
 
     @property
     def compared(self) -> bool:
-        """At least 2 paired runs and 2 optimizers: the tests were run."""
+        """At least 2 blocks and 2 optimizers: the tests were run."""
         return self.cd is not None
 
     @property
     def done(self) -> tuple[OptimizerStats, ...]:
         return tuple(o for o in self.optimizers if o.runs)
 
+    @property
+    def friedman(self) -> tuple[float, float] | None:
+        return None if self.omnibus is None else (self.omnibus.chi2, self.omnibus.p)
+
+    @property
+    def all_pairs(self) -> Family | None:
+        return next((f for f in self.families if f.control is None), None)
+
+    @property
+    def pairs(self) -> tuple[PairTest, ...]:
+        """The all-pairs tests (empty when that family cannot reject)."""
+        f = self.all_pairs
+        return () if f is None else f.tests
+
 
 # ------------------------------------------------------------------------------------------------
-def _comparison(names, M) -> dict:
-    """Ranks, P(improvement) and, with 2 runs and 2 optimizers, the tests of a paired table."""
-    k, n = len(names), M.shape[0]
+def _poi_matrix(M) -> np.ndarray:
+    k = M.shape[1]
     poi = np.full((k, k), np.nan)
-    if n:
+    if M.shape[0]:
         for i in range(k):
             for j in range(k):
                 if i != j:
                     poi[i, j] = S.prob_improvement(M[:, i], M[:, j])
-    out = {"ranks": _frozen(S.mean_ranks(M)) if M.size else None, "poi": _frozen(poi),
-           "friedman": None, "cd": None, "groups": (), "pairs": ()}
+    return poi
+
+
+def _tests(rows, a_vals, cols) -> tuple[PairTest, ...]:
+    """PairTest values of ``rows`` (stats' dicts) with their paired P(a < b) and interval."""
+    out = []
+    for w in rows:
+        a, b = a_vals(w["a"]), cols(w["b"])
+        p, lo, hi = S.poi_ci(a, b, seed=0)
+        out.append(PairTest(**w, poi=p, poi_ci=(lo, hi)))
+    return tuple(out)
+
+
+def families(names, M, ranks, entries=()) -> tuple[Family, ...]:
+    """The control families (best by mean rank, ``random``, each entry) and all pairs."""
+    k, n = len(names), M.shape[0]
+    col = {o: M[:, i] for i, o in enumerate(names)}
+    ent = {e.name: e.costs for e in entries}
+
+    def pick(name):
+        return col[name] if name in col else ent[name]
+
+    out = []
+    best = names[int(np.argmin(ranks))]
+    controls = [(f"against the best by mean rank ({best})", best)]
+    if REFERENCE in names and REFERENCE != best:
+        controls.append(("against random search", REFERENCE))
+    for label, c in controls:
+        rows = S.wilcoxon_control(list(names), M, c)
+        out.append(Family(label, c, k - 1, S.family_floor(k - 1, n), _tests(rows, pick, pick)))
+    for e in entries:
+        rows = S.wilcoxon_control(list(names), M, e.name, ref=e.costs)
+        out.append(Family(f"against {e.label or e.name}", e.name, k, S.family_floor(k, n),
+                          _tests(rows, pick, pick)))
+    m = k * (k - 1) // 2
+    floor = S.family_floor(m, n)
+    tests = _tests(S.wilcoxon_pairs(list(names), M), pick, pick) if floor < S.ALPHA else ()
+    out.append(Family("all pairs", None, m, floor, tests))
+    return tuple(out)
+
+
+def omnibus(M) -> Omnibus | None:
+    n, k = M.shape
+    fr = S.friedman(M)
+    if fr is None:
+        return None
+    F, pF = S.iman_davenport(fr[0], n, k)
+    return Omnibus(fr[0], fr[1], F, pF, S.friedman_floor(n, k))
+
+
+def comparison(names, M, entries=()) -> dict:
+    """Ranks, P(improvement) and, with 2 blocks and 2 optimizers, the tests of a block table."""
+    k, n = len(names), M.shape[0]
+    out = {"ranks": _frozen(S.mean_ranks(M)) if M.size else None, "poi": _frozen(_poi_matrix(M)),
+           "omnibus": None, "cd": None, "groups": (), "families": ()}
     if n >= 2 and k >= 2:
         cd = S.nemenyi_cd(k, n)
-        out.update(friedman=S.friedman(M), cd=cd,
+        out.update(omnibus=omnibus(M), cd=cd,
                    groups=tuple(tuple(g) for g in S.cd_groups(names, out["ranks"], cd)),
-                   pairs=tuple(PairTest(**w) for w in S.wilcoxon_pairs(names, M)))
+                   families=families(names, M, out["ranks"], entries))
     return out
 
 
@@ -162,44 +293,96 @@ def _to_target(d, targets) -> tuple[tuple[float, float | None], ...]:
 
 
 def optimizer_stats(opt, d, failed, paper, rank, grid, targets) -> OptimizerStats:
-    """Summary, targets, gap and curves of one optimizer's done rows ``d`` (may be empty)."""
+    """Summary, targets, gap and curves of one optimizer: ``d`` its done rows (may be empty),
+    ``failed`` how many of its runs failed (counted as +inf)."""
     fin = _frozen([r["final_cost"] for r in d])
     held = _frozen([r["heldout_cost"] for r in d])
+    fails = [S.FAILED] * failed
+    fin_all, held_all = np.r_[fin, fails], np.r_[held, fails]
+    base = dict(median_final=float(np.median(fin_all)), iqr_final=S.iqr(fin_all),
+                median_heldout=float(np.median(held_all)), iqr_heldout=S.iqr(held_all),
+                iqm_heldout=S.iqm(held_all), iqm_ci=S.iqm_ci(held_all, seed=0), mean_rank=rank,
+                success_rate=None if paper is None else float(np.mean(held_all < paper)))
     if not d:
-        return OptimizerStats(opt, 0, failed, fin, held)
+        return OptimizerStats(opt, 0, failed, fin, held, **base)
     best = min(d, key=lambda r: r["heldout_cost"])
     return OptimizerStats(
-        opt, len(d), failed, fin, held,
-        median_final=float(np.median(fin)), iqr_final=S.iqr(fin),
-        median_heldout=float(np.median(held)), iqr_heldout=S.iqr(held),
-        iqm_heldout=S.iqm(held), iqm_ci=S.iqm_ci(held, seed=0), mean_rank=rank,
-        success_rate=None if paper is None else float(np.mean(held < paper)),
+        opt, len(d), failed, fin, held, **base,
         median_wall_s=float(np.median([r["wall_s"] for r in d])),
         median_episodes=float(np.median([r["episodes_train"] + r["episodes_heldout"]
                                          for r in d])),
         to_target=_to_target(d, targets), gap=float(np.median(held / fin)),
+        done_medians=(float(np.median(fin)), float(np.median(held))),
         best_gains=tuple(float(g) for g in best["best_gains"]),
         curves=_curves(d, grid, targets))
 
 
-def task_stats(spec: TaskSpec, done_rows, paper_ref: float | None,
-               failed: Mapping[str, int] | None = None) -> TaskStats:
-    """The statistics of one task from its done rows (store order: optimizer, run).
-
-    ``paper_ref``: the paper gains' held-out cost (None: unknown). ``failed``: failed runs per
-    optimizer; an optimizer named there without a done run gets an empty summary row.
-    """
-    done = list(done_rows)
-    failed = dict(failed or {})
-    names, runs, M = S.paired_table(done) if done else ([], [], np.zeros((0, 0)))
-    cmp = _comparison(names, M)
+def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
+    """The statistics of one task from its rows (store order: optimizer, run), done and
+    failed alike. ``paper_ref``: the paper gains' held-out cost (None: unknown)."""
+    rows = [r for r in rows if r["status"] in ("done", "failed")]
+    done = [r for r in rows if r["status"] == "done"]
+    names, runs, M, incomplete = (S.block_table(rows) if rows
+                                  else ([], [], np.zeros((0, 0)), []))
+    entries = (() if paper_ref is None or not runs
+               else (Entry(PAPER_ENTRY, "reference", _frozen([paper_ref] * len(runs)),
+                      "the paper's gains"),))
+    cmp = comparison(names, M, entries)
     ranks = dict(zip(names, cmp["ranks"], strict=True)) if cmp["ranks"] is not None else {}
     targets = tuple(targets_for(done, paper_ref)) if done else ()
     grid = eval_grid(max(r["budget"] for r in done)) if done else None
     opts = tuple(
-        optimizer_stats(o, [r for r in done if r["optimizer"] == o], failed.get(o, 0),
+        optimizer_stats(o, [r for r in done if r["optimizer"] == o],
+                        sum(r["optimizer"] == o and r["status"] == "failed" for r in rows),
                         paper_ref, float(ranks[o]) if o in ranks else None, grid, targets)
-        for o in sorted(set(failed) | {r["optimizer"] for r in done}))
+        for o in sorted({r["optimizer"] for r in rows}))
     return TaskStats(spec=spec, paper=paper_ref, optimizers=opts, names=tuple(names),
-                     runs=tuple(runs), M=_frozen(M), targets=targets,
+                     runs=tuple(runs), M=_frozen(M), incomplete=tuple(incomplete),
+                     entries=entries, targets=targets,
                      grid=None if grid is None else _frozen(grid, None), **cmp)
+
+
+# ------------------------------------------------------------------------------------------------
+# all tasks together
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Overall:
+    """One ranking over the (task, run) blocks of every task, for the optimizers every task
+    has; and each optimizer's aggregate IQM of the held-out cost relative to the paper's gains
+    with rliable's stratified bootstrap (runs resampled within each task)."""
+
+    tasks: tuple[str, ...]
+    names: tuple[str, ...]
+    blocks: int
+    ranks: np.ndarray
+    omnibus: Omnibus | None
+    cd: float
+    groups: tuple[tuple[str, ...], ...]
+    best_family: Family            # the best by mean rank against the others
+    aggregate: dict = field(default_factory=dict)   # name -> (IQM, low, high) of cost / paper
+
+
+def overall_stats(stats: list[TaskStats]) -> Overall | None:
+    """The across-task ranking of the tasks with comparisons (None below 2 such tasks)."""
+    use = [st for st in stats if st.compared]
+    if len(use) < 2:
+        return None
+    names = sorted(set.intersection(*(set(st.names) for st in use)))
+    if len(names) < 2:
+        return None
+    M = np.vstack([st.M[:, [st.names.index(o) for o in names]] for st in use])
+    n, k = M.shape
+    ranks = _frozen(S.mean_ranks(M))
+    cd = S.nemenyi_cd(k, n)
+    best = names[int(np.argmin(ranks))]
+    rows = S.wilcoxon_control(names, M, best)
+    col = {o: M[:, i] for i, o in enumerate(names)}
+    fam = Family(f"against the best by mean rank ({best})", best, k - 1,
+                 S.family_floor(k - 1, n), _tests(rows, col.get, col.get))
+    agg = {}
+    if all(st.paper for st in use):
+        for o in names:
+            agg[o] = S.stratified_iqm_ci(
+                [st.M[:, st.names.index(o)] / st.paper for st in use], seed=0)
+    return Overall(tuple(st.task for st in use), tuple(names), n, ranks, omnibus(M), cd,
+                   tuple(tuple(g) for g in S.cd_groups(names, ranks, cd)), fam, agg)

@@ -18,7 +18,7 @@ import numpy as np
 from .analysis import TaskStats
 from .tasks import Objective, Scenarios, heldout_scenarios
 
-DPI = 90
+DPI = 150   # at least 150 dpi: a reader zooms into the panels
 
 
 @dataclass(frozen=True)
@@ -142,8 +142,11 @@ def plot_cd(ax, st: TaskStats, look: Look) -> None:
 
 
 def plot_box(ax, st: TaskStats, look: Look) -> None:
-    opts = sorted(st.done, key=lambda o: o.median_heldout)
-    ax.boxplot([list(o.heldout) for o in opts], tick_labels=[o.optimizer for o in opts])
+    """Held-out costs of the done runs; an optimizer with failed runs says how many."""
+    opts = sorted(st.done, key=lambda o: (o.median_heldout, o.optimizer))
+    ax.boxplot([list(o.heldout) for o in opts],
+               tick_labels=[o.optimizer + (f" ({o.failed} failed)" if o.failed else "")
+                            for o in opts])
     if st.paper is not None:
         _paper_line(ax, st, "paper gains")
         ax.legend(fontsize=7)
@@ -215,7 +218,7 @@ def colors(stats: list[TaskStats]) -> dict:
     import matplotlib.pyplot as plt
 
     cmap = plt.get_cmap("tab20")
-    names = sorted({o.optimizer for st in stats for o in st.done})
+    names = sorted({o.optimizer for st in stats for o in st.optimizers})
     shade = [*range(0, 20, 2), *range(1, 20, 2)]
     return {o: cmap(shade[i % 20]) for i, o in enumerate(names)}
 

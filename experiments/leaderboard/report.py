@@ -9,23 +9,34 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 
 import numpy as np
 
-from .analysis import OptimizerStats, TaskStats, eval_grid, targets_for, task_stats
+from . import stats as S
+from .analysis import (
+    Family,
+    OptimizerStats,
+    Overall,
+    TaskStats,
+    eval_grid,
+    overall_stats,
+    targets_for,
+    task_stats,
+)
 from .figures import FIGURES as _FIGURES
 from .figures import write_figures
 from .tasks import TaskSpec
 
-__all__ = ["FIGURES", "RUN_FIELDS", "SUMMARY_FIELDS", "eval_grid", "markdown",
+__all__ = ["FIGURES", "RUN_FIELDS", "SUMMARY_FIELDS", "eval_grid", "markdown", "power_lines",
            "runs_table", "spec_of", "summarize", "targets_for", "task_groups", "stats_of",
            "write_csv", "write_report"]
 
 RUN_FIELDS = ["task", "optimizer", "run", "optimizer_seed", "train_seeds", "train_inertia",
               "budget", "evaluations", "episodes", "episodes_train", "episodes_heldout",
               "final_cost", "heldout_cost", "wall_s", "status", "cell_id", "error"]
-SUMMARY_FIELDS = ["task", "optimizer", "runs", "failed", "median_final", "iqr_final",
+SUMMARY_FIELDS = ["task", "optimizer", "runs", "failed", "fail_share", "median_final", "iqr_final",
                   "median_heldout", "iqr_heldout", "iqm_heldout", "iqm_ci_low", "iqm_ci_high",
                   "mean_rank", "success_rate", "paper_heldout", "median_wall_s",
                   "median_episodes"]
@@ -43,33 +54,27 @@ def spec_of(row) -> TaskSpec:
 # rows -> statistics
 # ------------------------------------------------------------------------------------------------
 def task_groups(rows):
-    """{task name: (spec, done rows)} in the order tasks first appear."""
+    """{task name: (spec, rows)} in the order tasks first appear (done and failed rows)."""
     groups: dict[str, tuple] = {}
     for r in rows:
         if r["task"] not in groups:
             groups[r["task"]] = (spec_of(r), [])
-        if r["status"] == "done":
-            groups[r["task"]][1].append(r)
+        groups[r["task"]][1].append(r)
     return groups
 
 
 def stats_of(rows, refs: dict) -> list[TaskStats]:
     """:func:`.analysis.task_stats` of every task of ``rows`` (in the order tasks first appear);
     ``refs[task]`` = the paper gains' held-out cost."""
-    out = []
-    for task, (spec, done) in task_groups(rows).items():
-        failed = {}
-        for r in rows:
-            if r["task"] == task:
-                failed[r["optimizer"]] = failed.get(r["optimizer"], 0) + (r["status"] == "failed")
-        out.append(task_stats(spec, done, refs.get(task), failed))
-    return out
+    return [task_stats(spec, task_rows, refs.get(task))
+            for task, (spec, task_rows) in task_groups(rows).items()]
 
 
 def summary_row(st: TaskStats, o: OptimizerStats) -> dict:
-    """One row of summary.csv (None: no done run)."""
+    """One row of summary.csv (medians and IQMs count failed runs as +inf)."""
     lo, hi = o.iqm_ci if o.iqm_ci is not None else (None, None)
     return {"task": st.task, "optimizer": o.optimizer, "runs": o.runs, "failed": o.failed,
+            "fail_share": o.fail_share,
             "median_final": o.median_final, "iqr_final": o.iqr_final,
             "median_heldout": o.median_heldout, "iqr_heldout": o.iqr_heldout,
             "iqm_heldout": o.iqm_heldout, "iqm_ci_low": lo, "iqm_ci_high": hi,
@@ -111,7 +116,12 @@ def write_csv(path, fields, rows) -> None:
 # markdown
 # ------------------------------------------------------------------------------------------------
 def _g(v, fmt=".4g"):
-    return "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
+    """A number of the report: None/NaN 'n/a', +inf (a failure counted as the worst) 'inf'."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return format(v, fmt)
 
 
 INTRO = ("Costs are the task's ITSE (lower is better). *final* = best training cost of the run "
@@ -121,18 +131,51 @@ INTRO = ("Costs are the task's ITSE (lower is better). *final* = best training c
          "interquartile mean, 95% percentile-bootstrap CI. success = share of runs whose "
          "held-out cost beats the paper gains'. Budget = evaluations of the task objective "
          "(episodes = evaluations x training scenarios, plus the held-out scoring).")
+STATS_RULES = (
+    "Statistics (docs/leaderboard.md, *Statistics*): a (task, run) is a "
+    "block. A failed run (an exception, a timeout, a dead worker, a misbehaving plug-in) is "
+    "never dropped: it costs +inf (shown `inf`), ranks below every finished run of its block "
+    "(failures tie) and counts as the worst value in its optimizer's median, IQR, IQM and "
+    "success rate (*failed* gives their number and share). A block some optimizer has no row "
+    "for yet (a plan not complete) is listed and left out of the comparisons. Per task: "
+    "Friedman's test on the block ranks with Iman-Davenport's F (which decides); then paired "
+    "Wilcoxon signed-rank tests, Holm-corrected within each family: against the best by mean "
+    "rank, against random search, against the paper's gains, and over all pairs only when "
+    "that family can reject. Every family states its *floor*, the smallest Holm-adjusted p it "
+    "can reach with this many blocks (a floor >= 0.05 cannot reject, whatever the data). "
+    "p-values are corrected within a family, not across families or tasks. P(a < b) = paired "
+    "probability of improvement (share of blocks where a ends below b, ties half) with a 95% "
+    "percentile bootstrap over blocks.")
 
 
-def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None) -> str:
+def power_lines(stats: list[TaskStats]) -> list[str]:
+    """One line per task whose comparisons against a control cannot reject at 0.05."""
+    out = []
+    for st in stats:
+        if st.compared and not st.families[0].can_reject:
+            f = st.families[0]
+            out.append(f"**{st.task}: {len(st.runs)} paired runs cannot reject at "
+                       f"{S.ALPHA:g}** (Holm over {f.size} comparisons with a control: "
+                       f"smallest reachable p {f.floor:.3g}); no pairwise verdict on this task "
+                       f"is a result.")
+    return out
+
+
+def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None,
+             overall: Overall | None = None) -> str:
     """leaderboard.md from the task statistics (``refs``: paper costs of the policies' tasks;
     default: those of ``stats``)."""
     refs = {st.task: st.paper for st in stats} if refs is None else refs
     L = ["# quad-att-env leaderboard", ""]
-    L += [f"- {h}" for h in header_lines] + ["", INTRO, ""]
+    L += [f"- {h}" for h in header_lines] + [""]
+    L += [ln for p in power_lines(stats) for ln in (p, "")]
+    L += [INTRO, "", STATS_RULES, ""]
     for st in stats:
         L += _summary_md(st)
         if st.done:
             L += _comparison_md(st) + _targets_md(st) + _gaps_md(st)
+    if overall is not None:
+        L += _overall_md(overall)
     if policies:
         L += _policies_md(policies, refs)
     if figures:
@@ -148,10 +191,11 @@ def _summary_md(st: TaskStats) -> list[str]:
           "IQR held-out | IQM held-out [95% CI] | mean rank | success | wall s | "
           "episodes |", "|" + "---|" * 12]
     for o in sorted(st.optimizers, key=lambda o: (o.median_heldout is None,
-                                                   o.median_heldout or 0.0)):
+                                                   o.median_heldout or 0.0, o.optimizer)):
         name = o.optimizer + (" *(reference)*" if o.optimizer == "random" else "")
         lo, hi = o.iqm_ci if o.iqm_ci is not None else (None, None)
-        L.append(f"| {name} | {o.runs} | {o.failed} | {_g(o.median_final)} | "
+        failed = f"{o.failed} ({o.fail_share:.0%})" if o.failed else "0"
+        L.append(f"| {name} | {o.runs} | {failed} | {_g(o.median_final)} | "
                  f"{_g(o.iqr_final)} | {_g(o.median_heldout)} | {_g(o.iqr_heldout)} | "
                  f"{_g(o.iqm_heldout)} [{_g(lo)}, {_g(hi)}] | {_g(o.mean_rank, '.2f')} | "
                  f"{_g(o.success_rate, '.0%')} | {_g(o.median_wall_s, '.1f')} | "
@@ -161,23 +205,53 @@ def _summary_md(st: TaskStats) -> list[str]:
     return L + [""]
 
 
+def _omnibus_md(om, n: int, k: int) -> list[str]:
+    if om is None:
+        return ["Fewer than 3 optimizers: no omnibus test."]
+    word = "rejects" if om.rejects else "does not reject"
+    return [f"Omnibus: Friedman chi^2 = {om.chi2:.4g}, p = {om.p:.3g}; Iman-Davenport F("
+            f"{k - 1}, {(k - 1) * (n - 1)}) = {_g(om.F)}, p = {om.p_F:.3g}: {word} at "
+            f"{S.ALPHA:g} (smallest Friedman p with {n} blocks: {om.floor:.3g}; "
+            f"scipy.stats.friedmanchisquare, f)."]
+
+
+def _family_md(f: Family, n: int, om) -> list[str]:
+    head = (f"#### {f.label}: Holm over {f.size} comparison{'s' * (f.size != 1)}, smallest "
+            f"reachable p Holm {f.floor:.3g}")
+    if not f.tests:
+        return [head, "", f"Holm over {f.size} comparisons cannot reject with {n} blocks: not "
+                          "tested (the Nemenyi CD above compares every pair).", ""]
+    L = [head, ""]
+    if not f.can_reject:
+        L += [f"This family cannot reject with {n} blocks: the p-values are shown, not read.",
+              ""]
+    if om is not None and not om.rejects:
+        L += ["The omnibus test did not reject: these post-hoc tests are shown, not read.", ""]
+    L += ["| a | b | median(a - b) | p | p Holm | r | P(a < b) [95% CI] |",
+          "|---|---|---|---|---|---|---|"]
+    L += [f"| {w.a} | {w.b} | {_g(w.median_diff, '.3g')} | {w.p:.3g} | {w.p_holm:.3g} | "
+          f"{w.rank_biserial:+.2f} | {_g(w.poi, '.2f')} [{_g(w.poi_ci[0], '.2f')}, "
+          f"{_g(w.poi_ci[1], '.2f')}] |" for w in f.tests]
+    return L + [""]
+
+
 def _comparison_md(st: TaskStats) -> list[str]:
     names, k, n = st.names, len(st.names), len(st.runs)
-    L = [f"### comparison ({n} paired runs x {k} optimizers, held-out cost)", ""]
+    L = [f"### comparison ({n} blocks x {k} optimizers, held-out cost)", ""]
+    if st.incomplete:
+        L += ["Incomplete blocks, left out: " + "; ".join(
+            f"run {r} (no row for {', '.join(o)})" for r, o in st.incomplete) + ".", ""]
     if not st.compared:
-        return L + ["Fewer than 2 paired runs or 2 optimizers: no tests.", ""]
-    if st.friedman is not None:
-        L.append(f"Friedman chi^2 = {st.friedman[0]:.4g}, p = {st.friedman[1]:.3g} "
-                 f"(scipy.stats.friedmanchisquare).")
-    L.append(f"Nemenyi critical difference (alpha 0.05) = {st.cd:.3f} mean ranks; groups with "
-             f"no significant difference: "
-             + ("; ".join("{" + ", ".join(g) + "}" for g in st.groups) or "none") + ".")
-    L += ["", "Paired Wilcoxon signed-rank, Holm-adjusted; r = matched-pairs rank-biserial "
-              "(negative: a lower than b).", "",
-          "| a | b | median(a - b) | p | p Holm | r |", "|---|---|---|---|---|---|"]
-    L += [f"| {w.a} | {w.b} | {w.median_diff:.3g} | {w.p:.3g} | {w.p_holm:.3g} | "
-          f"{w.rank_biserial:+.2f} |" for w in st.pairs]
-    L += ["", "Probability of improvement P(row < column):", "",
+        return L + ["Fewer than 2 blocks or 2 optimizers: no tests.", ""]
+    L += _omnibus_md(st.omnibus, n, k)
+    L += [f"Nemenyi critical difference (alpha 0.05) = {st.cd:.3f} mean ranks; groups with "
+          f"no significant difference: "
+          + ("; ".join("{" + ", ".join(g) + "}" for g in st.groups) or "none") + ".", "",
+          "Paired Wilcoxon signed-rank tests (scipy.stats.wilcoxon), Holm-adjusted within each "
+          "family; r = matched-pairs rank-biserial (negative: a lower than b).", ""]
+    for f in st.families:
+        L += _family_md(f, n, st.omnibus)
+    L += ["Paired probability of improvement P(row < column) over the blocks:", "",
           "| | " + " | ".join(names) + " |", "|---|" + "---|" * k]
     for i, a in enumerate(names):
         L.append(f"| {a} | " + " | ".join("-" if i == j else f"{st.poi[i, j]:.2f}"
@@ -188,7 +262,7 @@ def _comparison_md(st: TaskStats) -> list[str]:
 def _targets_md(st: TaskStats) -> list[str]:
     L = ["### evaluations to reach targets (training best-so-far)", "",
          "Targets: " + ", ".join(f"{t} = {v:.4g}" for t, v in st.targets) + ". Cell: share of "
-         "runs reaching the target / median evaluations of those that did.", "",
+         "done runs reaching the target / median evaluations of those that did.", "",
          "| optimizer | " + " | ".join(t for t, _ in st.targets) + " |",
          "|---|" + "---|" * len(st.targets)]
     for o in st.done:
@@ -198,11 +272,33 @@ def _targets_md(st: TaskStats) -> list[str]:
 
 
 def _gaps_md(st: TaskStats) -> list[str]:
-    L = ["", "### train vs held-out", "", "| optimizer | median final | median held-out | "
-                                          "median held-out / final |", "|---|---|---|---|"]
-    L += [f"| {o.optimizer} | {o.median_final:.4g} | {o.median_heldout:.4g} | {o.gap:.3g} |"
-          for o in st.done]
+    L = ["", "### train vs held-out (done runs)", "",
+         "| optimizer | median final | median held-out | median held-out / final |",
+         "|---|---|---|---|"]
+    L += [f"| {o.optimizer} | {o.done_medians[0]:.4g} | {o.done_medians[1]:.4g} | "
+          f"{o.gap:.3g} |" for o in st.done]
     return L + [""]
+
+
+def _overall_md(ov: Overall) -> list[str]:
+    n, k = ov.blocks, len(ov.names)
+    L = [f"## all tasks ({n} blocks: {', '.join(ov.tasks)})", "",
+         "One ranking over the (task, run) blocks of every task, for the optimizers every task "
+         "has; aggregate = IQM over all runs of the held-out cost relative to the paper's gains "
+         "(1 = the paper's gains), 95% CI by rliable's stratified bootstrap (runs resampled "
+         "within each task).", ""]
+    L += _omnibus_md(ov.omnibus, n, k)
+    L += [f"Nemenyi critical difference (alpha 0.05) = {ov.cd:.3f} mean ranks; groups with no "
+          "significant difference: "
+          + ("; ".join("{" + ", ".join(g) + "}" for g in ov.groups) or "none") + ".", "",
+          "| optimizer | mean rank | aggregate IQM held-out / paper [95% CI] |",
+          "|---|---|---|"]
+    for i in np.argsort(ov.ranks, kind="stable"):
+        o = ov.names[i]
+        a = ov.aggregate.get(o)
+        agg = "n/a" if a is None else f"{_g(a[0])} [{_g(a[1])}, {_g(a[2])}]"
+        L.append(f"| {o} | {ov.ranks[i]:.2f} | {agg} |")
+    return L + [""] + _family_md(ov.best_family, n, ov.omnibus)
 
 
 def _policies_md(policies, refs) -> list[str]:
@@ -224,11 +320,13 @@ def write_report(rows, refs, out_dir, header_lines, policies=(), plan_seed_of=No
     os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, "runs.csv"), RUN_FIELDS, runs_table(rows))
     stats = stats_of(rows, refs)
+    overall = overall_stats(stats)
     summary = [summary_row(st, o) for st in stats for o in st.optimizers]
     write_csv(os.path.join(out_dir, "summary.csv"), SUMMARY_FIELDS, summary)
     seeds = plan_seed_of or {r["task"]: r["plan_seed"] for r in rows}
     figs = write_figures(stats, out_dir, seeds) if with_figures else []
-    md = markdown(stats, header_lines, list(policies), figs, refs)
+    md = markdown(stats, header_lines, list(policies), figs, refs, overall)
     with open(os.path.join(out_dir, "leaderboard.md"), "w") as fh:
         fh.write(md)
-    return {"summary": summary, "figures": figs}
+    return {"summary": summary, "figures": figs, "notes": [
+        ln.replace("**", "") for ln in power_lines(stats)]}

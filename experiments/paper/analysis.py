@@ -75,7 +75,7 @@ def analyse_case1(rows, paper_train: dict, key: str = "final_cost", form: str = 
 def superiority(done, key: str = "final_cost") -> Claim | None:
     """"AFOA is superior to FOA and IGA": paired Wilcoxon afoa vs foa and vs iga, Holm."""
     sub = [r for r in done if r["optimizer"] in C.PAPER_OPTIMIZERS]
-    names, runs, M = S.paired_table(sub, key)
+    names, runs, M, _ = S.block_table(sub, key)
     if "afoa" not in names or len(runs) < 1 or len(names) < 2:
         return None
     ia = names.index("afoa")
@@ -207,7 +207,7 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
     """Case 1 from the stored runs of every variant (``main`` must have a done run)."""
     main = rows_by["main"]
     done = [r for r in main if r["status"] == "done"]
-    names, runs, M = S.paired_table(done, "final_cost")
+    names, runs, M, _ = S.block_table(done, "final_cost")
     pairs = (tuple(PairTest(**w) for w in S.wilcoxon_pairs(names, M))
              if len(runs) >= 1 and len(names) >= 2 else ())
     grid = np.unique(np.round(np.geomspace(1, cfg.budget, 60))).astype(int)

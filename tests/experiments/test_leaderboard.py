@@ -322,7 +322,7 @@ def test_iqm_bootstrap_poi_and_targets():
     assert lo < 4.5 < hi and (lo, hi) == S.iqm_ci(x, seed=0)
     assert S.prob_improvement([1, 2, 3], [4, 5, 6]) == 1.0
     assert S.prob_improvement([1, 2, 3], [1, 2, 3]) == 0.5
-    assert S.prob_improvement([1, 5], [2, 6]) == 0.75
+    assert S.prob_improvement([1, 5], [6, 2]) == 0.5   # paired: block by block
     hist = [(1, 10.0), (4, 5.0), (9, 1.0)]
     np.testing.assert_array_equal(S.best_so_far(hist, [1, 3, 4, 8, 9, 20]),
                                   [10, 10, 5, 5, 1, 1])

@@ -15,10 +15,12 @@ from experiments.leaderboard import report as R
 from experiments.leaderboard import stats as S
 from experiments.leaderboard.tasks import TASKS
 
-# held-out costs per (optimizer, run); c's run 3 failed, d has only failed runs
+# held-out costs per (optimizer, run); c's run 3 failed, d failed in every run
 HELD = {"a": [1.0, 1.5, 1.0, 2.0], "b": [2.0, 1.0, 3.0, 2.5], "c": [3.0, 4.0, 2.0]}
+FAILS = [("c", 3), ("d", 0), ("d", 1), ("d", 2), ("d", 3)]
 PAPER = 1.2
 BUDGET = 10
+INF = np.inf
 
 
 def _row(opt, run, held, spec, status="done"):
@@ -49,8 +51,7 @@ def spec():
 @pytest.fixture(scope="module")
 def rows(spec):
     out = [_row(o, r, h, spec) for o, hs in HELD.items() for r, h in enumerate(hs)]
-    out += [_row("c", 3, 0.0, spec, "failed"), _row("d", 0, 0.0, spec, "failed"),
-            _row("d", 1, 0.0, spec, "failed")]
+    out += [_row(o, r, 0.0, spec, "failed") for o, r in FAILS]
     return sorted(out, key=lambda r: (r["optimizer"], r["run"]))   # the store's order
 
 
@@ -60,42 +61,69 @@ def st(rows, spec):
     return stats
 
 
-def test_paired_table_ranks_and_tests_by_hand(st):
-    assert st.names == ("a", "b", "c") and st.runs == (0, 1, 2)   # run 3: c failed
-    np.testing.assert_array_equal(st.M, [[1, 2, 3], [1.5, 1, 4], [1, 3, 2]])
-    # ranks per run (1,2,3), (2,1,3), (1,3,2)
-    np.testing.assert_allclose(st.ranks, [4 / 3, 2, 8 / 3])
-    # Friedman: 12 / (n k (k+1)) sum R_j^2 - 3 n (k+1) = 116 / 3 - 36, chi^2 with 2 dof
-    assert st.friedman == pytest.approx((8 / 3, np.exp(-4 / 3)))
-    # Nemenyi: q_0.05(3, inf) / sqrt 2 = 2.343 (Demsar 2006), sqrt(k (k+1) / 6n) = sqrt(2/3)
-    assert st.cd == pytest.approx(2.343 * np.sqrt(2 / 3), abs=2e-3)
-    assert st.groups == (("a", "b", "c"),)           # ranks span 4/3 < CD
-    pairs = {(w.a, w.b): w for w in st.pairs}
-    ab, ac, bc = pairs["a", "b"], pairs["a", "c"], pairs["b", "c"]
-    # a - b = (-1, 0.5, -2): R+ = 1, R- = 5 of 6; exact two-sided P(R+ <= 1) = 2 x 2/8
-    assert (ab.p, ab.rank_biserial, ab.median_diff) == pytest.approx((0.5, -2 / 3, -1.0))
-    assert (ac.p, ac.rank_biserial, ac.median_diff) == pytest.approx((0.25, -1.0, -2.0))
-    assert bc.p == pytest.approx(ss.wilcoxon(HELD["b"][:3], HELD["c"]).pvalue)
-    # Holm: 3 x 0.25, then max(0.75, 2 x 0.5), then max(1, p_bc)
-    assert (ac.p_holm, ab.p_holm, bc.p_holm) == pytest.approx((0.75, 1.0, 1.0))
-    # P(a < b): 9 pairs, a=1 beats 2 and 3 and ties 1 (x2 runs), a=1.5 beats 2 and 3
-    assert st.poi[0, 1] == pytest.approx(7 / 9)
-    assert st.poi[1, 0] == pytest.approx(2 / 9) and np.isnan(st.poi[0, 0])
+def test_failed_runs_rank_last_in_their_block_by_hand(st):
+    # every block is complete: a failed run is a run, at +inf
+    assert st.names == ("a", "b", "c", "d") and st.runs == (0, 1, 2, 3) and not st.incomplete
+    np.testing.assert_array_equal(st.M, [[1, 2, 3, INF], [1.5, 1, 4, INF], [1, 3, 2, INF],
+                                         [2, 2.5, INF, INF]])
+    # ranks per block (1,2,3,4), (2,1,3,4), (1,3,2,4), (1,2,3.5,3.5): the crash of c in run 3
+    # ranks below a and b and ties with d's
+    np.testing.assert_allclose(st.ranks, [5 / 4, 2, 11.5 / 4, 15.5 / 4])
+    # Friedman: 12 / (n k (k+1)) sum R_j^2 - 3 n (k+1) = 0.15 x 461.5 - 60 = 9.225, over the
+    # tie correction 1 - (2^3 - 2) / (n k (k^2 - 1)) = 1 - 6 / 240; chi^2 with 3 dof
+    chi2 = 9.225 / 0.975
+    assert st.friedman == pytest.approx((chi2, ss.chi2.sf(chi2, 3)))
+    # Iman-Davenport: (n - 1) chi^2 / (n (k - 1) - chi^2), F(3, 9)
+    F = 3 * chi2 / (12 - chi2)
+    assert (st.omnibus.F, st.omnibus.p_F) == pytest.approx((F, ss.f.sf(F, 3, 9)))
+    assert st.omnibus.floor == pytest.approx(ss.chi2.sf(12, 3))   # same order in every block
+    # Nemenyi: q_0.05(4, inf) / sqrt 2 = 2.569 (Demsar 2006), sqrt(k (k+1) / 6n) = sqrt(20/24)
+    assert st.cd == pytest.approx(2.569 * np.sqrt(20 / 24), abs=2e-3)
 
 
-def test_optimizer_summaries_targets_and_gaps_by_hand(st):
+def test_families_against_a_control_and_their_floors_by_hand(st):
+    best, paper, allp = st.families
+    assert [f.control for f in st.families] == ["a", "paper gains", None]   # no random here
+    # 4 blocks: the smallest two-sided exact p is 2 / 2^4; Holm x 3 (vs a), x 4 (vs the
+    # paper's gains, a constant in every block), x 6 (all pairs: not tested)
+    assert (best.size, best.floor, best.can_reject) == (3, 0.375, False)
+    assert (paper.size, paper.floor) == (4, 0.5)
+    assert (allp.size, allp.floor, allp.tests) == (6, 0.75, ()) and st.pairs == ()
+    t = {w.b: w for w in best.tests}
+    # a - d = -inf in every block, a - c = (-2, -2.5, -1, -inf): one sign, p = 2 / 16
+    assert (t["d"].p, t["d"].rank_biserial, t["d"].median_diff) == (0.125, -1.0, -INF)
+    assert (t["c"].p, t["c"].rank_biserial, t["c"].n) == (0.125, -1.0, 4)
+    # a - b = (-1, 0.5, -2, -0.5): ranks of |d| 3, 1.5, 4, 1.5; (R+ - R-) / 10 = (1.5 - 8.5) / 10
+    assert t["b"].rank_biserial == pytest.approx(-0.7)
+    assert t["b"].p == pytest.approx(ss.wilcoxon([-1, 0.5, -2, -0.5]).pvalue)
+    assert t["c"].p_holm == t["d"].p_holm == pytest.approx(0.375)
+    assert t["b"].p_holm == pytest.approx(max(0.375, t["b"].p))
+    # paired P(a < b): blocks 0, 2, 3 of 4; bootstrap interval around it
+    assert t["b"].poi == 0.75 and t["b"].poi_ci[0] <= 0.75 <= t["b"].poi_ci[1]
+    # two failures tie: P(c < d) = (3 + 0.5) / 4; the matrix is the same paired share
+    assert st.poi[2, 3] == pytest.approx(0.875) and st.poi[0, 1] == 0.75
+    assert st.poi[1, 0] == 0.25 and np.isnan(st.poi[0, 0])
+    # the paper's gains (1.2 in every block) against a = (1, 1.5, 1, 2): mixed signs
+    assert {w.b for w in paper.tests} == {"a", "b", "c", "d"}
+
+
+def test_optimizer_summaries_count_failures_as_the_worst(st):
     by = {o.optimizer: o for o in st.optimizers}
     assert list(by) == ["a", "b", "c", "d"]
     a = by["a"]
     assert (a.runs, a.failed, a.median_heldout, a.iqr_heldout) == (4, 0, 1.25, 0.625)
     assert a.iqm_heldout == 1.25                     # mean of the middle two of 1, 1, 1.5, 2
-    assert a.success_rate == 0.5 and a.mean_rank == pytest.approx(4 / 3)
+    assert a.success_rate == 0.5 and a.mean_rank == pytest.approx(5 / 4)
     assert a.gap == 2.0 and a.median_wall_s == 2.5 and a.median_episodes == 42
     assert a.best_gains == pytest.approx(tuple(_paper_gains()))   # run 0 (first of two at 1.0)
-    assert (by["c"].runs, by["c"].failed, by["c"].mean_rank) == (3, 1, pytest.approx(8 / 3))
-    d = by["d"]                                      # only failed runs: an empty summary row
-    assert (d.runs, d.failed, d.median_heldout, d.mean_rank, d.curves) == (0, 2, None, None,
-                                                                          None)
+    c = by["c"]                                      # 3, 4, 2 and a failure (+inf)
+    assert (c.runs, c.failed, c.fail_share, c.mean_rank) == (3, 1, 0.25, pytest.approx(2.875))
+    assert (c.median_heldout, c.iqm_heldout, c.iqr_heldout) == (3.5, 3.5, INF)
+    assert c.done_medians == (1.5, 3.0)              # the done runs alone (gap table)
+    d = by["d"]                                      # only failed runs: the worst everywhere
+    assert (d.runs, d.failed, d.median_heldout, d.iqm_heldout, d.success_rate) == (
+        0, 4, INF, INF, 0.0)
+    assert d.mean_rank == pytest.approx(3.875) and d.curves is None
     # targets: paper x1, x0.1, best final (0.5) x10, x2
     assert st.targets == (("paper x1", 1.2), ("paper x0.1", pytest.approx(0.12)),
                           ("best x10", 5.0), ("best x2", 1.0))
@@ -117,12 +145,62 @@ def test_curves_are_read_at_the_grid(st):
     assert np.all(lo <= m) and np.all(m <= hi)
 
 
-def test_task_stats_of_done_rows_alone(rows, spec, st):
-    done = [r for r in rows if r["status"] == "done"]
-    alone = A.task_stats(spec, done, PAPER)          # no failed counts: done optimizers only
-    assert [o.optimizer for o in alone.optimizers] == ["a", "b", "c"]
-    assert alone.cd == st.cd and alone.pairs == st.pairs and alone.targets == st.targets
-    assert [o.failed for o in alone.optimizers] == [0, 0, 0]
+def test_a_missing_cell_makes_its_block_incomplete_not_a_failure(rows, spec):
+    part = [r for r in rows if not (r["optimizer"] == "d" and r["run"] == 2)]
+    st = A.task_stats(spec, part, PAPER)
+    assert st.runs == (0, 1, 3) and st.incomplete == ((2, ("d",)),)
+    by = {o.optimizer: o for o in st.optimizers}
+    assert (by["d"].failed, by["a"].runs) == (3, 4)   # a's run 2 is still in its summary
+    md = R.markdown([st], ["h"], [], [])
+    assert "Incomplete blocks, left out: run 2 (no row for d)." in md
+
+
+def _strict_rows(spec, runs, k=4):
+    """Optimizers o0 < o1 < ... in every run (ties nowhere)."""
+    return [_row(f"o{j}", r, 1.0 + j + 0.01 * r, spec) for j in range(k) for r in range(runs)]
+
+
+def test_holm_against_a_control_rejects_where_all_pairs_cannot(spec):
+    # 7 blocks: smallest two-sided exact p = 2 / 2^7 = 0.0156. Against the control (3 tests)
+    # Holm gives 3 x 0.0156 = 0.047 < 0.05 for all three; all 6 pairs: 6 x 0.0156 = 0.094
+    st = A.task_stats(spec, _strict_rows(spec, 7), None)
+    best, allp = st.families
+    assert best.control == "o0" and best.can_reject and not allp.can_reject
+    assert [w.p_holm for w in best.tests] == pytest.approx([3 * 2 / 128] * 3)
+    assert all(w.p_holm < 0.05 for w in best.tests) and allp.tests == ()
+    assert allp.floor == pytest.approx(6 * 2 / 128)
+    # with 8 blocks all pairs can reject too (6 x 2 / 256 = 0.047) and are tested
+    st8 = A.task_stats(spec, _strict_rows(spec, 8), None)
+    assert st8.all_pairs.can_reject and len(st8.pairs) == 6
+    assert all(w.p_holm < 0.05 for w in st8.pairs)
+
+
+def test_a_plan_that_cannot_reject_says_so(spec):
+    st = A.task_stats(spec, _strict_rows(spec, 3), None)
+    md = R.markdown([st], ["h"], [], [])
+    assert ("**paper-step: 3 paired runs cannot reject at 0.05** (Holm over 3 comparisons "
+            "with a control: smallest reachable p 0.75)") in md
+    assert "Holm over 6 comparisons cannot reject with 3 blocks: not tested" in md
+    assert "smallest reachable p Holm 0.75" in md
+    assert "paired runs cannot reject" not in R.markdown(
+        [A.task_stats(spec, _strict_rows(spec, 7), None)], ["h"], [], [])
+
+
+def test_tasks_together_rank_over_task_run_blocks(spec):
+    other = TASKS["paper-cosine"].with_horizon(0.2)
+    a = A.task_stats(spec, _strict_rows(spec, 4), 2.0)
+    b = A.task_stats(other, [_row(f"o{j}", r, 1.0 + (3 - j) + 0.01 * r, other)
+                             for j in range(4) for r in range(4)], 4.0)   # reversed order
+    ov = A.overall_stats([a, b])
+    assert ov.blocks == 8 and ov.names == ("o0", "o1", "o2", "o3")
+    np.testing.assert_allclose(ov.ranks, [2.5] * 4)                     # 1 and 4, 2 and 3
+    assert ov.best_family.size == 3 and ov.best_family.floor == pytest.approx(3 * 2 / 256)
+    assert ov.cd == pytest.approx(S.nemenyi_cd(4, 8))
+    # aggregate IQM of cost / paper: o0's 1.0x / 2 (task a) and 4.0x / 4 (task b)
+    iqm, lo, hi = ov.aggregate["o0"]
+    assert iqm == pytest.approx(S.iqm(np.r_[a.M[:, 0] / 2.0, b.M[:, 0] / 4.0]))
+    assert lo <= iqm <= hi
+    assert A.overall_stats([a]) is None
 
 
 def test_task_stats_is_frozen(st):
@@ -140,7 +218,8 @@ def test_summary_rows_are_the_csv_of_the_stats(rows, spec, st):
     assert set(a) == set(R.SUMMARY_FIELDS)
     assert (a["median_heldout"], a["iqm_ci_low"], a["iqm_ci_high"]) == (
         1.25, *st.optimizers[0].iqm_ci)
-    assert summary[3]["median_heldout"] is None and summary[3]["failed"] == 2
+    assert summary[3]["median_heldout"] == INF and summary[3]["failed"] == 4
+    assert summary[2]["fail_share"] == 0.25
 
 
 @pytest.fixture
@@ -148,25 +227,30 @@ def no_statistics(monkeypatch):
     """Every statistic of stats.py raises: what still runs only formats."""
     def boom(*a, **k):
         raise AssertionError("a formatter computed a statistic")
-    for name in ("paired_table", "mean_ranks", "friedman", "nemenyi_cd", "cd_groups",
-                 "wilcoxon_pairs", "prob_improvement", "iqm", "iqm_ci", "iqr", "best_so_far",
-                 "evals_to_target", "ecdf_band"):
+    for name in ("block_table", "mean_ranks", "friedman", "iman_davenport", "nemenyi_cd",
+                 "cd_groups", "wilcoxon_pairs", "wilcoxon_control", "wilcoxon_test",
+                 "family_floor", "friedman_floor", "prob_improvement", "poi_ci", "iqm", "iqm_ci",
+                 "stratified_iqm_ci", "iqr", "quantiles", "best_so_far", "evals_to_target",
+                 "ecdf_band"):
         monkeypatch.setattr(S, name, boom)
 
 
 def test_markdown_only_formats_the_stats(rows, st, no_statistics):
     with pytest.raises(AssertionError, match="computed a statistic"):   # the fixture bites
-        A.task_stats(st.spec, [r for r in rows if r["status"] == "done"], PAPER)
+        A.task_stats(st.spec, rows, PAPER)
     md = R.markdown([st], ["header"], [], list(F.FIGURES))
     lines = md.splitlines()
     table = [ln.split("|")[1].strip() for ln in lines if ln.startswith("| ")
              and ln.split("|")[1].strip() in ("a", "b", "c", "d", "random")]
-    assert table[:4] == ["a", "b", "c", "d"]        # summary by median held-out, n/a last
-    assert "Friedman chi^2 = 2.667, p = 0.264" in md
-    assert "| a | - | 0.78 | " in md                 # P(a < b) = 7/9
-    assert "groups with no significant difference: {a, b, c}." in md
+    assert table[:4] == ["a", "b", "c", "d"]        # summary by median held-out, failed last
+    assert "Friedman chi^2 = 9.462, p = 0.0237; Iman-Davenport F(3, 9) = 11.18" in md
+    assert "| a | - | 0.75 | 1.00 | 1.00 |" in md   # paired P(a < b), P(a < c), P(a < d)
+    assert "| c | 3 | 1 (25%) | 1.75 | inf | 3.5 | inf | 3.5 [2, inf] |" in md
+    assert "| d | 0 | 4 (100%) | inf | n/a | inf | n/a | inf [inf, inf] | 3.88 | 0% |" in md
+    assert "#### against the best by mean rank (a): Holm over 3 comparisons" in md
+    assert "| a | d | -inf | 0.125 | 0.375 | -1.00 | 1.00 [1.00, 1.00] |" in md
     assert "| a | 100% / 8 | 0% / n/a | 100% / 3 | 100% / 8 |" in md   # 7.5 -> '8'
-    assert "| d | 0 | 2 | n/a |" in md
+    assert "**paper-step: 4 paired runs cannot reject at 0.05**" in md
     for name, f in F.FIGURES.items():
         assert f"- `{name}`: {f.caption}" in md
 
@@ -187,5 +271,6 @@ def test_no_done_run_no_figures_and_no_tests(spec, tmp_path):
     assert F.write_figures([st], str(tmp_path), {spec.name: 0}) == []
     res = R.write_report(rows, {}, str(tmp_path), ["h"], with_figures=False)
     assert res["figures"] == [] and res["summary"][0]["failed"] == 1
+    assert res["summary"][0]["median_heldout"] == INF
     md = (tmp_path / "leaderboard.md").read_text()
     assert "### comparison" not in md and "## figures" not in md

@@ -186,7 +186,6 @@ def paper_store(tmp_path_factory):
     d = tmp_path_factory.mktemp("paper_synth")
     spec = TASKS["paper-step"].with_horizon(0.2)
     store = Store(str(d / "p.db"))
-    C.ensure_table(store)
     rows = case1_rows(spec)
     for r in rows:
         store.put_run({**r, "task_spec": spec.to_json()})
@@ -233,7 +232,7 @@ def no_tests(monkeypatch):
     for name in ("number_verdict", "order_family", "order_verdict", "trend_verdict",
                  "summarize", "combine", "crossings", "interval_claim"):
         monkeypatch.setattr(V, name, boom)
-    for name in ("paired_table", "wilcoxon_pairs", "best_so_far", "holm"):
+    for name in ("block_table", "wilcoxon_pairs", "wilcoxon_test", "best_so_far", "holm"):
         monkeypatch.setattr(S, name, boom)
 
 
