@@ -93,8 +93,13 @@ class Omnibus:
     floor: float        # smallest Friedman p for this many blocks and columns
 
     @property
+    def p_decides(self) -> float:
+        """Iman-Davenport's p, or Friedman's where F is infinite (one order in every block)."""
+        return self.p if math.isnan(self.p_F) else self.p_F
+
+    @property
     def rejects(self) -> bool:
-        return self.p_F < S.ALPHA
+        return self.p_decides < S.ALPHA
 
 
 @dataclass(frozen=True)
@@ -224,8 +229,9 @@ def _tests(rows, a_vals, cols) -> tuple[PairTest, ...]:
     return tuple(out)
 
 
-def families(names, M, ranks, entries=()) -> tuple[Family, ...]:
-    """The control families (best by mean rank, ``random``, each entry) and all pairs."""
+def families(names, M, ranks, entries=(), controls=()) -> tuple[Family, ...]:
+    """The control families (best by mean rank, ``random``, the named ``controls`` as
+    (label, column) pairs, each entry) and all pairs."""
     k, n = len(names), M.shape[0]
     col = {o: M[:, i] for i, o in enumerate(names)}
     ent = {e.name: e.costs for e in entries}
@@ -233,11 +239,12 @@ def families(names, M, ranks, entries=()) -> tuple[Family, ...]:
     def pick(name):
         return col[name] if name in col else ent[name]
 
-    out = []
+    out, extra = [], controls
     best = names[int(np.argmin(ranks))]
     controls = [(f"against the best by mean rank ({best})", best)]
     if REFERENCE in names and REFERENCE != best:
         controls.append(("against random search", REFERENCE))
+    controls += [(label, c) for label, c in extra if c in names and c != best]
     for label, c in controls:
         rows = S.wilcoxon_control(list(names), M, c)
         out.append(Family(label, c, k - 1, S.family_floor(k - 1, n), _tests(rows, pick, pick)))
@@ -261,7 +268,7 @@ def omnibus(M) -> Omnibus | None:
     return Omnibus(fr[0], fr[1], F, pF, S.friedman_floor(n, k))
 
 
-def comparison(names, M, entries=()) -> dict:
+def comparison(names, M, entries=(), controls=()) -> dict:
     """Ranks, P(improvement) and, with 2 blocks and 2 optimizers, the tests of a block table."""
     k, n = len(names), M.shape[0]
     out = {"ranks": _frozen(S.mean_ranks(M)) if M.size else None, "poi": _frozen(_poi_matrix(M)),
@@ -270,7 +277,7 @@ def comparison(names, M, entries=()) -> dict:
         cd = S.nemenyi_cd(k, n)
         out.update(omnibus=omnibus(M), cd=cd,
                    groups=tuple(tuple(g) for g in S.cd_groups(names, out["ranks"], cd)),
-                   families=families(names, M, out["ranks"], entries))
+                   families=families(names, M, out["ranks"], entries, controls))
     return out
 
 

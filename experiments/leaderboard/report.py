@@ -210,7 +210,7 @@ def _omnibus_md(om, n: int, k: int) -> list[str]:
         return ["Fewer than 3 optimizers: no omnibus test."]
     word = "rejects" if om.rejects else "does not reject"
     return [f"Omnibus: Friedman chi^2 = {om.chi2:.4g}, p = {om.p:.3g}; Iman-Davenport F("
-            f"{k - 1}, {(k - 1) * (n - 1)}) = {_g(om.F)}, p = {om.p_F:.3g}: {word} at "
+            f"{k - 1}, {(k - 1) * (n - 1)}) = {_g(om.F)}, p = {_g(om.p_F, '.3g')}: {word} at "
             f"{S.ALPHA:g} (smallest Friedman p with {n} blocks: {om.floor:.3g}; "
             f"scipy.stats.friedmanchisquare, f)."]
 

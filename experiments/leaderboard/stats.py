@@ -196,10 +196,11 @@ def friedman(M: np.ndarray) -> tuple[float, float] | None:
 
 def iman_davenport(chi2: float, n: int, k: int) -> tuple[float, float]:
     """Iman and Davenport's F = (n - 1) chi^2 / (n (k - 1) - chi^2) with (k - 1, (k - 1)(n - 1))
-    degrees of freedom (Demsar 2006, eq. 4); F is infinite when every block has the same order."""
+    degrees of freedom (Demsar 2006, eq. 4). When every block has the same order F is infinite
+    and its F approximation says nothing (p NaN: Friedman's p decides)."""
     den = n * (k - 1) - chi2
     if den <= 0:
-        return math.inf, 0.0
+        return math.inf, math.nan
     F = (n - 1) * chi2 / den
     return float(F), float(ss.f.sf(F, k - 1, (k - 1) * (n - 1)))
 

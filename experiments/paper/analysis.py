@@ -5,22 +5,55 @@ writers (:mod:`.report`, :mod:`.figures`) only format.
 (:func:`.cases.get_eval`) and returns a :class:`PaperAnalysis`: per case a frozen analysis
 (:class:`Case1`, :class:`Case2`, :class:`Case3`) whose claims are :class:`.claims.Claim`
 values, the same analysis for the summary table and for every row of the sensitivity tables,
-and which verdicts change under which setting. The rules are :mod:`.verdict`'s; every test is
-scipy.stats (paired Wilcoxon + Holm through the leaderboard's ``stats``, Spearman).
+and which settings change a verdict (they decide it the other way) or leave it open (they
+cannot decide: underpowered, all failed, undecided). The rules are :mod:`.verdict`'s; every
+test is scipy.stats (paired Wilcoxon + Holm through the leaderboard's ``stats``, Spearman).
+A failed Case 1 run or Case 2/3 episode is never dropped: it is the worst value of its pair.
 """
 from __future__ import annotations
 
+import math
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
+from experiments.leaderboard import analysis as LA
 from experiments.leaderboard import stats as S
-from experiments.leaderboard.analysis import PairTest
 from experiments.leaderboard.tasks import TaskSpec
 
 from . import cases as C
 from . import verdict as V
-from .claims import FIG3, FIG3_RATIOS, METRIC_LABEL, RATIOS3, TABLE3, Claim, claim
+from .claims import FIG3, FIG3_RATIOS, METRIC_LABEL, RATIOS3, ROBUST_GAP, TABLE3, Claim, claim
+
+#: the scale-free reading of eq. (48) shown beside the printed AFOA (docs/model.md #27)
+SCALE_FREE = "afoa-scaled"
+#: how the report names an optimizer in a claim
+DISPLAY = {"afoa": "AFOA", "foa": "FOA", "iga": "IGA (our reconstruction)",
+           SCALE_FREE: "AFOA, scale-free reading (afoa-scaled, ours)"}
+#: what the Case 1 table says an optimizer is
+ORIGIN = {"afoa": "paper", "foa": "paper", "iga": "ours (reconstruction of the paper's IGA)"}
+
+
+def _floor_note(vs) -> str:
+    fl = [v.floor for v in vs if v.verdict == V.UNDERPOWERED]
+    return f"smallest p {min(fl):.2g}" if fl else ""
+
+
+def failure_note(recs) -> str:
+    """Which channel lost control and when, over failed episode records: "yaw, t 0.28-0.31 s"
+    (or "yaw 8, roll 2; ..."); "" without a failure."""
+    bad = [r for r in recs if r.get("diverged")]
+    if not bad:
+        return ""
+    ch = Counter(r.get("channel") or "?" for r in bad)
+    who = (next(iter(ch)) if len(ch) == 1
+           else ", ".join(f"{c} {n}" for c, n in ch.most_common()))
+    ts = [r["t_div"] for r in bad if r.get("t_div") is not None]
+    if not ts:
+        return who
+    lo, hi = min(ts), max(ts)
+    return f"{who}, t {lo:.3g} s" if lo == hi else f"{who}, t {lo:.3g}-{hi:.3g} s"
 
 
 # ================================================================================================
@@ -34,66 +67,78 @@ class Case1Verdicts:
     claims: tuple[Claim, ...]
 
 
+def _norm(r, key: str, form: str, paper_train: dict) -> float:
+    v = r[key]
+    if form == "mean":
+        return v / 3.0 if not r["task"].endswith("-mean") else v
+    if form == "relative":
+        return v / paper_train[r["run"]]
+    return v
+
+
 def analyse_case1(rows, paper_train: dict, key: str = "final_cost", form: str = "mean",
                   runs=None) -> Case1Verdicts:
-    """Claims of Fig. 3 from done leaderboard rows of one task.
+    """Claims of Fig. 3 from the leaderboard rows (done and failed) of one task.
 
     ``form``: how our cost is put beside the paper's "normalized" values: ``sum`` (the task
     cost, docs/model.md #23), ``mean`` (sum / 3: the channel mean) or ``relative`` (the run's
     cost over the Table 2 gains' cost on the same scenario). ``paper_train[run]`` is that
     reference cost (on held-out rows: the held-out one, same for every run).
     """
-    done = [r for r in rows if r["status"] == "done" and (runs is None or r["run"] in runs)]
-
-    def norm(r):
-        v = r[key]
-        if form == "mean":
-            return v / 3.0 if not r["task"].endswith("-mean") else v
-        if form == "relative":
-            return v / paper_train[r["run"]]
-        return v
-
-    vals = {o: np.array([norm(r) for r in done if r["optimizer"] == o])
-            for o in sorted({r["optimizer"] for r in done})}
+    use = [r for r in rows if r["status"] in ("done", "failed")
+           and (runs is None or r["run"] in runs)]
+    done = [r for r in use if r["status"] == "done"]
+    nfail = Counter(r["optimizer"] for r in use if r["status"] == "failed")
+    vals = {o: np.array([_norm(r, key, form, paper_train) for r in done if r["optimizer"] == o])
+            for o in sorted({r["optimizer"] for r in use})}
     claims = []
     for o, printed in FIG3.items():
         if o in vals:
-            nv = V.number_verdict(printed, vals[o])
-            claims.append(claim(f"fig3-{o}", f"minimum cost of {o.upper()} (Fig. 3)", printed,
+            x = np.r_[vals[o], np.full(nfail[o], math.nan)]
+            nv = V.number_verdict(printed, x, quantity="cost")
+            claims.append(claim(f"fig3-{o}", f"minimum cost of {DISPLAY[o]} (Fig. 3)", printed,
                                 nv.ours.fmt(), nv.verdict, nv.text()))
     for o, printed in FIG3_RATIOS.items():
         if "afoa" in vals and o in vals and vals["afoa"].size and vals[o].size:
             ratio = 100 * np.median(vals["afoa"]) / np.median(vals[o])
-            nv = V.number_verdict(printed, [ratio])
+            nv = V.number_verdict(printed, [ratio], quantity="ratio")
             claims.append(claim(f"fig3-ratio-{o}",
-                                f"AFOA's minimum as % of {o.upper()}'s (ratio of medians)",
+                                f"AFOA's minimum as % of {o.upper()}'s (ratio of medians"
+                                + ("; IGA: our reconstruction)" if o == "iga" else ")"),
                                 printed + "%", f"{ratio:.3g}%", nv.verdict, nv.text()))
-    sup = superiority(done, key)
-    return Case1Verdicts(vals, tuple(claims) + ((sup,) if sup is not None else ()))
+    for cid, a in (("fig3-superior", "afoa"), ("fig3-superior-scaled", SCALE_FREE)):
+        sup = superiority(use, key, a, cid)
+        if sup is not None:
+            claims.append(sup)
+    return Case1Verdicts(vals, tuple(claims))
 
 
-def superiority(done, key: str = "final_cost") -> Claim | None:
-    """"AFOA is superior to FOA and IGA": paired Wilcoxon afoa vs foa and vs iga, Holm."""
-    sub = [r for r in done if r["optimizer"] in C.PAPER_OPTIMIZERS]
+def superiority(rows, key: str = "final_cost", a: str = "afoa",
+                cid: str = "fig3-superior") -> Claim | None:
+    """"AFOA is superior to FOA and IGA": paired Wilcoxon ``a`` vs foa and vs iga (a failed
+    run is the worst of its pair), Holm over the two."""
+    sub = [r for r in rows if r["optimizer"] in (a, "foa", "iga")]
     names, runs, M, _ = S.block_table(sub, key)
-    if "afoa" not in names or len(runs) < 1 or len(names) < 2:
+    if a not in names or len(runs) < 1 or len(names) < 2:
         return None
-    ia = names.index("afoa")
+    ia = names.index(a)
     others = [o for o in ("foa", "iga") if o in names]
     fam = V.order_family([(M[:, ia], M[:, names.index(o)]) for o in others], lower=True)
-    ours = "; ".join(f"vs {o.upper()}: {v.verdict}, median diff {v.median_diff:+.3g}, Holm p "
-                     f"{v.p_holm:.2g}" for o, v in zip(others, fam, strict=True))
-    return claim("fig3-superior", "AFOA is superior to FOA and IGA "
-                 f"(paired Wilcoxon + Holm on {len(runs)} runs)", "AFOA lowest", ours,
-                 V.combine(fam))
+    ours = "; ".join(f"vs {o.upper()}: {v.text()}" for o, v in zip(others, fam, strict=True))
+    word = V.combine(fam)
+    return claim(cid, f"{DISPLAY[a]} is superior to FOA and IGA (paired Wilcoxon + Holm on "
+                 f"{len(runs)} runs)", "AFOA lowest", ours, word,
+                 word + (f" ({_floor_note(fam)})" if word == V.UNDERPOWERED else ""),
+                 note=_floor_note(fam))
 
 
 @dataclass(frozen=True)
 class Case1Row:
-    """One optimizer's Case 1 runs: costs as sum, channel mean, relative to Table 2."""
+    """One optimizer's Case 1 runs: costs as sum, channel mean, relative to Table 2 (a failed
+    run counted as the worst, +inf)."""
 
     optimizer: str
-    reading: str             # "paper" (the paper's three) or "ours"
+    reading: str             # "paper", "ours", "ours (reconstruction ...)"
     runs: int
     final_sum: V.Summary
     final_mean: V.Summary
@@ -108,16 +153,19 @@ def case1_summary(rows, paper_train, paper_heldout) -> tuple[Case1Row, ...]:
     out = []
     for o in sorted({r["optimizer"] for r in rows}):
         rs = [r for r in rows if r["optimizer"] == o and r["status"] == "done"]
-        if not rs:
-            continue
-        fc = np.array([r["final_cost"] for r in rs])
-        rel = np.array([r["final_cost"] / paper_train[r["run"]] for r in rs])
-        ho = np.array([r["heldout_cost"] for r in rs])
+        nf = sum(r["optimizer"] == o and r["status"] == "failed" for r in rows)
+        fails = np.full(nf, math.nan)
+        fc = np.r_[[r["final_cost"] for r in rs], fails]
+        rel = np.r_[[r["final_cost"] / paper_train[r["run"]] for r in rs], fails]
+        ho = np.r_[[r["heldout_cost"] for r in rs], fails]
+
+        def sm(x):
+            return V.summarize(x, failed_as=math.inf)
+
         out.append(Case1Row(
-            o, "paper" if o in C.PAPER_OPTIMIZERS else "ours", len(rs), V.summarize(fc),
-            V.summarize(fc / 3), V.summarize(rel), V.summarize(ho),
-            V.summarize(ho / paper_heldout), float(np.median([r["wall_s"] for r in rs])),
-            sum(r["optimizer"] == o and r["status"] == "failed" for r in rows)))
+            o, ORIGIN.get(o, "ours"), len(rs), sm(fc), sm(fc / 3), sm(rel), sm(ho),
+            sm(ho / paper_heldout),
+            float(np.median([r["wall_s"] for r in rs])) if rs else math.nan, nf))
     return tuple(out)
 
 
@@ -145,17 +193,23 @@ class Case1:
     spec: TaskSpec
     ours: tuple[str, ...]          # optimizers of the main runs that are our readings
     summary: tuple[Case1Row, ...]
-    pairs: tuple[PairTest, ...]    # final training cost, every pair, Holm over them
+    names: tuple[str, ...]         # columns of the final-cost block table
+    blocks: int                    # its complete runs
+    comparison: dict               # the leaderboard's comparison of that table (final cost)
     best: tuple[BestRun, ...]      # afoa, foa, iga, overall (those with a done run)
     ref_heldout: float             # Table 2 gains on the held-out bank
     ref_train_median: float        # Table 2 gains on the runs' training scenarios (median)
     grid: np.ndarray               # evaluation counts of the Fig. 3 curves
-    curves: dict                   # optimizer -> (runs, grid) best-so-far training cost
+    curves: dict                   # optimizer -> (runs, grid) best-so-far training cost (sum)
     variants: tuple[Variant, ...]  # the first: the summary's reading (channel mean)
 
     @property
     def claims(self) -> tuple[Claim, ...]:
         return tuple(self.variants[0].claims.values())
+
+    @property
+    def families(self) -> tuple[LA.Family, ...]:
+        return self.comparison["families"]
 
     @property
     def responses(self) -> tuple[BestRun, ...]:
@@ -178,6 +232,9 @@ def _best_runs(done) -> tuple[BestRun, ...]:
     return tuple(out)
 
 
+LIMITED = "rerun with the assumed torque limits (paper-step-limited)"
+
+
 def case1_variants(rows_by, refs, cfg) -> tuple[Variant, ...]:
     """Case 1 claims under each normalisation, cost key and variant."""
     main, train = rows_by["main"], refs["main"]["train"]
@@ -194,10 +251,8 @@ def case1_variants(rows_by, refs, cfg) -> tuple[Variant, ...]:
                          refs["mean"]["train"], "final_cost", "mean", None))
     if "limited" in rows_by:
         lim, ref = rows_by["limited"], refs["limited"]["train"]
-        variants += [("rerun with Table-1-derived torque limits, channel mean", lim, ref,
-                      "final_cost", "mean", None),
-                     ("rerun with Table-1-derived torque limits, relative", lim, ref,
-                      "final_cost", "relative", None)]
+        variants += [(LIMITED + ", channel mean", lim, ref, "final_cost", "mean", None),
+                     (LIMITED + ", relative", lim, ref, "final_cost", "relative", None)]
     return tuple(Variant(label, {c.id: c for c in analyse_case1(rows, ref, key, form,
                                                                  runs).claims})
                  for label, rows, ref, key, form, runs in variants)
@@ -207,9 +262,9 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
     """Case 1 from the stored runs of every variant (``main`` must have a done run)."""
     main = rows_by["main"]
     done = [r for r in main if r["status"] == "done"]
-    names, runs, M, _ = S.block_table(done, "final_cost")
-    pairs = (tuple(PairTest(**w) for w in S.wilcoxon_pairs(names, M))
-             if len(runs) >= 1 and len(names) >= 2 else ())
+    names, runs, M, _ = S.block_table([r for r in main if r["status"] in ("done", "failed")],
+                                      "final_cost")
+    cmp = LA.comparison(names, M, controls=(("against AFOA (the paper's claim)", "afoa"),))
     grid = np.unique(np.round(np.geomspace(1, cfg.budget, 60))).astype(int)
     curves = {o: np.array([S.best_so_far(r["history"], grid) for r in done
                            if r["optimizer"] == o])
@@ -219,7 +274,8 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
         ours=tuple(n for n in sorted({r["optimizer"] for r in main})
                    if n not in C.PAPER_OPTIMIZERS),
         summary=case1_summary(main, refs["main"]["train"], refs["main"]["heldout"]),
-        pairs=pairs, best=_best_runs(done), ref_heldout=refs["main"]["heldout"],
+        names=tuple(names), blocks=len(runs), comparison=cmp, best=_best_runs(done),
+        ref_heldout=refs["main"]["heldout"],
         ref_train_median=float(np.median(list(refs["main"]["train"].values()))),
         grid=grid, curves=curves, variants=case1_variants(rows_by, refs, cfg))
 
@@ -237,13 +293,14 @@ def _subset(recs, setting):
 
 
 def case2_arrays(payload, setting):
-    """{observer: (values (A, S), diverged (A, S))} of the pitch robustness."""
+    """{observer: (values (A, S), failed (A, S), failed records)} of the pitch robustness."""
     f = _field(setting)
     out = {}
     for o, per_amp in payload["observers"].items():
-        vals = np.array([[r[f] for r in _subset(recs, setting)] for recs in per_amp], float)
-        div = np.array([[r["diverged"] for r in _subset(recs, setting)] for recs in per_amp], bool)
-        out[o] = (vals, div)
+        recs = [_subset(r, setting) for r in per_amp]
+        vals = np.array([[r[f] for r in rs] for rs in recs], float)
+        div = np.array([[r["diverged"] for r in rs] for rs in recs], bool)
+        out[o] = (vals, div, [r for rs in recs for r in rs if r["diverged"]])
     return out
 
 
@@ -256,14 +313,38 @@ class Case2:
     eso: tuple[V.Summary, ...]
     per: tuple[V.OrderVerdict, ...]      # "ESO > LESO" per amplitude, Holm over the grid
     cross: tuple[float, ...]             # amplitudes where the median curves cross
+    trends: tuple[V.TrendVerdict, V.TrendVerdict]   # LESO, ESO: per-seed rho, then Wilcoxon
     claims: tuple[Claim, ...]
     n_failed: int                        # failed episodes, both observers
     first_failed: float | None           # the lowest amplitude with a failed episode
+    failures: str = ""                   # which channel lost control, when
 
 
-def _case2_claims(amps, per, ml, me, cross, trends) -> tuple[Claim, ...]:
-    eso_low = V.interval_claim(amps, per, 0.01, 1.0)
-    leso_high = V.interval_claim(amps, [v.reversed() for v in per], 10.0, 100.0)
+def _interval(amps, per, lo, hi, cid, text, paper, ours, fail) -> Claim:
+    word = V.interval_claim(amps, per, lo, hi)
+    inside = [v for x, v in zip(amps, per, strict=True) if lo * (1 - 1e-9) <= x
+              <= hi * (1 + 1e-9)]
+    note = _floor_note(inside) if word == V.UNDERPOWERED else fail if word == V.ALL_FAILED \
+        else ""
+    return claim(cid, text, paper, ours, word, word + (f" ({note})" if note else ""), note)
+
+
+def _trend_claim(trends, fail) -> Claim:
+    tl, te = trends
+    word = V.combine([tl.verdict, te.verdict])
+    if word == V.HOLDS_IN_PART:
+        shown = (f"holds in part: decreasing, flat from {tl.flat_from:.3g} (LESO), "
+                 f"{te.flat_from:.3g} (ESO)" if tl.flat_from and te.flat_from else word)
+    note = (f"smallest p {min(t.floor for t in trends):.2g}" if word == V.UNDERPOWERED
+            else fail if word == V.ALL_FAILED else "")
+    if word != V.HOLDS_IN_PART:
+        shown = word + (f" ({note})" if note else "")
+    return claim("fig8-decrease", "robustness decreases as the amplitude grows (per-seed "
+                 "Spearman rho, Wilcoxon over the seeds)", "decreasing",
+                 f"LESO: {tl.text()}; ESO: {te.text()}", word, shown, note)
+
+
+def _case2_claims(amps, per, ml, me, cross, trends, fail) -> tuple[Claim, ...]:
     a = np.array(amps)
     lo_m, hi_m = (a >= 0.01 - 1e-12) & (a <= 1 + 1e-9), (a >= 10 - 1e-9) & (a <= 100 + 1e-9)
 
@@ -271,50 +352,51 @@ def _case2_claims(amps, per, ml, me, cross, trends) -> tuple[Claim, ...]:
         return f"LESO {ml[m].min():.2f}-{ml[m].max():.2f}, ESO {me[m].min():.2f}-{me[m].max():.2f}"
 
     cr = ", ".join(f"{c:.3g}" for c in cross) or "none on the grid"
-    tl, te = trends
     return (
-        claim("fig8-eso-low", "ESO more robust than LESO for amplitudes in [0.01, 1]",
-              "ESO > LESO", f"median {rng(lo_m)} %", eso_low),
-        claim("fig8-leso-high", "LESO more robust than ESO for amplitudes in [10, 100] "
-              "(\"LESO is more suitable for big amplitude\")", "LESO > ESO",
-              f"median {rng(hi_m)} %; medians cross at {cr}", leso_high),
-        claim("fig8-decrease", "robustness decreases as the amplitude grows", "decreasing",
-              f"Spearman rho LESO {tl.rho:+.2f}, ESO {te.rho:+.2f}",
-              V.combine([tl.verdict, te.verdict])),
+        _interval(amps, per, 0.01, 1.0, "fig8-eso-low",
+                  "ESO more robust than LESO for amplitudes in [0.01, 1]", "ESO > LESO",
+                  f"median {rng(lo_m)} %", fail),
+        _interval(amps, [v.reversed() for v in per], 10.0, 100.0, "fig8-leso-high",
+                  "LESO more robust than ESO for amplitudes in [10, 100] (\"LESO is more "
+                  "suitable for big amplitude\")", "LESO > ESO",
+                  f"median {rng(hi_m)} %; medians cross at {cr}", fail),
+        _trend_claim(trends, fail),
     )
 
 
 def analyse_case2(payload, setting) -> Case2:
     amps = payload["amplitudes"]
     arr = case2_arrays(payload, setting)
-    (le, ld), (ee, ed) = arr["leso"], arr["eso"]
+    (le, ld, lf), (ee, ed, ef) = arr["leso"], arr["eso"]
     na = len(amps)
-    lev = [V.with_divergence(le[i], ld[i], worse_high=False) for i in range(na)]
-    eev = [V.with_divergence(ee[i], ed[i], worse_high=False) for i in range(na)]
+    lev = V.with_failures(le, ld, worse_high=False)      # robustness: higher is better
+    eev = V.with_failures(ee, ed, worse_high=False)
     per = V.order_family([(eev[i], lev[i]) for i in range(na)], lower=False)  # ESO > LESO
     sl = tuple(V.summarize(le[i], ld[i]) for i in range(na))
     se = tuple(V.summarize(ee[i], ed[i]) for i in range(na))
     ml, me = np.array([s.median for s in sl]), np.array([s.median for s in se])
     cross = V.crossings(amps, ml, me)
-    x = np.repeat(np.log10(amps), le.shape[1])
-    trends = [V.trend_verdict(x, V.with_divergence(v.ravel(), d.ravel(), worse_high=False))
-              for v, d in ((le, ld), (ee, ed))]
-    n_failed = sum(int(arr[o][1].sum()) for o in C.OBSERVERS)
-    any_failed = np.any([arr[o][1].any(axis=1) for o in C.OBSERVERS], axis=0)
-    return Case2(tuple(amps), sl, se, tuple(per), tuple(cross),
-                 _case2_claims(amps, per, ml, me, cross, trends), n_failed,
-                 float(amps[int(np.argmax(any_failed))]) if n_failed else None)
+    # Spearman's rho is rank-based: the amplitudes themselves, no log needed
+    trends = (V.trend_verdict(amps, lev), V.trend_verdict(amps, eev))
+    n_failed = int(ld.sum() + ed.sum())
+    any_failed = ld.any(axis=1) | ed.any(axis=1)
+    fail = failure_note(lf + ef)
+    return Case2(tuple(amps), sl, se, tuple(per), tuple(cross), trends,
+                 _case2_claims(amps, per, ml, me, cross, trends, fail), n_failed,
+                 float(amps[int(np.argmax(any_failed))]) if n_failed else None, fail)
 
 
 # ================================================================================================
 # Case 3
 # ================================================================================================
 def case3_arrays(payload, setting, metric):
+    """{controller: (values, failed, records)} of one roll metric over the gust seeds."""
     f = _field(setting) if metric == "robustness" else metric
     out = {}
     for c, recs in payload["controllers"].items():
         recs = _subset(recs, setting)
-        out[c] = (np.array([r[f] for r in recs], float), np.array([r["diverged"] for r in recs]))
+        out[c] = (np.array([r[f] for r in recs], float),
+                  np.array([r["diverged"] for r in recs]), recs)
     return out
 
 
@@ -325,6 +407,7 @@ class Case3:
     numbers: dict                    # (metric, controller) -> NumberVerdict of Table 3
     claims: tuple[Claim, ...]
     peak_roll: dict                  # controller -> Summary of the peak roll torque [N m]
+    failures: dict                   # controller -> which channel lost control, when ("")
 
     @property
     def reproduced(self) -> int:
@@ -332,17 +415,22 @@ class Case3:
         return sum(v.verdict == V.REPRODUCED for v in self.numbers.values())
 
 
-def _table3_numbers(payload, setting) -> tuple[dict, list[Claim]]:
+def _table3_numbers(payload, setting, fails) -> tuple[dict, list[Claim]]:
     numbers, claims = {}, []
     for m, printed in TABLE3.items():
         arr = case3_arrays(payload, setting, m)
         for c, p in zip(C.CONTROLLERS, printed, strict=True):
-            vals, div = arr[c]
-            nv = V.number_verdict(p, vals, div, percent=(m == "robustness"))
+            vals, div, _ = arr[c]
+            nv = V.number_verdict(p, vals, div, quantity=m, failure=fails[c])
             numbers[(m, c)] = nv
             claims.append(claim(f"t3-{m}-{c}", f"Table 3 {METRIC_LABEL[m]}, {c}", p,
-                                nv.ours.fmt(".4g"), nv.verdict, nv.text(m == "robustness")))
+                                nv.ours.fmt(".4g"), nv.verdict, nv.text(),
+                                fails[c] if nv.verdict == V.ALL_FAILED else ""))
     return numbers, claims
+
+
+def _note(word, vs, fail) -> str:
+    return _floor_note(vs) if word == V.UNDERPOWERED else fail if word == V.ALL_FAILED else ""
 
 
 def _table3_orders(payload, setting) -> list[Claim]:
@@ -352,49 +440,65 @@ def _table3_orders(payload, setting) -> list[Claim]:
     for m in ("rmse", "me", "mean_e"):
         arr = case3_arrays(payload, setting, m)
         fx = np.abs if m == "mean_e" else (lambda x: x)
-        n = V.with_divergence(fx(arr["nftsmc-leso"][0]), arr["nftsmc-leso"][1])
+        n = V.with_failures(fx(arr["nftsmc-leso"][0]), arr["nftsmc-leso"][1])
         for o in ("smc-leso", "ladrc"):
-            pairs.append((n, V.with_divergence(fx(arr[o][0]), arr[o][1])))
+            pairs.append((n, V.with_failures(fx(arr[o][0]), arr[o][1])))
             labels.append((m, o))
     by = dict(zip(labels, V.order_family(pairs, lower=True), strict=True))
+    fail = failure_note([r for c in C.CONTROLLERS for r in arr[c][2]])
     out = []
     for m, lab in (("rmse", "RMSE"), ("me", "ME"), ("mean_e", "|MeanE|")):
         vs = [by[(m, "smc-leso")], by[(m, "ladrc")]]
+        word = V.combine(vs)
+        note = _note(word, vs, fail)
         out.append(claim(f"t3-order-{m}", f"NFTSMC-LESO lower {lab} than SMC-LESO and LADRC",
                          "NFTSMC lowest", f"vs SMC: {vs[0].text()}; vs LADRC: {vs[1].text()}",
-                         V.combine(vs)))
+                         word, word + (f" ({note})" if note else ""), note))
     return out
 
 
-def _table3_ratios_and_robustness(payload, setting) -> list[Claim]:
+def _table3_ratios(payload, setting) -> list[Claim]:
     out = []
     rm = case3_arrays(payload, setting, "rmse")
     for o, printed in RATIOS3.items():
         ok = ~rm["nftsmc-leso"][1] & ~rm[o][1]
         r = 100 * rm["nftsmc-leso"][0][ok] / rm[o][0][ok]
-        nv = V.number_verdict(printed, r) if r.size else V.number_verdict(printed, [], [True])
+        fail = failure_note(rm["nftsmc-leso"][2] + rm[o][2])
+        nv = V.number_verdict(printed, r if r.size else [math.nan], quantity="ratio",
+                              failure=fail)
         out.append(claim(f"t3-ratio-{o}", f"RMSE of NFTSMC-LESO as % of {o}'s", printed + "%",
-                         nv.ours.fmt(".4g") + "%", nv.verdict, nv.text()))
-    rb = case3_arrays(payload, setting, "robustness")
-    a = V.with_divergence(rb["nftsmc-leso"][0], rb["nftsmc-leso"][1], worse_high=False)
-    b = V.with_divergence(rb["ladrc"][0], rb["ladrc"][1], worse_high=False)
-    ov = V.order_verdict(a, b, lower=True)
-    gap = V.summarize(b - a)
-    v = ov.verdict
-    if v == V.HOLDS and gap.median > 2.0:   # "slightly": within 2 pp (the paper: 0.56 pp)
-        v = "holds, but not slightly"
-    out.append(claim("t3-robust", "robustness of NFTSMC-LESO slightly weaker than LADRC's",
-                     "0.56 pp below",
-                     f"LADRC - NFTSMC = {gap.fmt('.3g')} pp, Holm p {ov.p_holm:.2g}", v))
+                         nv.ours.fmt(".4g") + "%", nv.verdict, nv.text(),
+                         fail if nv.verdict == V.ALL_FAILED else ""))
     return out
 
 
+def _table3_robustness(payload, setting) -> list[Claim]:
+    """"NFTSMC-LESO's robustness is slightly weaker than LADRC's": the ordering (a paired
+    test) and the size of the gap (a number: the paper's 0.56 pp within the robustness
+    tolerance), as two claims."""
+    rb = case3_arrays(payload, setting, "robustness")
+    (a, fa, ra), (b, fb, rb_) = rb["nftsmc-leso"], rb["ladrc"]
+    ov = V.order_verdict(V.with_failures(a, fa, False), V.with_failures(b, fb, False), True)
+    fail = failure_note(ra + rb_)
+    note = _note(ov.verdict, [ov], fail)
+    both = ~fa & ~fb
+    gap = V.number_verdict(ROBUST_GAP, (b - a)[both] if both.any() else [math.nan],
+                           quantity="robustness", failure=fail)
+    return [claim("t3-robust", "robustness of NFTSMC-LESO weaker than LADRC's", "weaker",
+                  ov.text(), ov.verdict, ov.verdict + (f" ({note})" if note else ""), note),
+            claim("t3-robust-gap", "... and only slightly: LADRC - NFTSMC-LESO robustness "
+                  "(Table 3: 99.1008 - 98.5372)", ROBUST_GAP + " pp", gap.ours.fmt(".3g") + " pp",
+                  gap.verdict, gap.text(), fail if gap.verdict == V.ALL_FAILED else "")]
+
+
 def analyse_case3(payload, setting) -> Case3:
-    numbers, claims = _table3_numbers(payload, setting)
-    claims += _table3_orders(payload, setting) + _table3_ratios_and_robustness(payload, setting)
     pay = payload["controllers"]
+    fails = {c: failure_note(_subset(pay[c], setting)) for c in C.CONTROLLERS}
+    numbers, claims = _table3_numbers(payload, setting, fails)
+    claims += (_table3_orders(payload, setting) + _table3_ratios(payload, setting)
+               + _table3_robustness(payload, setting))
     peaks = {c: V.summarize([r["peak_u"][0] for r in pay[c]]) for c in C.CONTROLLERS}
-    return Case3(numbers, tuple(claims), peaks)
+    return Case3(numbers, tuple(claims), peaks, fails)
 
 
 # ================================================================================================
@@ -411,7 +515,8 @@ class PaperAnalysis:
     case3: dict                        # setting key -> Case3
     missing: tuple[str, ...]           # "case3/<setting>" blocks not in the store
     summary: tuple[Claim, ...]         # every claim under the settings as printed
-    flips: dict                        # claim id -> "verdict under setting, ...; ..."
+    flips: dict                        # claim id -> "x under a, b; y under c": decided otherwise
+    open: dict                         # claim id -> the settings that could not decide it
     sensitivity: tuple[tuple[str, Claim], ...]   # (setting, claim) rows of sensitivity.csv
 
     @property
@@ -431,6 +536,8 @@ def analyse_blocks(store, cfg, sets) -> tuple[dict, dict, tuple[str, ...]]:
         src = C.source_of(s, sets)
         for case, base, amps in (("case3", cfg.seeds3, None), ("case2", cfg.seeds2,
                                                                 cfg.amplitudes)):
+            if case not in s.cases:
+                continue
             key, _ = C.eval_key(case, src, src.n_seeds(base), amps)
             payload = C.get_eval(store, key)
             if payload is None:
@@ -443,28 +550,49 @@ def analyse_blocks(store, cfg, sets) -> tuple[dict, dict, tuple[str, ...]]:
 
 
 def group_flips(items) -> str:
-    """[(setting, new verdict), ...] -> "x under a, b; y under c" (grouped by the verdict)."""
+    """[(setting, verdict[, note]), ...] -> "x under a, b (note); y under c" (grouped by the
+    verdict, in order of first appearance)."""
     by: dict[str, list[str]] = {}
-    for name, v in items:
-        by.setdefault(v, []).append(name)
+    for it in items:
+        name, v, note = (tuple(it) + ("",))[:3]
+        by.setdefault(v, []).append(f"{name} ({note})" if note else name)
     return "; ".join(f"{v} under {', '.join(names)}" for v, names in by.items())
 
 
-def sensitivity(summary, case1, case2, case3, base) -> tuple[dict, tuple]:
-    """Which summary verdicts change under which setting, and every (setting, claim) row."""
+def classify(base: Claim, other: Claim) -> str | None:
+    """"change" when ``other`` decides and differs from ``base``; "open" when ``base`` is
+    decided and ``other`` cannot decide (undecided, underpowered, all failed); else None."""
+    if other.verdict in V.DECIDED and other.verdict != base.verdict:
+        return "change"
+    if base.verdict in V.DECIDED and other.verdict not in V.DECIDED:
+        return "open"
+    return None
+
+
+def _others(c: Claim, case1, case2, case3):
+    if c.id.startswith("fig3"):
+        variants = case1.variants[1:] if case1 is not None else ()
+        return [(v.label, v.claims[c.id]) for v in variants if c.id in v.claims]
+    pool = case2 if c.id.startswith("fig8") else case3
+    return [(k, x) for k, an in pool.items() for x in an.claims if x.id == c.id]
+
+
+def sensitivity(summary, case1, case2, case3, base) -> tuple[dict, dict, tuple]:
+    """Which summary verdicts another setting decides otherwise (``flips``), which settings
+    cannot decide a decided one (``open``), and every (setting, claim) row."""
     flips: dict[str, list] = {}
+    opened: dict[str, list] = {}
     rows = []
-    variants = case1.variants[1:] if case1 is not None else ()
     for c in summary:
-        if c.id.startswith("fig3"):
-            others = [(v.label, v.claims.get(c.id)) for v in variants]
-            others = [(k, o) for k, o in others if o is not None]
-        else:
-            pool = case2 if c.id.startswith("fig8") else case3
-            others = [(k, next(x for x in an.claims if x.id == c.id)) for k, an in pool.items()]
+        others = _others(c, case1, case2, case3)
         rows += others
-        flips[c.id] = [(k, o.verdict) for k, o in others if k != base and o.verdict != c.verdict]
-    return {k: group_flips(v) for k, v in flips.items() if v}, tuple(rows)
+        for k, o in others:
+            kind = None if k == base else classify(c, o)
+            if kind is not None:
+                (flips if kind == "change" else opened).setdefault(c.id, []).append(
+                    (k, o.verdict, o.note))
+    return ({k: group_flips(v) for k, v in flips.items()},
+            {k: group_flips(v) for k, v in opened.items()}, tuple(rows))
 
 
 def analyse(store, cfg, cells_by, specs, refs) -> PaperAnalysis:
@@ -479,6 +607,6 @@ def analyse(store, cfg, cells_by, specs, refs) -> PaperAnalysis:
     summary = ((case1.claims if case1 is not None else ())
                + (case2[base].claims if base in case2 else ())
                + (case3[base].claims if base in case3 else ()))
-    flips, sens_rows = sensitivity(summary, case1, case2, case3, base)
+    flips, opened, sens_rows = sensitivity(summary, case1, case2, case3, base)
     return PaperAnalysis(cfg, rows_by, sum(len(cs) for cs in cells_by.values()), case1, sets,
-                         case2, case3, missing, summary, flips, sens_rows)
+                         case2, case3, missing, summary, flips, opened, sens_rows)

@@ -8,8 +8,10 @@ each (case, setting) block is stored as one row of the table ``paper_evals`` in 
 file, so a rerun or ``--report-only`` reads it back instead of simulating again.
 
 A *setting* is a set of model options around the defaults as printed (no torque limits, tanh in
-sig, zoh gust, eq. (7)'s yaw term as printed): the sensitivity tables recompute every verdict
-of Cases 2 and 3 under each one.
+sig, zoh gust held 0.1 s, eq. (7)'s yaw term as printed, the ESO numbers of docs/model.md #17,
+robustness per sample as eq. (51) prints it): the sensitivity tables recompute every verdict
+of Cases 2 and 3 under each one. A failed episode records the channel that lost control and
+when (:func:`lost_channel`, docs/model.md #26).
 """
 from __future__ import annotations
 
@@ -92,7 +94,7 @@ MEAN_WEIGHTS = (1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0)
 
 def case1_specs(cfg: PaperConfig) -> dict[str, LT.TaskSpec]:
     """The Case 1 task (the leaderboard's ``paper-step``) and, in the full plan, two
-    sensitivity variants: the channel-mean cost and the Table-1-derived torque limits."""
+    sensitivity variants: the channel-mean cost and the assumed torque limits (docs/model.md #7)."""
     specs = {"main": LT.TASKS["paper-step"]}
     if cfg.case1_extra:
         specs["mean"] = LT.TaskSpec(
@@ -118,9 +120,19 @@ def case1_cells(cfg: PaperConfig, seed: int = 0) -> dict[str, list]:
 # ------------------------------------------------------------------------------------------------
 # settings of Cases 2 and 3
 # ------------------------------------------------------------------------------------------------
+ESO_PRINTED = (0.5, 0.25, 0.01)   # (alpha1, alpha2, delta) of eq. (54), docs/model.md #17
+CASES = ("case2", "case3")
+
+
 @dataclass(frozen=True)
 class Setting:
-    """Model options of one sensitivity row (``torque_limit`` as SimConfig takes it)."""
+    """Model options of one sensitivity row (``torque_limit`` as SimConfig takes it).
+
+    ``robustness``: "per-sample" is eq. (51) as printed, a Pearson correlation over the
+    samples, so it is the baseline; "continuous" is ours (the integral form with the
+    integrator's weights, docs/model.md #22). ``cases``: the cases the setting changes (the ESO
+    options touch only Case 2, the roll/pitch-only limit sweep is drawn for Case 3).
+    """
 
     key: str
     label: str
@@ -128,16 +140,20 @@ class Setting:
     sig: str = "tanh"
     gust: str = "zoh"
     yaw: str = "printed"
+    hold: float = 0.1           # s, zoh gust hold time (docs/model.md #3)
+    eso: tuple[float, float, float] = ESO_PRINTED
     seeds_factor: float = 1.0   # seeds = round(factor x the case's seeds)
-    robustness: str = "continuous"  # "continuous" (docs/model.md #22) or "per-sample" (eq. 51)
+    robustness: str = "per-sample"
     metric_only: bool = False   # same simulations as the baseline, another metric form
+    cases: tuple[str, ...] = CASES
     extra: dict = field(default_factory=dict)
 
     def sim_json(self) -> dict:
         tl = self.torque_limit
         if isinstance(tl, (tuple, list, np.ndarray)):
             tl = [float(x) for x in tl]
-        return {"torque_limit": tl, "sig": self.sig, "gust": self.gust, "yaw": self.yaw}
+        return {"torque_limit": tl, "sig": self.sig, "gust": self.gust, "yaw": self.yaw,
+                "hold": float(self.hold), "eso": [float(x) for x in self.eso]}
 
     def overrides(self) -> dict:
         from quad_att_env import GustSpec
@@ -145,39 +161,67 @@ class Setting:
         tl = self.torque_limit
         if isinstance(tl, list):
             tl = tuple(tl)
-        return {"torque_limit": tl, "sig": self.sig, "gust": GustSpec(law=self.gust, yaw=self.yaw)}
+        a1, a2, delta = self.eso
+        return {"torque_limit": tl, "sig": self.sig,
+                "gust": GustSpec(law=self.gust, yaw=self.yaw, hold=self.hold),
+                "eso_alpha1": a1, "eso_alpha2": a2, "eso_delta": delta}
 
     def n_seeds(self, base: int) -> int:
         return max(1, int(round(self.seeds_factor * base)))
 
 
-def settings(cfg: PaperConfig) -> list[Setting]:
-    """Baseline first, then one change at a time, then the combinations the brief names."""
+def limit_assumptions() -> str:
+    """How the derived torque limits are obtained, with what is assumed (docs/model.md #6, #7)."""
+    from quad_att_env import PAPER_PARAMS as P
+
+    lim = P.paper_torque_limit
+    return (f"{lim[0]:.3f}, {lim[1]:.3f}, {lim[2]:.3f} N m from Table 1's m and l with an "
+            f"assumed thrust-to-weight ratio {P.thrust_to_weight:g} and an assumed "
+            f"k_M/k_T = {P.yaw_moment_ratio:g} m (Table 1's k_M is unusable)")
+
+
+def _limit_settings(cfg: PaperConfig) -> tuple[list[Setting], tuple]:
     from quad_att_env import PAPER_PARAMS
 
     lim = [float(x) for x in PAPER_PARAMS.paper_torque_limit]
     rp = (lim[0], lim[1], math.inf)
-    out = [
-        Setting("printed", "as printed (no torque limit, tanh, zoh, yaw as printed)"),
-        Setting("per-sample", "robustness per-sample, eq. (51) as printed", robustness="per-sample",
-                metric_only=True),
-        Setting("paper-limit", "Table-1-derived torque limits (1.885, 1.885, 0.302 N m)",
-                torque_limit="paper"),
-        Setting("rp-limit", "limits on roll and pitch only (1.885, 1.885, inf N m)",
-                torque_limit=rp),
-    ]
+    out = [Setting("paper-limit", "assumed torque limits (" + limit_assumptions() + ")",
+                   torque_limit="paper"),
+           Setting("rp-limit", f"assumed limits on roll and pitch only ({lim[0]:.3f}, "
+                               f"{lim[1]:.3f}, inf N m)", torque_limit=rp)]
     out += [Setting(f"uniform-{u:g}", f"uniform limit {u:g} N m on all channels",
                     torque_limit=float(u)) for u in cfg.uniform_limits]
-    out += [
+    out += [Setting(f"rp-uniform-{u:g}", f"limit {u:g} N m on roll and pitch only, yaw free",
+                    torque_limit=(float(u), float(u), math.inf), cases=("case3",))
+            for u in cfg.uniform_limits]
+    return out, rp
+
+
+def settings(cfg: PaperConfig) -> list[Setting]:
+    """Baseline first, then one change at a time, then the combinations the brief names."""
+    limits, rp = _limit_settings(cfg)
+    out = [
+        Setting("printed", "as printed (no torque limit, tanh, zoh gust held 0.1 s, yaw as "
+                           "printed, the ESO of docs/model.md #17, robustness per sample as "
+                           "eq. (51))"),
+        Setting("continuous", "robustness in our continuous form (docs/model.md #22)",
+                robustness="continuous", metric_only=True),
+        Setting("hold-0.25", "zoh gust held 0.25 s instead of 0.1 s", hold=0.25),
+        Setting("eso-alpha", "ESO alpha1 = 0.75, alpha2 = 0.5 (printed reading 0.5, 0.25)",
+                eso=(0.75, 0.5, ESO_PRINTED[2]), cases=("case2",)),
+        Setting("eso-delta", "ESO delta = 0.1 (printed reading 0.01)",
+                eso=(ESO_PRINTED[0], ESO_PRINTED[1], 0.1), cases=("case2",)),
+        Setting("eso-linear", "ESO alpha1 = alpha2 = 1: fal is linear, the ESO is the LESO",
+                eso=(1.0, 1.0, ESO_PRINTED[2]), cases=("case2",)),
+    ]
+    out += limits + [
         Setting("signed-yaw", "yaw gust signed with eq. (1)'s rotor pattern", yaw="signed"),
-        Setting("paper-limit+signed", "Table-1-derived limits + signed yaw gust",
+        Setting("paper-limit+signed", "assumed torque limits + signed yaw gust",
                 torque_limit="paper", yaw="signed"),
         Setting("sign", "sig with sign(x) instead of tanh(x)", sig="sign"),
         Setting("rp-limit+sign", "roll/pitch limits + sig with sign(x)", torque_limit=rp,
                 sig="sign"),
         Setting("filtered", "filtered (Ornstein-Uhlenbeck) gust law", gust="filtered"),
-        Setting("rp-limit+per-sample", "roll/pitch limits + per-sample robustness",
-                torque_limit=rp, robustness="per-sample", metric_only=True),
     ]
     if cfg.seeds3 >= 6:
         out.append(Setting("first-3-seeds", "only the first 3 gust seeds", seeds_factor=0.0,
@@ -201,6 +245,21 @@ def source_of(s: Setting, all_settings: list[Setting]) -> Setting:
 # ------------------------------------------------------------------------------------------------
 # Case 2 and Case 3 evaluations
 # ------------------------------------------------------------------------------------------------
+def lost_channel(res) -> str | None:
+    """The channel that lost control (docs/model.md #26) in a failed run: the one whose error
+    or rate is largest against its bound at the last recorded step; None if the run finished."""
+    from quad_att_env.metrics import ERROR_BOUND, ERROR_RATE_BOUND
+    from quad_att_env.params import CHANNELS
+
+    tr = res.traces
+    if not (res.diverged or getattr(res, "lost", False)) or len(tr["t"]) == 0:
+        return None
+    e = np.abs(tr["reference"][-1] - tr["angle"][-1]) / ERROR_BOUND
+    w = np.abs(tr["rate"][-1]) / ERROR_RATE_BOUND
+    score = np.maximum(np.where(np.isfinite(e), e, np.inf), np.where(np.isfinite(w), w, np.inf))
+    return CHANNELS[int(np.argmax(score))]
+
+
 def _episode_record(res, channel: str) -> dict:
     from quad_att_env.metrics import from_traces
     from quad_att_env.params import CHANNELS
@@ -210,6 +269,7 @@ def _episode_record(res, channel: str) -> dict:
     # metrics: its traces stop at t_div, so RMSE and MeanE would describe a short, early run
     failed = bool(res.diverged or getattr(res, "lost", False))
     rec = {"diverged": failed, "lost": bool(getattr(res, "lost", False)), "t_div": res.t_div,
+           "channel": lost_channel(res),
            **{k: float(m[k]) for k in ("itse", "rmse", "me", "mean_e", "mae", "robustness",
                                        "max_abs_u", "tv_u")},
            "peak_u": [float(res.metrics[c]["max_abs_u"]) for c in CHANNELS]}
@@ -251,12 +311,16 @@ def run_case2(setting: Setting, n_seeds: int, amplitudes) -> dict:
 # ------------------------------------------------------------------------------------------------
 # the stored blocks of Cases 2 and 3 (the store's ``paper_evals`` table)
 # ------------------------------------------------------------------------------------------------
+#: what an episode record holds (2: the channel that lost control); part of a block's key
+RECORD_VERSION = 2
+
+
 def eval_key(case: str, setting: Setting, n_seeds: int, amplitudes=None) -> tuple[str, dict]:
     import quad_att_env
 
     spec = {"case": case, "sim": setting.sim_json(), "n_seeds": n_seeds,
             "amplitudes": None if amplitudes is None else [float(a) for a in amplitudes],
-            "version": quad_att_env.__version__}
+            "version": quad_att_env.__version__, "record": RECORD_VERSION}
     return LT.digest(spec), spec
 
 
@@ -289,8 +353,10 @@ def blocks(cfg: PaperConfig) -> list[Block]:
     for s in settings(cfg):
         if s.metric_only:
             continue
-        out += [Block("case3", s, s.n_seeds(cfg.seeds3)),
-                Block("case2", s, s.n_seeds(cfg.seeds2), cfg.amplitudes)]
+        if "case3" in s.cases:
+            out.append(Block("case3", s, s.n_seeds(cfg.seeds3)))
+        if "case2" in s.cases:
+            out.append(Block("case2", s, s.n_seeds(cfg.seeds2), cfg.amplitudes))
     return out
 
 

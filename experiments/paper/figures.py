@@ -10,9 +10,9 @@ import numpy as np
 
 from . import cases as C
 from .analysis import Case1, Case2, PaperAnalysis
-from .claims import TABLE3
+from .claims import FIG3, TABLE3
 
-DPI = 80
+DPI = 150   # at least 150 dpi: the panels are read, not glanced at
 
 
 def _plt():
@@ -24,7 +24,7 @@ def _plt():
     return plt
 
 
-def _save(fig, out_dir, name, dpi=DPI) -> list[str]:
+def _save(fig, out_dir, name, dpi: int = DPI) -> list[str]:
     plt = _plt()
     fig.savefig(os.path.join(out_dir, name), dpi=dpi)
     plt.close(fig)
@@ -32,47 +32,83 @@ def _save(fig, out_dir, name, dpi=DPI) -> list[str]:
 
 
 def fig3(case1: Case1, cfg, out_dir) -> list[str]:
-    """Fig. 3 rerun: median best-so-far training cost per optimizer, IQR band."""
+    """Fig. 3 rerun on the cost the summary compares (the channel mean, the task cost / 3):
+    median best-so-far training cost per optimizer, IQR band, the paper's values marked."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    colors = {}
     for o, H in case1.curves.items():
         ls = "-" if o in C.PAPER_OPTIMIZERS else ":"
-        ax.plot(case1.grid, np.nanmedian(H, axis=0), ls, label=o)
+        H = H / 3.0
+        (line,) = ax.plot(case1.grid, np.nanmedian(H, axis=0), ls, label=o)
+        colors[o] = line.get_color()
         ax.fill_between(case1.grid, np.nanpercentile(H, 25, axis=0),
-                        np.nanpercentile(H, 75, axis=0), alpha=0.15)
+                        np.nanpercentile(H, 75, axis=0), alpha=0.15, color=colors[o])
+    for o, printed in FIG3.items():
+        if o in colors:
+            ax.axhline(float(printed), color=colors[o], lw=0.9, ls="--")
+            ax.annotate(f"paper {o.upper()} {printed}", (case1.grid[0], float(printed)),
+                        fontsize=6, color=colors[o], va="bottom")
+    ax.axhline(case1.ref_train_median / 3.0, color="k", lw=0.6, ls="-.",
+               label="Table 2 gains (median training cost)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("evaluations")
-    ax.set_ylabel("best training cost (sum of ITSE)")
+    ax.set_ylabel("best training cost, channel mean of ITSE")
     ax.set_title(f"Fig. 3 rerun: median best-so-far over {cfg.runs} runs (band: IQR); dotted: "
-                 "our readings", fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
-    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.14, top=0.9)
+                 "our readings; dashed: the paper's minima", fontsize=8)
+    ax.legend(fontsize=6, ncol=2)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.92)
     return _save(fig, out_dir, "fig3_iteration.png")
+
+
+def episode_panels(res, title: str):
+    """Figs. 4-7 of one episode, one column per channel: attitude and reference (Fig. 5),
+    angular velocity (Fig. 6), torque (Fig. 7), true and estimated lumped disturbance
+    (Fig. 4)."""
+    from quad_att_env.params import CHANNELS
+
+    plt = _plt()
+    tr = res.traces
+    t = tr["t"]
+    fig, axes = plt.subplots(4, 3, figsize=(11, 8.4), sharex=True)
+    for c, ch in enumerate(CHANNELS):
+        axes[0, c].plot(t, tr["reference"][:, c], "k--", lw=0.8, label="reference")
+        axes[0, c].plot(t, tr["angle"][:, c], lw=1.0, label="angle")
+        axes[0, c].set_title(ch, fontsize=8)
+        axes[1, c].plot(t, tr["rate"][:, c], lw=0.8)
+        axes[2, c].plot(t, tr["torque"][:, c], lw=0.8)
+        axes[3, c].plot(t, tr["disturbance"][:, c], lw=0.8, label="true f")
+        axes[3, c].plot(t, tr["observer"][:, c, 2], lw=0.8, ls=":", label="x3_hat")
+        axes[3, c].set_xlabel("t [s]", fontsize=7)
+    for r, lab in enumerate(("angle [rad] (Fig. 5)", "rate [rad/s] (Fig. 6)",
+                             "torque [N m] (Fig. 7)", "disturbance [rad/s^2] (Fig. 4)")):
+        axes[r, 0].set_ylabel(lab, fontsize=7)
+    for ax in axes.ravel():
+        ax.tick_params(labelsize=6)
+    axes[0, 0].legend(fontsize=6)
+    axes[3, 0].legend(fontsize=6)
+    fig.suptitle(title, fontsize=9)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.06, top=0.93, hspace=0.15,
+                        wspace=0.25)
+    return fig
 
 
 def fig4_7(case1: Case1, out_dir) -> list[str]:
     """Figs. 4-7 rerun: the episode of each best run of :attr:`.Case1.responses` on the first
     gust seed of the held-out bank (plan seed 0)."""
     from experiments.leaderboard.tasks import Objective, Scenarios, heldout_scenarios
-    from quad_att_env.plots import episode_figure
 
     if not case1.responses:
         return []
-    _plt()
     seed = heldout_scenarios(case1.spec, 0).gusts[0]
     task = Objective(case1.spec, Scenarios((seed,))).nominal_task()
     written = []
     for b in case1.responses:
         res = task.simulate(np.array(b.gains), seed=seed)
-        fig = episode_figure(res, f"Figs. 4-7 rerun: best {b.optimizer} gains, held-out gust "
+        fig = episode_panels(res, f"Figs. 4-7 rerun: best {b.optimizer} gains, held-out gust "
                                   f"seed {seed} (ITSE sum {res.cost:.4g})")
-        fig.set_size_inches(10, 6.2)
-        for ax in fig.axes:
-            ax.tick_params(labelsize=7)
-            ax.title.set_fontsize(8)
-            ax.yaxis.label.set_fontsize(7)
-        written += _save(fig, out_dir, f"fig4-7_best_{b.label}.png", DPI - 10)
+        written += _save(fig, out_dir, f"fig4-7_best_{b.label}.png")
     return written
 
 
@@ -125,27 +161,50 @@ def limit_sweep(an: PaperAnalysis) -> list[float]:
     return [u for u in an.cfg.uniform_limits if f"uniform-{u:g}" in an.case3]
 
 
-def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
-    """Case 3 roll RMSE per controller vs the uniform torque limit (two limits or more)."""
-    limits = limit_sweep(an)
-    if len(limits) < 2:
-        return []
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.0, 3.4))
-    for c in C.CONTROLLERS:
-        s = [an.case3[f"uniform-{u:g}"].numbers[("rmse", c)].ours for u in limits]
-        ax.plot(limits, [x.median for x in s], "o-", ms=3, label=c)
-        ax.fill_between(limits, [x.q25 for x in s], [x.q75 for x in s], alpha=0.2)
+def _sweep(ax, an, keys, limits, title) -> None:
+    """RMSE medians and IQR per controller over one limit sweep; a setting where a controller
+    failed on every seed is an x near the top of the panel (one row per controller)."""
+    from matplotlib.ticker import NullFormatter
+
+    for i, c in enumerate(C.CONTROLLERS):
+        s = [an.case3[k].numbers[("rmse", c)].ours for k in keys]
+        (line,) = ax.plot(limits, [x.median for x in s], "o-", ms=3, label=c)
+        ax.fill_between(limits, [x.q25 for x in s], [x.q75 for x in s], alpha=0.2,
+                        color=line.get_color())
+        dead = [u for u, x in zip(limits, s, strict=True) if x.n == 0]
+        if dead:
+            ax.plot(dead, [0.94 - 0.06 * i] * len(dead), "x", color=line.get_color(), ms=7,
+                    mew=1.5, transform=ax.get_xaxis_transform(), label=f"{c}: all failed")
     for p in TABLE3["rmse"]:
         ax.axhline(float(p), lw=0.6, ls=":", color="k")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xticks(limits, [f"{u:g}" for u in limits])
-    ax.set_xlabel("uniform torque limit on all channels [N m]")
-    ax.set_ylabel("Case 3 roll RMSE [rad]")
-    ax.set_title("Case 3 roll RMSE vs torque limit (NaN: failed); dotted: Table 3", fontsize=8)
-    ax.legend(fontsize=7)
-    fig.subplots_adjust(left=0.17, right=0.97, bottom=0.15, top=0.9)
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("torque limit [N m]")
+    ax.set_title(title, fontsize=8)
+    ax.legend(fontsize=6, loc="lower left")
+
+
+def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
+    """Case 3 roll RMSE per controller vs the torque limit: the uniform sweep (all channels)
+    and the roll/pitch-only sweep (yaw free), failed settings marked (two limits or more)."""
+    limits = limit_sweep(an)
+    if len(limits) < 2:
+        return []
+    rp = [u for u in limits if f"rp-uniform-{u:g}" in an.case3]
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2 if len(rp) >= 2 else 1, figsize=(10, 3.8), squeeze=False,
+                             sharey=True)
+    _sweep(axes[0, 0], an, [f"uniform-{u:g}" for u in limits], limits,
+           "uniform limit on all channels (yaw included)")
+    if len(rp) >= 2:
+        _sweep(axes[0, 1], an, [f"rp-uniform-{u:g}" for u in rp], rp,
+               "limit on roll and pitch only, yaw free")
+    axes[0, 0].set_ylabel("Case 3 roll RMSE [rad]")
+    fig.suptitle("Case 3 roll RMSE vs torque limit (median, IQR); dotted: Table 3; x: every "
+                 "seed failed", fontsize=8)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.14, top=0.86, wspace=0.08)
     return _save(fig, out_dir, "sens_case3_limit.png")
 
 

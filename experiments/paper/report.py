@@ -12,8 +12,6 @@ import csv
 import math
 import os
 
-import numpy as np
-
 from . import cases as C
 from . import verdict as V
 from .analysis import Case1, Case2, Case3, PaperAnalysis, analyse
@@ -24,7 +22,11 @@ SHORT = {"nftsmc-leso": "NFTSMC", "smc-leso": "SMC", "ladrc": "LADRC"}
 
 
 def _g(v, f=".4g"):
-    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:{f}}"
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return f"{v:{f}}"
 
 
 def table(header, rows) -> list[str]:
@@ -35,6 +37,10 @@ def table(header, rows) -> list[str]:
 
 def _fig(name, alt, figs) -> list[str]:
     return [f"![{alt}]({name})", ""] if name in figs else []
+
+
+def _rests(c) -> str:
+    return ", ".join(c.readings)
 
 
 # ================================================================================================
@@ -52,7 +58,7 @@ def write_csv(path, rows) -> None:
 
 def case1_summary_rows(c1: Case1) -> list[dict]:
     keys = ("final_sum", "final_mean", "final_rel", "heldout", "heldout_rel")
-    return [{"optimizer": s.optimizer, "reading": s.reading, "runs": s.runs,
+    return [{"optimizer": s.optimizer, "reading": s.reading, "runs": s.runs, "failed": s.failed,
              **{f"{k}_{q}": getattr(getattr(s, k), q) for k in keys
                 for q in ("median", "q25", "q75")}, "median_wall_s": s.wall_s}
             for s in c1.summary]
@@ -69,22 +75,23 @@ def case1_runs_rows(an: PaperAnalysis) -> list[dict]:
 
 def stronger(v: V.OrderVerdict) -> str:
     """Who is more robust at one amplitude, from the "ESO > LESO" verdict."""
-    return {V.HOLDS: "ESO", V.NOT_HOLDS: "LESO"}.get(v.verdict, "neither (undecided)")
+    return {V.HOLDS: "ESO", V.NOT_HOLDS: "LESO"}.get(v.verdict, f"neither ({v.verdict})")
 
 
 def case2_rows(c2: Case2) -> list[dict]:
     return [{"amplitude": a, "leso_median": sl.median, "leso_q25": sl.q25, "leso_q75": sl.q75,
-             "leso_diverged": sl.n_div, "eso_median": se.median, "eso_q25": se.q25,
-             "eso_q75": se.q75, "eso_diverged": se.n_div,
+             "leso_failed": sl.n_div, "eso_median": se.median, "eso_q25": se.q25,
+             "eso_q75": se.q75, "eso_failed": se.n_div,
              "median_diff_eso_minus_leso": pv.median_diff, "p_holm": pv.p_holm,
-             "stronger": stronger(pv)}
+             "smallest_p_holm": pv.floor, "stronger": stronger(pv)}
             for a, sl, se, pv in zip(c2.amps, c2.leso, c2.eso, c2.per, strict=True)]
 
 
 def case3_rows(c3: Case3) -> list[dict]:
     return [{"metric": m, "controller": c, "paper": TABLE3[m][i], "median": nv.ours.median,
-             "q25": nv.ours.q25, "q75": nv.ours.q75, "diverged": nv.ours.n_div,
-             "tolerance": nv.tol, "verdict": nv.verdict, "ratio": nv.ratio, "diff": nv.diff}
+             "q25": nv.ours.q25, "q75": nv.ours.q75, "failed": nv.ours.n_div,
+             "failures": c3.failures[c], "tolerance": nv.tol, "verdict": nv.verdict,
+             "ratio": nv.ratio, "diff": nv.diff}
             for m in TABLE3 for i, c in enumerate(C.CONTROLLERS)
             for nv in (c3.numbers[(m, c)],)]
 
@@ -100,8 +107,8 @@ def write_csvs(an: PaperAnalysis, out_dir) -> list[str]:
         tables["case2.csv"] = case2_rows(an.case2[an.base])
     if an.base in an.case3:
         tables["case3.csv"] = case3_rows(an.case3[an.base])
-    tables["claims.csv"] = [{**c.row(), "changes_under": an.flips.get(c.id, "")}
-                            for c in an.summary]
+    tables["claims.csv"] = [{**c.row(), "changes_under": an.flips.get(c.id, ""),
+                             "not_decided_under": an.open.get(c.id, "")} for c in an.summary]
     tables["sensitivity.csv"] = [{"setting": k, **c.row()} for k, c in an.sensitivity]
     for name, rows in tables.items():
         write_csv(os.path.join(out_dir, name), rows)
@@ -111,30 +118,53 @@ def write_csvs(an: PaperAnalysis, out_dir) -> list[str]:
 # ================================================================================================
 # markdown: the head
 # ================================================================================================
-RULES = ("Verdict rules (`experiments/paper/verdict.py`): a number of the paper is *reproduced* "
-         f"when it lies within the tolerance of our median (max of {V.REL_TOL:.0%} relative and "
-         "half a unit of its last printed digit; for robustness in %: "
-         f"{V.ABS_TOL_PP} percentage points) or inside our spread (the interquartile range over "
-         "seeds or runs, shown as median [q25, q75]); otherwise it *differs*, by the ratio and "
-         "difference shown. An ordering *holds* when the paired Wilcoxon signed-rank test with "
-         f"Holm's correction over the claim's family (the leaderboard's `stats.py`) gives p < "
-         f"{V.ALPHA} in the claimed direction, *does not hold* when p < {V.ALPHA} the other way, "
-         "and is *undecided* otherwise (the difference stays inside the seed spread). Diverged "
-         "runs count as worse than any finite one.")
-SUMMARY_INTRO = (
-    "Settings as printed (no torque limits, tanh in sig, zoh gust, eq. (7)'s yaw as "
-    "printed, continuous robustness). Case 1 costs are put beside the paper's "
-    "\"normalized\" values as the channel mean of the three ITSEs (the task cost / 3) of "
-    "the final training cost; the sum and the cost relative to the Table 2 gains are in "
-    "the Case 1 section. Where a verdict changes under other settings, the last column "
-    "says so (details in [Sensitivity](#sensitivity)).")
+def _tolerances() -> str:
+    return "; ".join(f"{q}: max({t.rel:.0%} relative, {t.abs:g}{t.unit}, half a printed digit) "
+                     f"({t.why})" for q, t in V.TOLERANCES.items())
+
+
+RULES = (
+    "Verdict rules (`experiments/paper/verdict.py`). A number of the paper is *reproduced* "
+    "when it lies within a stated tolerance of our median, and only then; the interquartile "
+    "range over seeds or runs (median [q25, q75]) is shown, never used to reproduce. The "
+    "tolerance per quantity, with its reason: " + _tolerances() + ". Otherwise the number "
+    "*differs*, by the ratio and difference shown. An ordering *holds* when the paired "
+    "Wilcoxon signed-rank test with Holm's correction over the claim's family (the "
+    f"leaderboard's `stats.py`) gives p < {V.ALPHA} in the claimed direction and *does not "
+    f"hold* when p < {V.ALPHA} the other way. A test that cannot reach p < {V.ALPHA} with "
+    "this many informative pairs and this family size is *underpowered* (its smallest "
+    "reachable p is shown); a comparison where every run of both sides failed is *all "
+    "failed* (with the channel that lost control and when); *undecided* is left for a test "
+    "that could have decided and did not. A trend is tested per seed: each seed's Spearman "
+    "rho over the amplitudes, then a Wilcoxon signed-rank test of the rhos across the seeds "
+    "(the amplitudes of one seed are not independent replicates); a decrease followed by a "
+    f"tail in which every seed moves by at most {V.FLAT_TOL:g} pp *holds in part*. A failed "
+    "run or episode is never dropped: it is the worst value of its pair (two failures tie) "
+    "and is counted where medians are shown. A sensitivity setting *changes* a verdict only "
+    "by deciding it otherwise; a setting that cannot decide is listed apart, in its own words.")
+
+
+def summary_intro() -> str:
+    return (
+        "Settings as printed: no torque limits, tanh in sig, zoh gust held 0.1 s, eq. (7)'s "
+        "yaw as printed, the ESO numbers of docs/model.md #17, robustness per sample as eq. "
+        "(51) prints it (our continuous form is a sensitivity setting). Case 1 costs are put "
+        "beside the paper's \"normalized\" values as the channel mean of the three ITSEs (the "
+        "task cost / 3) of the final training cost; the sum and the cost relative to the "
+        "Table 2 gains are in the Case 1 section. *rests on*: the docs/model.md entries the "
+        "verdict depends on. *changes under*: settings that decide the claim otherwise; *not "
+        "decided under*: settings that cannot decide it (details in "
+        "[Sensitivity](#sensitivity)). The torque limits named below are "
+        + C.limit_assumptions() + ".")
+
 
 MODEL_LINKS = [
-    ("gust law (zoh default, filtered offered)", "#3", "plant-and-disturbance"),
+    ("gust law (zoh held 0.1 s by default, filtered offered)", "#3", "plant-and-disturbance"),
     ("what the amplitude scales (the gust torque)", "#4", "plant-and-disturbance"),
     ("eq. (7)'s yaw term as printed (our `GustSpec(yaw=\"signed\")` reading offered)", "#5",
      "plant-and-disturbance"),
-    ("torque limits: none as printed, `paper` derived from Table 1", "#7",
+    ("k_M/k_T assumed for the yaw limit", "#6", "plant-and-disturbance"),
+    ("torque limits: none as printed, `paper` assumed from Table 1 (thrust-to-weight 2)", "#7",
      "plant-and-disturbance"),
     ("LESO gains, b = 1/I", "#9", "observer-and-control-laws"),
     ("sig with tanh (sign offered)", "#11", "observer-and-control-laws"),
@@ -143,14 +173,15 @@ MODEL_LINKS = [
     ("LADRC reading", "#16", "observer-and-control-laws"),
     ("ESO numbers", "#17", "observer-and-control-laws"),
     ("Case 1 horizon and steps", "#18", "cases-and-metrics"),
-    ("eq. (52) reference", "#19", "cases-and-metrics"),
+    ("eq. (52) reference (the jump that sets ME)", "#19", "cases-and-metrics"),
     ("Case 3 channels and metrics on roll", "#20", "cases-and-metrics"),
     ("Case 2 on pitch", "#21", "cases-and-metrics"),
-    ("metrics, robustness continuous vs per-sample", "#22", "cases-and-metrics"),
+    ("metrics, robustness per sample (printed) vs continuous", "#22", "cases-and-metrics"),
     ("Case 1 cost: ITSE summed, unnormalised", "#23", "cases-and-metrics"),
     ("FOA/AFOA encodings and BestSmell readings", "#24", "cases-and-metrics"),
+    ("AFOA's step law on the raw cost, capped", "#27", "cases-and-metrics"),
     ("RK4 at 1 ms", "#25", "numerics"),
-    ("divergence cost", "#26", "numerics"),
+    ("loss of control and the divergence cost", "#26", "numerics"),
 ]
 
 
@@ -187,10 +218,11 @@ def _head_md(an: PaperAnalysis, command, provenance) -> list[str]:
     cfg = an.cfg
     L = [f"# Ding & Li (2020) rerun: `quadatt paper`{' (QUICK)' if cfg.name == 'quick' else ''}",
          "", f"**{cfg.label.rstrip('.')}.**", "", f"Command: `{command}`. " + provenance, "",
-         RULES, "", "## Summary", "", SUMMARY_INTRO, ""]
-    return L + table(["claim", "paper", "ours", "verdict", "changes under"],
-                     [[c.claim, c.paper, c.ours, c.shown, an.flips.get(c.id, "")]
-                      for c in an.summary])
+         RULES, "", "## Summary", "", summary_intro(), ""]
+    return L + table(["claim", "paper", "ours", "verdict", "rests on", "changes under",
+                      "not decided under"],
+                     [[c.claim, c.paper, c.ours, c.shown, _rests(c), an.flips.get(c.id, ""),
+                       an.open.get(c.id, "")] for c in an.summary])
 
 
 def _tail_md(files) -> list[str]:
@@ -200,9 +232,9 @@ def _tail_md(files) -> list[str]:
     L += [f"- {text}: [docs/model.md {n}](../model.md#{anchor})" for text, n, anchor
           in MODEL_LINKS]
     return L + [
-        "- the optimizers (Pan's 1/Dist encoding, the direct-coded readings, IGA, defaults): "
-        "[docs/optimizers.md](../optimizers.md); their structural bias: "
-        "[docs/structural_bias.md](../structural_bias.md)",
+        "- the optimizers (Pan's 1/Dist encoding, the direct-coded readings, our IGA "
+        "reconstruction, defaults): [docs/optimizers.md](../optimizers.md); their structural "
+        "bias: [docs/structural_bias.md](../structural_bias.md)",
         "- the leaderboard pipeline whose cells, store and statistics Case 1 uses: "
         "[docs/leaderboard.md](../leaderboard.md)", "",
         "Files: " + ", ".join(f"[{f}]({f})" for f in files), ""]
@@ -219,35 +251,71 @@ def _case1_intro(c1: Case1, cfg) -> list[str]:
         f"{cfg.runs} paired runs per optimizer at budget {cfg.budget} evaluations (G_s = 20, "
         "T_max = 100 gives 2000), each run trained on one gust seed (common to every optimizer "
         "in that run) and scored on a held-out bank of 32 gust seeds: leaderboard cells "
-        "(`experiments.leaderboard`: plan, engine, store, stats). `afoa`, `foa` and `iga` are "
-        "the paper's algorithms in the project's faithful reading; the other AFOA/FOA "
-        "variants (`" + "`, `".join(c1.ours) + "`) are our readings "
-        "([docs/optimizers.md](../optimizers.md)).", "",
+        "(`experiments.leaderboard`: plan, engine, store, stats). `afoa` and `foa` are the "
+        "paper's algorithms in the project's faithful reading: Pan's encoding (docs/model.md "
+        "#24) and eq. (48) on the raw cost with a step cap the paper does not print (#27). "
+        "`iga` is **our reconstruction** of the paper's IGA, which the paper does not define. "
+        "The other AFOA/FOA variants (`" + "`, `".join(c1.ours) + "`) are our readings "
+        "([docs/optimizers.md](../optimizers.md)); `afoa-scaled` reads eq. (48) on the cost "
+        "relative to the first iteration's best (scale-free), and the summary judges the "
+        "paper's AFOA claim under both readings.", "",
         "The paper's costs are \"normalized with the objective functions\", a normalisation it "
         "does not define. The summary puts the paper's values beside the **channel mean** of "
         "the three ITSEs (the task cost / 3; at the Table 2 gains it is "
         f"{c1.ref_heldout / 3:.4g} on the held-out bank, close to Fig. 3's 0.002); the "
         "table below also gives the sum (the task cost, docs/model.md #23) and the cost "
-        "relative to the Table 2 gains' cost on the same training scenario.", ""]
+        "relative to the Table 2 gains' cost on the same training scenario. A failed run "
+        "counts as +inf (the worst) in these medians.", ""]
+
+
+def _family_md(f, n: int, om) -> list[str]:
+    head = (f"**{f.label}**: Holm over {f.size} comparison{'s' * (f.size != 1)}, smallest "
+            f"reachable p Holm {f.floor:.2g}.")
+    if not f.tests:
+        return [head + f" With {n} runs this family cannot reject: not tested.", ""]
+    L = [head + (f" It cannot reject with {n} runs: shown, not read." if not f.can_reject
+                 else "")
+         + (" The omnibus test did not reject: shown, not read." if om is not None
+            and not om.rejects else ""), ""]
+    return L + table(["a", "b", "median diff", "rank-biserial", "p", "p (Holm)",
+                      "P(a < b) [95% CI]"],
+                     [[w.a, w.b, _g(w.median_diff, "+.3g"), f"{w.rank_biserial:+.2f}",
+                       f"{w.p:.2g}", f"{w.p_holm:.2g}",
+                       f"{w.poi:.2f} [{_g(w.poi_ci[0], '.2f')}, {_g(w.poi_ci[1], '.2f')}]"]
+                      for w in f.tests])
+
+
+def _case1_tests_md(c1: Case1) -> list[str]:
+    cmp, n, k = c1.comparison, c1.blocks, len(c1.names)
+    if cmp["cd"] is None:
+        return []
+    om = cmp["omnibus"]
+    L = [f"Paired tests on the final training cost ({n} runs x {k} optimizers; a failed run "
+         "ranks last in its run). "
+         + (f"Omnibus: Friedman chi^2 = {om.chi2:.4g}, p = {om.p:.2g}; Iman-Davenport F = "
+            f"{_g(om.F)}, p = {_g(om.p_F, '.2g')} "
+            f"({'rejects' if om.rejects else 'does not reject'} at {V.ALPHA:g}). "
+            if om is not None else "")
+         + "Mean ranks: " + ", ".join(f"{o} {r:.2f}" for o, r in sorted(
+             zip(c1.names, cmp["ranks"], strict=True), key=lambda t: t[1]))
+         + f"; Nemenyi CD = {cmp['cd']:.2f}. Wilcoxon signed-rank tests against a control, "
+           "each family Holm-corrected on its own (negative median diff / rank-biserial: the "
+           "first is lower):", ""]
+    for f in cmp["families"]:
+        L += _family_md(f, n, om)
+    return L
 
 
 def _case1_tables(c1: Case1) -> list[str]:
-    L = table(["optimizer", "reading", "runs", "final cost (sum)", "channel mean",
+    L = table(["optimizer", "reading", "runs (failed)", "final cost (sum)", "channel mean",
                "relative to Table 2", "held-out cost (sum)", "held-out / Table 2",
                "median run [s]"],
-              [[s.optimizer, s.reading, s.runs, s.final_sum.fmt(), s.final_mean.fmt(),
-                s.final_rel.fmt(".3g"), s.heldout.fmt(), s.heldout_rel.fmt(".3g"),
-                f"{s.wall_s:.1f}"] for s in c1.summary])
+              [[s.optimizer, s.reading, f"{s.runs} ({s.failed})" if s.failed else s.runs,
+                s.final_sum.fmt(), s.final_mean.fmt(), s.final_rel.fmt(".3g"), s.heldout.fmt(),
+                s.heldout_rel.fmt(".3g"), _g(s.wall_s, ".1f")] for s in c1.summary])
     L += [f"Table 2 gains: training cost (sum) median {c1.ref_train_median:.4g} over the runs' "
           f"scenarios, held-out {c1.ref_heldout:.4g}.", ""]
-    if c1.pairs:
-        L += ["Paired Wilcoxon signed-rank tests on the final training cost, every pair, Holm "
-              f"over the {len(c1.pairs)} pairs (negative median diff / rank-biserial: the "
-              "first is lower):", ""]
-        L += table(["a", "b", "median diff", "rank-biserial", "p", "p (Holm)"],
-                   [[w.a, w.b, f"{w.median_diff:+.3g}", f"{w.rank_biserial:+.2f}", f"{w.p:.2g}",
-                     f"{w.p_holm:.2g}"] for w in c1.pairs])
-    return L
+    return L + _case1_tests_md(c1)
 
 
 def _best_gains_md(c1: Case1) -> list[str]:
@@ -284,22 +352,29 @@ def _case2_md(an: PaperAnalysis, figs) -> list[str]:
     cfg = an.cfg
     L = ["## Case 2: LESO vs ESO robustness against gust amplitude (Fig. 8)", "",
          f"Table 2 gains, all three channels stepped as in Case 1, the observer swapped in all "
-         f"channels, robustness (eq. 51) on pitch (docs/model.md #21), {cfg.seeds2} gust seeds "
-         f"(0..{cfg.seeds2 - 1}) per amplitude, {len(cfg.amplitudes)} amplitudes log-spaced on "
-         "[0.01, 100]; paired by seed (ESO and LESO see the same gust). ESO numbers: "
-         "docs/model.md #17.", ""]
+         f"channels, robustness (eq. 51, per sample) on pitch (docs/model.md #21), "
+         f"{cfg.seeds2} gust seeds (0..{cfg.seeds2 - 1}) per amplitude, "
+         f"{len(cfg.amplitudes)} amplitudes log-spaced on [0.01, 100]; paired by seed (ESO and "
+         "LESO see the same gust). The ESO's numbers are ours (docs/model.md #17; the "
+         "sensitivity section varies them), and the absolute robustness values depend on the "
+         "gust's 0.1 s hold (#3; a 0.25 s hold is a setting).", ""]
     c2 = an.case2.get(an.base)
     if c2 is None:
         return L + ["Not in the store yet.", ""]
     L += _fig("fig8_robustness.png", "Fig. 8 rerun", figs)
     L += table(["amplitude", "LESO robustness [%]", "ESO robustness [%]", "median ESO - LESO",
-                "Holm p", "stronger"],
+                "Holm p (smallest reachable)", "stronger"],
                [[f"{a:.3g}", sl.fmt(".4g"), se.fmt(".4g"), f"{pv.median_diff:+.3g}",
-                 f"{pv.p_holm:.2g}", stronger(pv)]
+                 f"{pv.p_holm:.2g} ({pv.floor:.2g})", stronger(pv)]
                 for a, sl, se, pv in zip(c2.amps, c2.leso, c2.eso, c2.per, strict=True)])
     cr = ", ".join(f"{c:.3g}" for c in c2.cross)
-    return L + [("The median curves cross at amplitude " + cr + ".") if cr
-                else "The median curves do not cross on [0.01, 100].", ""]
+    L += [("The median curves cross at amplitude " + cr + ".") if cr
+          else "The median curves do not cross on [0.01, 100].",
+          f"Trend per seed: LESO {c2.trends[0].text()}; ESO {c2.trends[1].text()}."]
+    if c2.n_failed:
+        L.append(f"{c2.n_failed} episodes failed (from amplitude {c2.first_failed:.3g}; "
+                 f"{c2.failures}).")
+    return L + [""]
 
 
 def _case3_md(an: PaperAnalysis, figs) -> list[str]:
@@ -310,19 +385,22 @@ def _case3_md(an: PaperAnalysis, figs) -> list[str]:
          f"Task `paper-cosine`: roll follows eq. (52), pitch and yaw hold 0, gust x10 on every "
          f"channel, each controller in all three channels with its table gains (Tables 2, 5, 6; "
          f"docs/model.md #20), metrics on roll, median [q25, q75] over {cfg.seeds3} gust seeds "
-         f"(0..{cfg.seeds3 - 1}), as printed (no torque limits).", ""]
+         f"(0..{cfg.seeds3 - 1}), as printed (no torque limits). ME is set by the reference: "
+         "eq. (52) jumps by 0.1 rad at t = 5 s (docs/model.md #19), so any controller that "
+         "holds roll near 0 before it has ME >= 0.1 rad, and the paper's three MEs differ by "
+         "0.0022 rad: the ME tolerance is a tenth of that.", ""]
     c3 = an.case3.get(an.base)
     if c3 is None:
         return L + ["Not in the store yet.", ""]
     L += table(["metric", "controller", "paper (Table 3)", "ours", "tolerance", "verdict"],
                [[METRIC_LABEL[m], c, TABLE3[m][i], nv.ours.fmt(".4g"), f"{nv.tol:.2g}",
-                 nv.text(m == "robustness")]
+                 nv.text()]
                 for m in TABLE3 for i, c in enumerate(C.CONTROLLERS)
                 for nv in (c3.numbers[(m, c)],)])
     L += ["Peak roll torque (median over seeds): " + ", ".join(
         f"{c} {c3.peak_roll[c].median:.3g} N m" for c in C.CONTROLLERS)
-        + f"; the Table-1-derived roll limit is {qa.PAPER_PARAMS.paper_torque_limit[0]:.3f} N m "
-          "(docs/model.md #7).", ""]
+        + f"; the assumed roll limit is {qa.PAPER_PARAMS.paper_torque_limit[0]:.3f} N m "
+          "(thrust-to-weight 2 assumed, docs/model.md #7).", ""]
     return L + _fig("fig9-10_case3.png", "Figs. 9-10 rerun", figs)
 
 
@@ -330,25 +408,27 @@ def _case3_md(an: PaperAnalysis, figs) -> list[str]:
 # markdown: sensitivity
 # ================================================================================================
 def _short(v: str) -> str:
-    return {"reproduced (within tolerance)": "repr.", "reproduced (inside our spread)": "repr.",
-            V.HOLDS: "holds", V.NOT_HOLDS: "NO", V.UNDECIDED: "undec.", V.DIVERGED: "div."}.get(
-        v, "holds*" if v.startswith("holds") else v)
+    return {V.REPRODUCED: "repr.", V.HOLDS: "holds", V.NOT_HOLDS: "NO",
+            V.UNDECIDED: "undec.", V.UNDERPOWERED: "low power", V.ALL_FAILED: "all failed",
+            V.HOLDS_IN_PART: "in part"}.get(v, v)
 
 
 def _cell1(c) -> str:
     """A compact Case 1 sensitivity cell: our median and the verdict."""
-    if c.id == "fig3-superior":
+    if c.id.startswith("fig3-superior"):
         return f"**{c.shown}** ({c.ours})"
     return f"{c.ours.split(' [')[0]}: {c.shown}"
 
 
 SENS_INTRO = (
     "Every verdict recomputed under other model settings, one change at a time from the "
-    "settings as printed, plus the combinations named below. `holds`, `NO` (does not "
-    "hold), `undec.` (undecided within the seed spread), `repr.` (reproduced), `differs`, "
-    "`div.` (failed on every seed: lost control or diverged, docs/model.md #26; a failed "
-    "run counts as worse than any finite one). Nothing here is tuned to match a table: "
-    "each row is a documented option of the model.")
+    "settings as printed, plus the combinations named below. `holds`, `in part` (holds in "
+    "part: a flat tail), `NO` (does not hold), `undec.` (undecided: the test could have "
+    "decided and did not), `low power` (underpowered: no outcome could reach p < 0.05 with "
+    "this many seeds or runs), `repr.` (reproduced), `differs`, `all failed` (every seed lost "
+    "control or diverged, docs/model.md #26; the failed channel is named). A failed run "
+    "counts as worse than any finite one. Nothing here is tuned to match a table: each row is "
+    "a documented option of the model.")
 
 
 def _sens1_md(c1: Case1) -> list[str]:
@@ -357,11 +437,17 @@ def _sens1_md(c1: Case1) -> list[str]:
          "Normalisations and cost forms of the same runs, and (full report) two reruns of "
          "the paper's three optimizers: the channel-mean cost as the objective (AFOA's "
          "step law eq. (48) depends on the cost's scale, so this is not the same run "
-         "divided by 3) and the Table-1-derived torque limits (leaderboard task "
-         "`paper-step-limited`).", ""]
+         "divided by 3) and the assumed torque limits (leaderboard task `paper-step-limited`: "
+         + C.limit_assumptions() + ").", ""]
     return L + table(["variant"] + [v0[k].claim for k in v0],
                      [[v.label] + [_cell1(v.claims[k]) if k in v.claims else "n/a" for k in v0]
                       for v in c1.variants])
+
+
+def _failed3(c3: Case3, rmse) -> str:
+    n = "/".join(str(rmse[c].n_div) for c in C.CONTROLLERS)
+    why = "; ".join(f"{SHORT[c]} {c3.failures[c]}" for c in C.CONTROLLERS if c3.failures[c])
+    return n + (f" ({why})" if why else "")
 
 
 def _sens3_row(s: C.Setting, c3: Case3) -> list[str]:
@@ -369,8 +455,8 @@ def _sens3_row(s: C.Setting, c3: Case3) -> list[str]:
     rmse = {c: c3.numbers[("rmse", c)].ours for c in C.CONTROLLERS}
     med = {SHORT[c]: rmse[c].median for c in C.CONTROLLERS}
     rank = (" < ".join(sorted(med, key=lambda k: med[k]))
-            if all(np.isfinite(list(med.values()))) else "n/a")
-    return [f"`{s.key}`: {s.label}", "/".join(str(rmse[c].n_div) for c in C.CONTROLLERS),
+            if all(math.isfinite(v) for v in med.values()) else "n/a")
+    return [f"`{s.key}`: {s.label}", _failed3(c3, rmse),
             " / ".join(_g(rmse[c].median, ".3g") for c in C.CONTROLLERS), rank,
             _short(cl["t3-order-rmse"]), _short(cl["t3-order-me"]),
             _short(cl["t3-order-mean_e"]), _short(cl["t3-robust"]),
@@ -381,10 +467,11 @@ def _sens3_row(s: C.Setting, c3: Case3) -> list[str]:
 def _sens3_md(an: PaperAnalysis, figs) -> list[str]:
     L = ["### Case 3", "",
          "Per setting: seeds that failed, i.e. lost control or diverged (NFTSMC / SMC / "
-         "LADRC), roll RMSE medians and their ranking (the paper's: NFTSMC < LADRC < SMC), "
-         "the ordering claims, the robustness claim, the two RMSE ratios (66.67 %, 81.16 %) "
-         "and how many of the 12 Table 3 numbers are reproduced.", ""]
-    L += table(["setting", "diverged", "RMSE N / S / L", "ranking", "RMSE order", "ME order",
+         "LADRC; the channel that lost control and when), roll RMSE medians and their ranking "
+         "(the paper's: NFTSMC < LADRC < SMC), the ordering claims, the robustness claim, the "
+         "two RMSE ratios (66.67 %, 81.16 %) and how many of the 12 Table 3 numbers are "
+         "reproduced.", ""]
+    L += table(["setting", "failed", "RMSE N / S / L", "ranking", "RMSE order", "ME order",
                 "|MeanE| order", "robustness N < L", "ratios", "Table 3 reproduced"],
                [_sens3_row(s, an.case3[s.key]) for s in an.settings if s.key in an.case3])
     if len(limit_sweep(an)) >= 2:
@@ -394,7 +481,8 @@ def _sens3_md(an: PaperAnalysis, figs) -> list[str]:
 
 def _sens2_row(s: C.Setting, c2: Case2) -> list[str]:
     cl = {c.id: c.verdict for c in c2.claims}
-    nd = (f"{c2.n_failed} (from amplitude {c2.first_failed:.3g})" if c2.n_failed else "0")
+    nd = (f"{c2.n_failed} (from amplitude {c2.first_failed:.3g}; {c2.failures})"
+          if c2.n_failed else "0")
     return [f"`{s.key}`", _short(cl["fig8-eso-low"]), _short(cl["fig8-leso-high"]),
             _short(cl["fig8-decrease"]), ", ".join(f"{c:.3g}" for c in c2.cross) or "none",
             _g(c2.eso[-1].median - c2.leso[-1].median, "+.2f"), nd]

@@ -23,20 +23,32 @@ def test_tolerance_is_relative_or_half_a_printed_digit():
     assert V.half_unit("0.002") == pytest.approx(5e-4)
     assert V.half_unit("0.0056") == pytest.approx(5e-5)
     assert V.tolerance("0.002") == pytest.approx(5e-4)        # half a digit beats 10 %
-    assert V.tolerance("0.0056") == pytest.approx(5.6e-4)     # 10 % beats half a digit
-    assert V.tolerance("98.5372%", percent=True) == pytest.approx(0.5)
+    assert V.tolerance("0.0056", "rmse") == pytest.approx(5.6e-4)   # 10 % beats half a digit
+    # ME: a tenth of the paper's spread between controllers (0.1005-0.1027), not 10 % (0.01)
+    assert V.tolerance("0.1006", "me") == pytest.approx(2e-4)
+    assert V.tolerance("98.5372%", "robustness") == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="unknown quantity 'rmsd'"):
+        V.tolerance("0.1", "rmsd")
+    for q, t in V.TOLERANCES.items():     # each tolerance says why
+        assert len(t.why) > 30, q
 
 
 def test_number_reproduced_within_tolerance():
-    v = V.number_verdict("0.0056", [0.0058, 0.0059, 0.0060, 0.0061, 0.0062])
+    v = V.number_verdict("0.0056", [0.0058, 0.0059, 0.0060, 0.0061, 0.0062], quantity="rmse")
     assert v.verdict == V.REPRODUCED and v.ours.median == pytest.approx(0.0060)
-    assert "within tolerance" in v.text()
+    assert v.text() == "reproduced (within 0.00056 rad)"
 
 
-def test_number_reproduced_inside_the_spread_only():
+def test_a_reproduced_verdict_never_comes_from_the_spread():
     v = V.number_verdict("0.3", [0.1, 0.2, 0.9, 1.0, 1.1])   # median 0.9, IQR [0.2, 1.0]
-    assert abs(v.diff) > v.tol and v.verdict == V.REPRODUCED
-    assert "inside our spread" in v.text()
+    assert v.ours.q25 <= 0.3 <= v.ours.q75 and abs(v.diff) > v.tol
+    assert v.verdict == V.DIFFERS
+    # a noisier sample with the same median is no closer
+    wide = V.number_verdict("0.3", [0.001, 0.01, 0.9, 10.0, 100.0])
+    assert wide.verdict == V.DIFFERS and wide.ours.median == 0.9
+    # ME: 0.1 rad against the paper's 0.1006 is 0.0006 off, three tolerances
+    assert V.number_verdict("0.1006", [0.1, 0.1, 0.1], quantity="me").verdict == V.DIFFERS
+    assert V.number_verdict("0.1006", [0.1005, 0.1007], quantity="me").verdict == V.REPRODUCED
 
 
 def test_number_differs_by_how_much():
@@ -48,16 +60,20 @@ def test_number_differs_by_how_much():
 
 
 def test_percent_numbers_use_percentage_points():
-    assert V.number_verdict("98.5372%", [98.2, 98.1, 98.3]).verdict == V.REPRODUCED
-    v = V.number_verdict("98.5372%", [97.0, 96.9, 97.1], percent=True)
-    assert v.verdict == V.DIFFERS and v.text(percent=True) == "differs by -1.54 pp"
+    assert V.number_verdict("98.5372%", [98.4, 98.5, 98.6],
+                            quantity="robustness").verdict == V.REPRODUCED
+    v = V.number_verdict("98.5372%", [98.2, 98.1, 98.3], quantity="robustness")
+    assert v.verdict == V.DIFFERS and v.text() == "differs by -0.34 pp"
 
 
-def test_diverged_seeds_are_excluded_and_all_diverged_is_a_verdict():
+def test_failed_seeds_are_counted_and_all_failed_is_a_verdict():
     s = V.summarize([1.0, 2.0, 3.0, 1e6], diverged=[False, False, False, True])
     assert (s.median, s.n, s.n_div) == (2.0, 3, 1)
-    v = V.number_verdict("0.1", [0.1, 0.1], diverged=[True, True])
-    assert v.verdict == V.DIVERGED and v.ours.n == 0
+    worst = V.summarize([1.0, 2.0, 3.0, 1e6], [False, False, False, True], failed_as=np.inf)
+    assert (worst.median, worst.q75) == (2.5, np.inf)      # the failure is the worst value
+    v = V.number_verdict("0.1", [0.1, 0.1], diverged=[True, True], failure="yaw, t 0.4 s")
+    assert v.verdict == V.ALL_FAILED and v.ours.n == 0
+    assert v.text() == "all failed (yaw, t 0.4 s)"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -86,23 +102,48 @@ def test_ordering_undecided_inside_the_spread():
     rng = np.random.default_rng(3)
     b = rng.uniform(1.0, 2.0, 10)
     a = b + np.array([1, -1] * 5) * rng.uniform(0.1, 0.2, 10)   # no consistent sign
-    assert V.order_verdict(a, b).verdict == V.UNDECIDED
+    v = V.order_verdict(a, b)
+    assert v.verdict == V.UNDECIDED and v.floor == pytest.approx(2 / 1024)
+
+
+def test_a_sample_that_cannot_decide_is_underpowered_not_undecided():
     a3, b3 = _pairs(-0.5, n=3)                                   # 3 seeds: p >= 0.25
-    assert V.order_verdict(a3, b3).verdict == V.UNDECIDED
-
-
-def test_holm_over_the_family_can_undecide_a_single_pass():
+    v = V.order_verdict(a3, b3)
+    assert v.verdict == V.UNDERPOWERED and v.floor == 0.25
+    assert v.text() == "underpowered (3 pairs: smallest p 0.25)"
     a, b = _pairs(-0.5, n=6)          # exact two-sided p = 2 / 64 = 0.03125 alone
     assert V.order_verdict(a, b).verdict == V.HOLDS
     fam = V.order_family([(a, b), (a, b)], lower=True)   # Holm: 2 x 0.03125 > 0.05
-    assert [f.verdict for f in fam] == [V.UNDECIDED, V.UNDECIDED]
+    assert [f.verdict for f in fam] == [V.UNDERPOWERED, V.UNDERPOWERED]
+    assert fam[0].floor == pytest.approx(0.0625)
+    # failed on both sides in 8 of 10 pairs: 2 informative pairs left, smallest p 0.5
+    a, b = _pairs(-0.5, n=10)
+    a[:8] = b[:8] = np.inf
+    v = V.order_verdict(a, b)
+    assert (v.verdict, v.n, v.informative, v.floor) == (V.UNDERPOWERED, 10, 2, 0.5)
+
+
+def test_failures_are_the_worst_and_all_failed_is_its_own_word():
+    a, b = _pairs(-0.5, n=10)
+    b[:] = V.with_failures(b, np.ones(10, bool))     # b failed everywhere: a is lower
+    assert V.order_verdict(a, b).verdict == V.HOLDS
+    both = V.order_verdict(np.full(10, np.inf), np.full(10, np.inf))
+    assert both.verdict == V.ALL_FAILED and both.text() == "all failed (10 of 10 pairs)"
+    # robustness (higher is better): a failure is -inf
+    np.testing.assert_array_equal(V.with_failures([1.0, 2.0], [True, False], worse_high=False),
+                                  [-np.inf, 2.0])
 
 
 def test_combine_and_interval_claims():
     h, n, u = (V.OrderVerdict(x, 0.01, 0.0, 10) for x in (V.HOLDS, V.NOT_HOLDS, V.UNDECIDED))
+    w, f = (V.OrderVerdict(x, 1.0, 0.0, 3) for x in (V.UNDERPOWERED, V.ALL_FAILED))
     assert V.combine([h, h]) == V.HOLDS
     assert V.combine([h, u]) == V.UNDECIDED
     assert V.combine([h, n, u]) == V.NOT_HOLDS
+    assert V.combine([h, w]) == V.UNDERPOWERED and V.combine([u, w]) == V.UNDERPOWERED
+    assert V.combine([f, f]) == V.ALL_FAILED and V.combine([h, f]) == V.ALL_FAILED
+    assert V.combine([f, w]) == V.UNDERPOWERED
+    assert V.combine([h, V.HOLDS_IN_PART]) == V.HOLDS_IN_PART
     grid = [0.01, 0.1, 1, 10, 100]
     assert V.interval_claim(grid, [h, h, h, n, n], 0.01, 1) == V.HOLDS
     assert V.interval_claim(grid, [h, h, h, n, n], 1, 100) == V.NOT_HOLDS
@@ -133,11 +174,27 @@ def test_case3_analysis_orders_and_ratios_on_synthetic_results():
     assert cl["t3-ratio-smc-leso"].verdict == V.REPRODUCED          # 66.7 %
     assert cl["t3-ratio-ladrc"].verdict == V.REPRODUCED             # 81.2 %
     assert an.numbers[("rmse", "ladrc")].verdict == V.REPRODUCED
-    assert an.numbers[("robustness", "ladrc")].verdict == V.DIFFERS   # 97 vs 99.1 %
+    assert an.numbers[("robustness", "ladrc")].verdict == V.DIFFERS   # 96.5 vs 99.1 %
     an2 = A.analyse_case3(_case3_payload((0.0067, 0.0181, 0.0022)), s)   # LADRC best
     cl2 = {c.id: c for c in an2.claims}
     assert cl2["t3-order-rmse"].verdict == V.NOT_HOLDS
     assert cl2["t3-ratio-ladrc"].verdict == V.DIFFERS
+
+
+def test_a_lost_run_names_the_channel_that_lost_control():
+    import quad_att_env as qa
+
+    # the assumed limits: the unsigned yaw gust of eq. (7) (2.1 N m at x10) against 0.30 N m
+    # of yaw authority; roll would track
+    lim = next(x for x in C.settings(C.get_config(True)) if x.key == "paper-limit")
+    res = qa.make_task("paper-cosine", controller="ladrc", **lim.overrides()).simulate(
+        qa.paper_gains("ladrc"), seed=0)
+    rec = C._episode_record(res, "roll")
+    assert rec["diverged"] and rec["channel"] == "yaw" and 0.0 < rec["t_div"] < 1.0
+    rp = next(x for x in C.settings(C.get_config(True)) if x.key == "rp-limit")
+    ok = qa.make_task("paper-cosine", controller="ladrc", **rp.overrides()).simulate(
+        qa.paper_gains("ladrc"), seed=0)
+    assert C.lost_channel(ok) is None and C._episode_record(ok, "roll")["channel"] is None
 
 
 # ------------------------------------------------------------------------------------------------
@@ -173,9 +230,11 @@ def test_every_table3_number_appears_with_a_verdict(quick):
             rows = [ln for ln in text.splitlines()
                     if ln.startswith(f"| Table 3 {R.METRIC_LABEL[m]}, {c} | {p} |")]
             assert len(rows) == 1, (m, c)
-            assert re.search(r"\| (reproduced|differs|diverged)", rows[0]), rows[0]
-    for claim in ("66.67%", "81.16%", "0.002", "0.014", "0.005", "slightly weaker"):
+            assert re.search(r"\| (reproduced|differs|all failed)", rows[0]), rows[0]
+    for claim in ("66.67%", "81.16%", "0.002", "0.014", "0.005", "only slightly"):
         assert claim in text
+    # 2 runs and 3 seeds decide nothing, and the report says so in its own word
+    assert "underpowered (smallest p 1)" in text and "| undecided |" not in text
 
 
 def test_report_only_rebuilds_the_same_report_without_running(quick, capsys):

@@ -89,7 +89,8 @@ def test_omnibus_iman_davenport_and_friedman_floor():
     F, pF = S.iman_davenport(chi2, 12, 4)
     assert F == pytest.approx(11 * chi2 / (12 * 3 - chi2))
     assert pF == pytest.approx(ss.f.sf(F, 3, 33))
-    assert S.iman_davenport(36.0, 12, 4) == (INF, 0.0)   # the same order in every block
+    F, p = S.iman_davenport(36.0, 12, 4)          # the same order in every block
+    assert F == INF and math.isnan(p)
     assert S.friedman_floor(12, 4) == pytest.approx(ss.chi2.sf(36.0, 3))
     Mf = M.copy()
     Mf[0, 0] = INF                                   # a failure is the block's last rank
