@@ -35,7 +35,7 @@ def fig3(case1: Case1, cfg, out_dir) -> list[str]:
     """Fig. 3 rerun on the cost the summary compares (the channel mean, the task cost / 3):
     median best-so-far training cost per optimizer, IQR band, the paper's values marked."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    fig, ax = plt.subplots(figsize=(8.6, 4.4))
     colors = {}
     for o, H in case1.curves.items():
         ls = "-" if o in C.PAPER_OPTIMIZERS else ":"
@@ -47,8 +47,8 @@ def fig3(case1: Case1, cfg, out_dir) -> list[str]:
     for o, printed in FIG3.items():
         if o in colors:
             ax.axhline(float(printed), color=colors[o], lw=0.9, ls="--")
-            ax.annotate(f"paper {o.upper()} {printed}", (case1.grid[0], float(printed)),
-                        fontsize=6, color=colors[o], va="bottom")
+            ax.annotate(f"paper {o.upper()} {printed}", (case1.grid[-1], float(printed)),
+                        fontsize=6, color=colors[o], va="bottom", ha="right")
     ax.axhline(case1.ref_train_median / 3.0, color="k", lw=0.6, ls="-.",
                label="Table 2 gains (median training cost)")
     ax.set_xscale("log")
@@ -57,8 +57,8 @@ def fig3(case1: Case1, cfg, out_dir) -> list[str]:
     ax.set_ylabel("best training cost, channel mean of ITSE")
     ax.set_title(f"Fig. 3 rerun: median best-so-far over {cfg.runs} runs (band: IQR); dotted: "
                  "our readings; dashed: the paper's minima", fontsize=8)
-    ax.legend(fontsize=6, ncol=2)
-    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.92)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.subplots_adjust(left=0.1, right=0.76, bottom=0.12, top=0.92)
     return _save(fig, out_dir, "fig3_iteration.png")
 
 

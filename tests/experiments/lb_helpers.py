@@ -48,3 +48,15 @@ def pid_and_square(x):
     import os
 
     return os.getpid(), x * x
+
+
+def crash_in_run(dim, budget, seed, **params):
+    """A plug-in optimizer (registry signature): random search, except that it raises in the
+    run whose optimizer seed the environment variable QUADATT_TEST_CRASH_SEED names."""
+    import os
+
+    import optimizers
+
+    if str(seed) == os.environ.get("QUADATT_TEST_CRASH_SEED"):
+        raise RuntimeError(f"crashed in the run with optimizer seed {seed}")
+    return optimizers.make("random", dim=dim, budget=budget, seed=seed, **params)
