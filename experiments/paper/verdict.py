@@ -198,7 +198,8 @@ class OrderVerdict:
             return f"underpowered ({self.informative} pairs: smallest p {self.floor:.2g})"
         if self.verdict == ALL_FAILED:
             return f"all failed ({self.n} of {self.n} pairs)"
-        return f"{self.verdict} (median diff {self.median_diff:+.3g}, Holm p {self.p_holm:.2g})"
+        return (f"{self.verdict} (median diff {self.median_diff:+.3g}, Holm p {self.p_holm:.2g}, "
+                f"smallest reachable {self.floor:.2g})")
 
     @property
     def informative(self) -> int:
@@ -318,9 +319,10 @@ class TrendVerdict:
     flat_from: float | None = None   # where the flat tail starts (None: no flat tail)
 
     def text(self) -> str:
-        s = f"median per-seed rho {self.rho:+.2f} over {self.n} seeds, p {self.p:.2g}"
+        s = (f"median per-seed rho {self.rho:+.2f} over {self.n} seeds, p {self.p:.2g} "
+             f"(smallest reachable {self.floor:.2g})")
         if self.verdict == UNDERPOWERED:
-            s += f"; underpowered (smallest p {self.floor:.2g})"
+            s += "; underpowered"
         if self.flat_from is not None:
             s += f"; flat from {self.flat_from:.3g}"
         return s

@@ -89,7 +89,8 @@ def test_case1_claims_and_normalisations_by_hand():
     assert cl["fig3-afoa"].verdict_text == "reproduced (within 0.0005)"
     assert cl["fig3-ratio-foa"].ours == "14.3%" and cl["fig3-ratio-iga"].ours == "40%"
     # AFOA below FOA and IGA on all 8 runs: exact p = 2 / 2^8 each, Holm x 2 = 0.0156
-    assert cl["fig3-superior"].verdict == V.HOLDS and "Holm p 0.016" in cl["fig3-superior"].ours
+    assert cl["fig3-superior"].verdict == V.HOLDS
+    assert "Holm p 0.016, smallest reachable 0.016" in cl["fig3-superior"].ours
     six = {c.id: c for c in A.analyse_case1(rows, train, runs=set(range(6))).claims}
     assert six["fig3-superior"].verdict == V.UNDERPOWERED    # Holm: 2 x 2 / 64 > 0.05
     assert six["fig3-superior"].note == "smallest p 0.062"
