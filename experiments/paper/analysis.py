@@ -264,7 +264,11 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
     done = [r for r in main if r["status"] == "done"]
     names, runs, M, _ = S.block_table([r for r in main if r["status"] in ("done", "failed")],
                                       "final_cost")
-    cmp = LA.comparison(names, M, controls=(("against AFOA (the paper's claim)", "afoa"),))
+    train = refs["main"]["train"]
+    table2 = (LA.Entry("Table 2 gains", "reference", np.array([train[r] for r in runs]),
+                       "the Table 2 gains (on each run's training scenario)"),) if runs else ()
+    cmp = LA.comparison(names, M, table2, controls=(("against AFOA (the paper's claim)",
+                                                     "afoa"),))
     grid = np.unique(np.round(np.geomspace(1, cfg.budget, 60))).astype(int)
     curves = {o: np.array([S.best_so_far(r["history"], grid) for r in done
                            if r["optimizer"] == o])

@@ -291,8 +291,13 @@ def test_analysis_of_the_store(paper_store, analysed):
     assert [b.label for b in an.case1.responses] == ["afoa"]          # overall best is AFOA's
     # AFOA ranks first in all 8 runs: the control families are it; 3 pairs on 8 runs can
     # reject (3 x 2 / 256 < 0.05), so the all-pairs family is tested too
-    best, allp = an.case1.families
+    best, table2, allp = an.case1.families
     assert an.case1.ours == () and best.control == "afoa" and len(allp.tests) == 3
+    # the Table 2 gains (0.006 on every training scenario) against each optimizer: AFOA's
+    # 0.006 x (1 + 0.01 r) is above it in 7 of 8 runs and ties in run 0
+    t2 = {w.b: w for w in table2.tests}
+    assert table2.control == "Table 2 gains" and table2.size == 3
+    assert t2["afoa"].n == 8 and t2["foa"].p_holm < 0.05
     assert allp.floor == pytest.approx(3 * 2 / 256) and all(w.p_holm < 0.05 for w in allp.tests)
     assert an.case1.ref_train_median == 0.006
     assert store.block_stats() == (2, 60.0)
