@@ -355,8 +355,9 @@ def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
 @dataclass(frozen=True)
 class Overall:
     """One ranking over the (task, run) blocks of every task, for the optimizers every task
-    has; and each optimizer's aggregate IQM of the held-out cost relative to the paper's gains
-    with rliable's stratified bootstrap (runs resampled within each task)."""
+    has (the tests on the held-out cost relative to each task's paper gains); and each
+    optimizer's aggregate IQM of that relative cost with rliable's stratified bootstrap (runs
+    resampled within each task)."""
 
     tasks: tuple[str, ...]
     names: tuple[str, ...]
@@ -377,7 +378,11 @@ def overall_stats(stats: list[TaskStats]) -> Overall | None:
     names = sorted(set.intersection(*(set(st.names) for st in use)))
     if len(names) < 2:
         return None
-    M = np.vstack([st.M[:, [st.names.index(o) for o in names]] for st in use])
+    # ranks are scale-free; the signed-rank tests compare differences across tasks, so they
+    # read the cost relative to each task's paper gains where every task has them
+    rel = all(st.paper for st in use)
+    M = np.vstack([st.M[:, [st.names.index(o) for o in names]] / (st.paper if rel else 1.0)
+                   for st in use])
     n, k = M.shape
     ranks = _frozen(S.mean_ranks(M))
     cd = S.nemenyi_cd(k, n)
@@ -387,7 +392,7 @@ def overall_stats(stats: list[TaskStats]) -> Overall | None:
     fam = Family(f"against the best by mean rank ({best})", best, k - 1,
                  S.family_floor(k - 1, n), _tests(rows, col.get, col.get))
     agg = {}
-    if all(st.paper for st in use):
+    if rel:
         for o in names:
             agg[o] = S.stratified_iqm_ci(
                 [st.M[:, st.names.index(o)] / st.paper for st in use], seed=0)

@@ -284,9 +284,10 @@ def _overall_md(ov: Overall) -> list[str]:
     n, k = ov.blocks, len(ov.names)
     L = [f"## all tasks ({n} blocks: {', '.join(ov.tasks)})", "",
          "One ranking over the (task, run) blocks of every task, for the optimizers every task "
-         "has; aggregate = IQM over all runs of the held-out cost relative to the paper's gains "
-         "(1 = the paper's gains), 95% CI by rliable's stratified bootstrap (runs resampled "
-         "within each task).", ""]
+         "has; the paired tests read the held-out cost relative to each task's paper gains (1 = "
+         "the paper's gains), so that differences of one task do not outweigh another's; "
+         "aggregate = IQM over all runs of that relative cost, 95% CI by rliable's stratified "
+         "bootstrap (runs resampled within each task).", ""]
     L += _omnibus_md(ov.omnibus, n, k)
     L += [f"Nemenyi critical difference (alpha 0.05) = {ov.cd:.3f} mean ranks; groups with no "
           "significant difference: "

@@ -195,6 +195,9 @@ def test_tasks_together_rank_over_task_run_blocks(spec):
     assert ov.blocks == 8 and ov.names == ("o0", "o1", "o2", "o3")
     np.testing.assert_allclose(ov.ranks, [2.5] * 4)                     # 1 and 4, 2 and 3
     assert ov.best_family.size == 3 and ov.best_family.floor == pytest.approx(3 * 2 / 256)
+    # the tests read cost / paper: o0 - o1 is -1 / 2 on task a, +1 / 4 on task b (4 blocks each)
+    t01 = next(w for w in ov.best_family.tests if {w.a, w.b} == {"o0", "o1"})
+    assert abs(t01.median_diff) == pytest.approx(0.125)
     assert ov.cd == pytest.approx(S.nemenyi_cd(4, 8))
     # aggregate IQM of cost / paper: o0's 1.0x / 2 (task a) and 4.0x / 4 (task b)
     iqm, lo, hi = ov.aggregate["o0"]
