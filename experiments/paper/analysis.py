@@ -337,8 +337,9 @@ def _trend_claim(trends, fail) -> Claim:
     tl, te = trends
     word = V.combine([tl.verdict, te.verdict])
     if word == V.HOLDS_IN_PART:
-        shown = (f"holds in part: decreasing, flat from {tl.flat_from:.3g} (LESO), "
-                 f"{te.flat_from:.3g} (ESO)" if tl.flat_from and te.flat_from else word)
+        flat = [f"{t.flat_from:.3g} ({o})" for t, o in ((tl, "LESO"), (te, "ESO"))
+                if t.flat_from is not None]
+        shown = f"holds in part: decreasing, flat from {', '.join(flat)}"
     note = (f"smallest p {min(t.floor for t in trends):.2g}" if word == V.UNDERPOWERED
             else fail if word == V.ALL_FAILED else "")
     if word != V.HOLDS_IN_PART:
