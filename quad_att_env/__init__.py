@@ -5,7 +5,7 @@ Public API::
     task = quad_att_env.make_task("paper-step")        # or "paper-cosine", with overrides
     costs = task.evaluate(gains)                        # gains (B, 12) -> costs (B,)
     result = task.simulate(quad_att_env.paper_gains("nftsmc-leso"))
-    env = gymnasium.make("QuadAttitude-v1")             # after `import quad_att_env`
+    env = gymnasium.make("QuadAttitude-v0")             # after `import quad_att_env`
 """
 from ._version import __version__
 from .gusts import GUST_LAWS, GustSpec
@@ -26,19 +26,16 @@ __all__ = [
 def _register() -> None:
     from gymnasium.envs.registration import register, registry
 
-    # No fixed max_episode_steps: the env truncates itself at its horizon (horizon /
+    # One id. No fixed max_episode_steps: the env truncates itself at its horizon (horizon /
     # control_period steps, whatever gym.make is given) and reports that length in its spec.
-    # v1: the loss-of-control rule and the bounded ITSE penalty (the defaults, docs/model.md
-    # #26); v0: the 1e9 rank penalty and no loss rule, kept for reproducibility.
-    for env_id, kwargs in (("QuadAttitude-v0", {"failure": "rank"}),
-                           ("QuadAttitude-v1", {"failure": "bounded"})):
-        if env_id in registry:
-            continue
+    # The failure rule is the env's default, the bounded ITSE price of a loss of control
+    # (docs/model.md #26); the earlier 1e9 rank penalty is gym.make(..., failure="rank").
+    # No other version is registered: Gymnasium warns on v0 as soon as a v1 exists.
+    if "QuadAttitude-v0" not in registry:
         register(
-            id=env_id,
+            id="QuadAttitude-v0",
             entry_point="quad_att_env.env:QuadAttitudeEnv",
             vector_entry_point="quad_att_env.env:QuadAttitudeVectorEnv",
-            kwargs=kwargs,
         )
 
 

@@ -47,7 +47,7 @@ def test_importing_the_core_and_making_the_env_loads_neither():
     code = ("import sys, gymnasium as gym, numpy as np, quad_att_env\n"
             "t = quad_att_env.make_task('paper-step', horizon=0.1)\n"
             "t.evaluate(t.paper_gains())\n"
-            "env = gym.make('QuadAttitude-v1', horizon=0.1); env.reset(seed=0)\n"
+            "env = gym.make('QuadAttitude-v0', horizon=0.1); env.reset(seed=0)\n"
             "env.step(env.action_space.sample())\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('optimizers', 'experiments')))\n")

@@ -2,7 +2,7 @@
 
 ``env_rows(repeats=5)`` returns two rows, medians over ``repeats``:
 
-* ``env_steps_per_s``: single-env steps per second, ``gym.make("QuadAttitude-v1")`` defaults
+* ``env_steps_per_s``: single-env steps per second, ``gym.make("QuadAttitude-v0")`` defaults
   (wrappers included), random valid actions generated beforehand, resets included as they occur;
   baseline: Gymnasium's ``CartPole-v1`` measured the same way in the same call. Target: ratio
   >= 0.5.
@@ -12,7 +12,7 @@
   divided by ``num_envs * steps_per_episode``. Target: ratio <= 1.3.
 
 * ``vector_env_memory``: resident memory a fresh process gains by making and resetting
-  ``gym.make_vec("QuadAttitude-v1", num_envs=N)`` (N = 1024 and 16384; target: 16384 envs under
+  ``gym.make_vec("QuadAttitude-v0", num_envs=N)`` (N = 1024 and 16384; target: 16384 envs under
   1 GB); baseline, in the same process: the gust tables of the earlier layout (one (steps, 3, 3)
   float64 table per env, allocated and filled; for more than 4096 envs their size is computed
   rather than allocated), i.e. what the nodes replace.
@@ -51,7 +51,7 @@ def _steps_per_s(env, actions) -> float:
 def single_env_row(repeats: int = 5, steps: int = 20000, seed: int = 0) -> dict:
     import quad_att_env  # noqa: F401  (registration)
 
-    quad = gym.make("QuadAttitude-v1")
+    quad = gym.make("QuadAttitude-v0")
     cart = gym.make("CartPole-v1")
     rng = np.random.default_rng(seed)
     qa = rng.uniform(-1.0, 1.0, (steps,) + quad.action_space.shape).astype(np.float32)
@@ -120,11 +120,11 @@ def rss():  # current resident set size in bytes (Linux)
         return int(fh.read().split()[1]) * resource.getpagesize()
 
 n = int(sys.argv[1])
-gym.make_vec("QuadAttitude-v1", num_envs=8, vectorization_mode="vector_entry_point").reset(seed=0)
+gym.make_vec("QuadAttitude-v0", num_envs=8, vectorization_mode="vector_entry_point").reset(seed=0)
 gym.make_vec("CartPole-v1", num_envs=8, vectorization_mode="vector_entry_point").reset(seed=0)
 r0 = rss()
 t0 = time.perf_counter()
-venv = gym.make_vec("QuadAttitude-v1", num_envs=n, vectorization_mode="vector_entry_point")
+venv = gym.make_vec("QuadAttitude-v0", num_envs=n, vectorization_mode="vector_entry_point")
 venv.reset(seed=0)
 t_make = time.perf_counter() - t0
 r1 = rss()

@@ -1,11 +1,11 @@
 """`quadatt evaluate-agent`: score an external policy on the leaderboard's held-out scenarios.
 
-An agent is ``sb3:ALGO`` (a stable-baselines3 class, trained here on ``QuadAttitude-v1`` or
+An agent is ``sb3:ALGO`` (a stable-baselines3 class, trained here on ``QuadAttitude-v0`` or
 loaded with ``--load``) or ``module:attr`` (an object with ``predict(obs)`` returning an action
 or ``(action, state)``, or a plain callable ``obs -> action``; a class is instantiated with no
 arguments). Its deterministic policy is run
 on every held-out scenario of the task (the bank of :func:`.tasks.heldout_scenarios`, the same
-derivation as the leaderboard's), one ``QuadAttitude-v1`` episode per (inertia variant, gust
+derivation as the leaderboard's), one ``QuadAttitude-v0`` episode per (inertia variant, gust
 seed), and the episode costs are combined exactly as :meth:`quad_att_env.Task.evaluate` and
 :func:`.tasks.combine` combine them, so a constant-gain policy scores what the leaderboard's
 objective says.
@@ -97,9 +97,9 @@ def _own_global_rng():
 def _make_env(task, mode):
     import gymnasium as gym
 
-    import quad_att_env  # noqa: F401  (registers QuadAttitude-v1)
+    import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
 
-    return gym.make("QuadAttitude-v1", task=task, action_mode=mode)
+    return gym.make("QuadAttitude-v0", task=task, action_mode=mode)
 
 
 def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):

@@ -1,4 +1,4 @@
-"""QuadAttitude-v1: loss-of-control termination, its bounded return; v0 kept as it was."""
+"""QuadAttitude-v0: loss-of-control termination, its bounded return; the earlier rank rule."""
 import math
 import warnings
 
@@ -29,27 +29,26 @@ def episode(env, policy, seed=0, options=None):
             return np.array(rewards), term, trunc, infos, observations
 
 
-def test_v1_is_the_bounded_rule_and_v0_the_rank_rule():
-    for env_id, rule in (("QuadAttitude-v1", "bounded"), ("QuadAttitude-v0", "rank")):
-        spec = gym.spec(env_id)
-        assert spec.kwargs == {"failure": rule} and spec.max_episode_steps is None
-        assert spec.vector_entry_point == "quad_att_env.env:QuadAttitudeVectorEnv"
+def test_v0_is_the_one_id_and_has_the_bounded_rule():
+    assert sorted(k for k in gym.registry if "QuadAttitude" in k) == ["QuadAttitude-v0"]
+    spec = gym.spec("QuadAttitude-v0")
+    assert spec.kwargs == {} and spec.max_episode_steps is None
+    assert spec.vector_entry_point == "quad_att_env.env:QuadAttitudeVectorEnv"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        env = gym.make("QuadAttitude-v1")
+        env = gym.make("QuadAttitude-v0")
+        venv = gym.make_vec("QuadAttitude-v0", num_envs=2)
+        old = gym.make("QuadAttitude-v0", failure="rank")  # the earlier rule, on request
     assert [str(w.message) for w in caught] == []
     assert env.unwrapped.task.config.failure == "bounded"
-    with pytest.warns(DeprecationWarning, match="out of date"):  # Gymnasium's own notice
-        old = gym.make("QuadAttitude-v0")
+    assert venv.unwrapped.task.config.failure == "bounded"
     assert old.unwrapped.task.config.failure == "rank"
-    venv = gym.make_vec("QuadAttitude-v0", num_envs=2)
-    assert venv.unwrapped.task.config.failure == "rank"
 
 
 @pytest.mark.parametrize("mode", MODES)
-def test_checkers_pass_without_warnings_v1(mode):
+def test_checkers_pass_without_warnings_limited(mode):
     sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make("QuadAttitude-v1", action_mode=mode, torque_limit="paper")
+    env = gym.make("QuadAttitude-v0", action_mode=mode, torque_limit="paper")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped)
@@ -57,7 +56,7 @@ def test_checkers_pass_without_warnings_v1(mode):
     assert [str(w.message) for w in caught] == []
 
 
-def test_v1_observation_bounds_follow_the_loss_bounds():
+def test_observation_bounds_follow_the_loss_bounds():
     env = QuadAttitudeEnv(action_mode="torque")
     hi = env.observation_space.high
     for c in range(3):
@@ -115,7 +114,7 @@ def test_constant_gains_return_is_minus_task_cost_when_control_is_lost():
     assert rewards.sum() == pytest.approx(-task.evaluate(gains, seeds=(0,))[0], rel=1e-9)
 
 
-def test_guard_in_v1_returns_minus_c_max():
+def test_guard_returns_minus_c_max():
     env = QuadAttitudeEnv("paper-step")
     rewards, term, _, infos, _ = episode(env, lambda o: np.ones(12, np.float32),
                                          options={"gust_seed": 0})
@@ -124,18 +123,19 @@ def test_guard_in_v1_returns_minus_c_max():
     assert rewards.sum() == pytest.approx(-c_max, rel=1e-14)
 
 
-@pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
-def test_rank_rule_env_keeps_v0_numbers():
-    # golden value of v0 (before the loss rule): full torque, gust seed of reset(seed=0)
-    env = gym.make("QuadAttitude-v0", action_mode="torque")
+def test_rank_rule_keeps_the_earlier_numbers():
+    # golden value of the earlier rule (before the loss rule; registered as v0 until
+    # quad-att-env 0.1): full torque, gust seed of reset(seed=0); the return is now exact
+    env = gym.make("QuadAttitude-v0", action_mode="torque", failure="rank")
     rewards, term, _, infos, _ = episode(env, lambda o: np.ones(3, np.float32))
     assert term and infos[-1]["t_end"] == pytest.approx(2.841)
     assert rewards.sum() == pytest.approx(-1715900000.0, rel=1e-15)
-    assert rewards.sum() == pytest.approx(-M.PENALTY * (2 - 2.841 / 10), rel=1e-15)
+    assert sum(rewards.tolist()) == -infos[-1]["episode_cost"]
+    assert infos[-1]["episode_cost"] == pytest.approx(M.PENALTY * (2 - 2.841 / 10), rel=1e-15)
 
 
 @pytest.mark.rl
-def test_sb3_ppo_runs_on_v1_torque_with_normalisation():
+def test_sb3_ppo_runs_on_torque_with_normalisation():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
@@ -143,7 +143,7 @@ def test_sb3_ppo_runs_on_v1_torque_with_normalisation():
 
     scale = 1.0 / 370.1  # the documented recipe: reward / C_max
     venv = make_vec_env(lambda: gym.wrappers.TransformReward(
-        gym.make("QuadAttitude-v1", action_mode="torque", torque_limit="paper", horizon=0.5),
+        gym.make("QuadAttitude-v0", action_mode="torque", torque_limit="paper", horizon=0.5),
         lambda r: scale * r), n_envs=2, seed=0)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
@@ -155,4 +155,4 @@ def test_sb3_ppo_runs_on_v1_torque_with_normalisation():
 def test_unknown_failure_rule_is_a_value_error():
     with pytest.raises(ValueError, match=r"unknown failure rule 'strict'; allowed: "
                                          r"\['bounded', 'rank'\]"):
-        gym.make("QuadAttitude-v1", failure="strict")
+        gym.make("QuadAttitude-v0", failure="strict")

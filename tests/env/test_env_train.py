@@ -3,7 +3,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import quad_att_env  # noqa: F401  (registers QuadAttitude-v1)
+import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
 
 
 @pytest.mark.rl
@@ -11,7 +11,7 @@ import quad_att_env  # noqa: F401  (registers QuadAttitude-v1)
 def test_sb3_ppo_trains(mode):
     from stable_baselines3 import PPO
 
-    env = gym.make("QuadAttitude-v1", action_mode=mode)  # defaults: 1000-step episodes
+    env = gym.make("QuadAttitude-v0", action_mode=mode)  # defaults: 1000-step episodes
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=2, seed=0, device="cpu",
                 verbose=0)
     model.learn(total_timesteps=2048)
@@ -28,7 +28,7 @@ def test_sb3_ppo_with_sb3_vec_env():
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    venv = make_vec_env("QuadAttitude-v1", n_envs=2, seed=0,
+    venv = make_vec_env("QuadAttitude-v0", n_envs=2, seed=0,
                         env_kwargs=dict(horizon=0.5))
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0,
                 device="cpu")
@@ -39,7 +39,7 @@ def test_sb3_ppo_with_sb3_vec_env():
 
 
 def test_external_agent_loop():
-    env = gym.make("QuadAttitude-v1", task="paper-cosine", horizon=2.0)
+    env = gym.make("QuadAttitude-v0", task="paper-cosine", horizon=2.0)
     task = env.unwrapped.task
     tuned = task.space.to_symmetric(task.paper_gains()).astype(np.float32)
 
