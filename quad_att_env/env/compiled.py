@@ -1,6 +1,7 @@
 """Compiled step helpers of the envs: action writing, observation, one packed single-env step.
 
-No dynamics here: :func:`step_single` calls the kernel's ``advance_sequential`` (the same
+No dynamics here (the residual observation's base torque is the kernel's own ``_law``):
+:func:`step_single` calls the kernel's ``advance_sequential`` (the same
 compiled ``_advance_one`` as ``task.evaluate``, without the lanes a single episode never uses,
 which keeps their compile time out of the env's) and everything else is read off the kernel's
 state and accumulators through the named offsets of :mod:`quad_att_env.kernel` and
@@ -20,21 +21,24 @@ from .layout import (
     AM_UPPER,
     NAMAP,
     NOUT,
+    NR0,
     O_COST,
     O_ITSE,
     O_ME,
     O_REWARD,
-    OBS_DIM,
     OBS_PER_CH,
     OBS_T,
+    OBS_UBASE,
     PAR_BOUNDED,
     PAR_HORIZON,
     PAR_INV_N,
     PAR_PENALTY,
     PAR_TAIL_W,
+    PAR_UBASE,
     PAR_W,
     R0_R,
     R0_RD,
+    R0_RDD,
 )
 
 # step_single's return codes (>= 0: index of the first invalid action value); STEP_DIVERGED:
@@ -47,8 +51,9 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
     """Check actions (B', d) against [-1, 1] and write them into the kernel state of ``rows``.
 
     Gains mode: ``unit_to_value((a + 1) / 2, ...)``, the map of ``Space.from_symmetric``.
-    Torque mode: held torque ``a * limit``. Returns -1, or the flat index of the first value
-    outside [-1, 1] (NaN and inf included), in which case nothing is written.
+    Torque and residual modes (``torque_mode``): held torque ``a * amap[AM_TORQUE]`` (the limit,
+    or residual_scale x the limit). Returns -1, or the flat index of the first value outside
+    [-1, 1] (NaN and inf included), in which case nothing is written.
     """
     nb, d = a.shape
     for i in range(nb):
@@ -70,14 +75,71 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
     return -1
 
 
+@njit(inline="always", cache=True, nogil=True)
+def exact_step_reward(paid, total):
+    """The reward that moves a return of ``-paid`` to exactly ``-total`` in float64.
+
+    ``-(total - paid)`` rounds; so does the user's running sum ``ret += r``. The reward is
+    nudged by ulps until ``-paid + r == -total`` holds exactly, so that the float64 sum of the
+    rewards in step order is exactly minus the episode cost (the return identity to the last
+    bit). Always reachable when 0 <= paid <= total (then |r| <= total: r is at least as finely
+    resolved as the sum); a few nudges at most, bounded here.
+    """
+    goal = -total
+    r = -(total - paid)
+    for _ in range(8):
+        s = -paid + r
+        if s == goal:
+            break
+        r = np.nextafter(r, -np.inf) if s > goal else np.nextafter(r, np.inf)
+    return r
+
+
+@njit(inline="always", cache=True, nogil=True)
+def _clip_obs(v, lo, hi):
+    """NaN (only on a diverged step) is reported as 0; else clipped to [lo, hi]."""
+    if v != v:
+        return 0.0
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
 @njit(cache=True, nogil=True)
-def observe(x, acc, k, status, rows, r0, lohi, par, obs, out):
+def observe_base_torque(x, k, rows, gains, r0, cfg, icfg, lohi, obs):
+    """Residual mode: the base law's torque per channel over the limit, into ``OBS_UBASE + c``.
+
+    The kernel's own law (:func:`kernel._law`, eq. 25-29 for NFTSMC) at the step start t_k, from
+    the observer state, the reference (r, r_dot, r_ddot) and the row's base gains: the torque the
+    base controller asks for at the instant the residual action is applied.
+    """
+    P = K._consts(cfg)
+    ctrl, sig, fast = icfg[K.I_CTRL], icfg[K.I_SIG], icfg[K.I_FAST] == 1
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        kb = k[b]
+        G = K._gains(gains[b], P[K.P_GAMMA])
+        for c in range(3):
+            g = K.NG * c
+            z = K.X_Z + 3 * c
+            u = K._law(ctrl, x[b, z], x[b, z + 1], x[b, z + 2], r0[kb, c, R0_R],
+                       r0[kb, c, R0_RD], r0[kb, c, R0_RDD], G[g + K.G_G1], G[g + K.G_G2],
+                       G[g + K.G_G3], G[g + K.G_INV_BG], P[K.P_INV_B + c], P[K.P_GAMMA],
+                       P[K.P_P], sig, fast)
+            o = OBS_UBASE + c
+            obs[b, o] = _clip_obs(u / P[K.P_LIM + c], lohi[0, o], lohi[1, o])
+
+
+@njit(cache=True, nogil=True)
+def observe(x, acc, k, status, rows, r0, lohi, par, obs, out, gains, cfg, icfg):
     """Observations (float32) of ``rows`` and their ``out`` entries (layout ``O_*``).
 
-    The reward is the decrease of the running weighted ITSE since the last call; on a failure
-    it makes the return exactly minus the task's cost of the run (:func:`metrics.cost`):
-    'bounded' rule, LOST: ITSE + tail_w (T^2 - t_loss^2), DIVERGED: tail_w T^2; 'rank' rule:
-    ``PENALTY (2 - t_div / T)``.
+    The reward is the decrease of the running weighted ITSE since the last call
+    (:func:`exact_step_reward`); on a failure it makes the return exactly minus the task's cost
+    of the run (:func:`metrics.cost`): 'bounded' rule, LOST: ITSE + tail_w (T^2 - t_loss^2),
+    DIVERGED: tail_w T^2; 'rank' rule: ``PENALTY (2 - t_div / T)``.
     """
     inv_n = par[PAR_INV_N]
     penalty = par[PAR_PENALTY]
@@ -96,13 +158,7 @@ def observe(x, acc, k, status, rows, r0, lohi, par, obs, out):
             for j in range(OBS_PER_CH):
                 v = v0 if j == 0 else (v1 if j == 1 else (v2 if j == 2 else r))
                 o = OBS_PER_CH * c + j
-                if v != v:  # NaN only on a diverged step: report 0
-                    v = 0.0
-                elif v < lohi[0, o]:
-                    v = lohi[0, o]
-                elif v > lohi[1, o]:
-                    v = lohi[1, o]
-                obs[b, o] = v
+                obs[b, o] = _clip_obs(v, lohi[0, o], lohi[1, o])
             out[b, O_ITSE + c] = acc[b, K.NA * c + K.A_ITSE]
             out[b, O_ME + c] = acc[b, K.NA * c + K.A_ME]
         obs[b, OBS_T] = kb * inv_n
@@ -112,15 +168,15 @@ def observe(x, acc, k, status, rows, r0, lohi, par, obs, out):
         if st == K.DIVERGED or st == K.LOST:
             te = acc[b, K.A_TDIV]
             if not bounded:
-                final = penalty * (2.0 - te / horizon)
+                cnow = penalty * (2.0 - te / horizon)
             elif st == K.LOST:
-                final = cnow + tail_w * (horizon * horizon - te * te)
+                cnow = cnow + tail_w * (horizon * horizon - te * te)
             else:
-                final = tail_w * horizon * horizon
-            out[b, O_REWARD] = -(final - out[b, O_COST])
-        else:
-            out[b, O_REWARD] = -(cnow - out[b, O_COST])
+                cnow = tail_w * horizon * horizon
+        out[b, O_REWARD] = exact_step_reward(out[b, O_COST], cnow)
         out[b, O_COST] = cnow
+    if par[PAR_UBASE] > 0.0:
+        observe_base_torque(x, k, rows, gains, r0, cfg, icfg, lohi, obs)
 
 
 @njit(cache=True, nogil=True)
@@ -136,7 +192,7 @@ def step_single(a, rows, torque_mode, amap, x, uh, acc, k, status, gains, nsteps
     if bad >= 0:
         return bad
     K.advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg)
-    observe(x, acc, k, status, rows, r0, lohi, par, obs, out)
+    observe(x, acc, k, status, rows, r0, lohi, par, obs, out, gains, cfg, icfg)
     if status[0] == K.RUNNING:
         return STEP_RUNNING
     return STEP_HORIZON if status[0] == K.DONE else STEP_DIVERGED
@@ -151,8 +207,8 @@ F_PARTS = ("amap", "cfg", "r0", "lohi", "par", "x", "uh", "acc", "gains", "out")
 IP_ROWS, IP_K, IP_STATUS, IP_GIDX, IP_ICFG = range(len(F_PARTS), len(F_PARTS) + 5)
 I_PARTS = ("rows", "k", "status", "gidx", "icfg")
 I_META = 2 * (len(F_PARTS) + len(I_PARTS))  # then the scalars M_* at I[I_META + M_*]
-M_TORQUE, M_HOLD, M_AMAP_W, M_NREF = range(4)
-NMETA = 4
+M_TORQUE, M_HOLD, M_AMAP_W, M_NREF, M_OBS_DIM = range(5)
+NMETA = 5
 
 
 @njit(inline="always", cache=True, nogil=True)
@@ -169,8 +225,8 @@ def step_packed(a, F, I, ref, gust, obs):
     w = m[M_AMAP_W]
     amap = _part(F, o, FP_AMAP).reshape(NAMAP, w)
     cfg = _part(F, o, FP_CFG)
-    r0 = _part(F, o, FP_R0).reshape(m[M_NREF], 3, 2)
-    lohi = _part(F, o, FP_LOHI).reshape(2, OBS_DIM)
+    r0 = _part(F, o, FP_R0).reshape(m[M_NREF], 3, NR0)
+    lohi = _part(F, o, FP_LOHI).reshape(2, m[M_OBS_DIM])
     par = _part(F, o, FP_PAR)
     x = _part(F, o, FP_X).reshape(1, K.NX)
     uh = _part(F, o, FP_UH).reshape(1, 3)
@@ -215,5 +271,6 @@ def pack(s):
     scalars[M_HOLD] = s.hold
     scalars[M_AMAP_W] = s.amap.shape[1]
     scalars[M_NREF] = s.r0.shape[0]
+    scalars[M_OBS_DIM] = s.obs_dim
     I[I_META: I_META + NMETA] = scalars
     return F, I, views
