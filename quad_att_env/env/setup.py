@@ -13,6 +13,7 @@ from gymnasium import spaces
 
 from .. import kernel as K
 from .. import metrics as M
+from .. import tuned
 from ..params import CHANNELS
 from ..sim import BatchState, check_seed
 from ..tasks import TASKS, Task, make_task
@@ -26,26 +27,33 @@ from .layout import (
     F_HAT_MAX,
     NAMAP,
     NPAR,
-    OBS_DIM,
+    NR0,
     OBS_E,
     OBS_EDOT,
     OBS_FHAT,
+    OBS_NAMES,
     OBS_PER_CH,
     OBS_R,
     OBS_T,
+    OBS_UBASE,
     PAR_BOUNDED,
     PAR_HORIZON,
     PAR_INV_N,
     PAR_PENALTY,
     PAR_TAIL_W,
+    PAR_UBASE,
     PAR_W,
+    RESIDUAL_OBS_NAMES,
+    RESIDUAL_SCALE,
+    RESIDUAL_SCALE_MAX,
 )
 
 
 class EnvSetup:
     """Task, kernel arrays, spaces and the action mapping, built once per env."""
 
-    def __init__(self, task, action_mode, control_period, leso_gains, overrides):
+    def __init__(self, task, action_mode, control_period, leso_gains, overrides,
+                 base_gains=None, residual_scale=None):
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; "
                              f"allowed: {list(ACTION_MODES)}")
@@ -53,6 +61,7 @@ class EnvSetup:
                 and math.isfinite(control_period) and control_period > 0):
             raise ValueError(f"control_period must be a finite number > 0 s, "
                              f"got {control_period!r}")
+        self.residual_scale = check_residual_args(action_mode, base_gains, residual_scale)
         task = resolve_task(task, overrides, action_mode, control_period)
         cfg = task.config
         hold = round(control_period / cfg.dt)
@@ -73,41 +82,31 @@ class EnvSetup:
         self.space = task.space
         self.pc = sim.layout.per_channel
 
-        # the kernel's gains before the first action (and the LESO bandwidths in torque mode)
-        g0 = task.paper_gains().reshape(3, self.pc).copy()
-        if leso_gains is not None:
-            if action_mode != "torque":
-                raise ValueError("leso_gains applies to action_mode='torque' only (in 'gains' "
-                                 "mode the action sets w_o)")
-            wo = np.broadcast_to(np.asarray(leso_gains, dtype=float), (3,)) \
-                if np.ndim(leso_gains) == 0 else np.asarray(leso_gains, dtype=float)
-            lo, hi = self.space.lower[0], self.space.upper[0]
-            if wo.shape != (3,) or not np.all(np.isfinite(wo)) or np.any(wo < lo) \
-                    or np.any(wo > hi):
-                raise ValueError(f"leso_gains must be 1 or 3 observer bandwidths w_o in "
-                                 f"[{lo}, {hi}] rad/s, got {leso_gains!r}")
-            g0[:, 0] = wo
-        self.g0 = g0.reshape(-1)
+        # the kernel's gains before the first action (torque mode: the LESO bandwidths; residual
+        # mode: the base law's gains, held for the whole episode)
+        self.g0 = self._initial_gains(task, leso_gains, base_gains)
         self.g0_kernel = self.layout.to_kernel(self.g0[None, :])[0]
 
+        self.torque_limit = cfg.torque_limits()
         if action_mode == "gains":
             self.action_space = spaces.Box(-1.0, 1.0, (self.space.dim,), dtype=np.float32)
             self.icfg = sim.icfg
-            self.torque_limit = cfg.torque_limits()
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
-            self.icfg = sim.icfg_torque
-            self.torque_limit = cfg.torque_limits()
+            # residual: the continuous law plus the held torque uh, clamped (kernel.MODE_RESIDUAL)
+            self.icfg = sim.icfg_torque if action_mode == "torque" else sim.icfg_residual
             assert np.all(np.isfinite(self.torque_limit))
         self.adim = self.action_space.shape[0]
         self.ashape = (self.adim,)
-        self.torque_mode = action_mode == "torque"
+        self.residual = action_mode == "residual"
+        self.torque_mode = action_mode != "gains"  # the action is a held torque uh
         amap = np.zeros((NAMAP, max(self.adim, self.space.dim)))
         amap[AM_LOWER, : self.space.dim] = self.space.lower
         amap[AM_UPPER, : self.space.dim] = self.space.upper
         amap[AM_LOG, : self.space.dim] = self.space.log
         if self.torque_mode:
-            amap[AM_TORQUE, :3] = self.torque_limit
+            amap[AM_TORQUE, :3] = self.torque_limit * (self.residual_scale if self.residual
+                                                       else 1.0)
         self.amap = amap
         par = np.empty(NPAR)
         par[PAR_INV_N] = 1.0 / self.n
@@ -118,18 +117,51 @@ class EnvSetup:
         self.error_bound = np.broadcast_to(np.asarray(cfg.error_bound, dtype=float), (3,))
         par[PAR_BOUNDED] = float(cfg.failure == "bounded")
         par[PAR_TAIL_W] = M.tail_weight(self.weights, self.error_bound)
+        par[PAR_UBASE] = float(self.residual)
         self.par = par
 
         # reference at every control instant: step start (right limit), t_N as the left limit
         ref = sim.ref
-        r0 = np.empty((self.n + 1, 3, 2))
-        r0[: self.n] = ref[:, 0, :, 0:2]  # (r, r_dot) = R0_R, R0_RD
-        r0[self.n] = ref[self.n - 1, 2, :, 0:2]
+        r0 = np.empty((self.n + 1, 3, NR0))
+        r0[: self.n] = ref[:, 0, :, :NR0]  # (r, r_dot, r_ddot) = R0_R, R0_RD, R0_RDD
+        r0[self.n] = ref[self.n - 1, 2, :, :NR0]
         self.r0 = r0
+        self.obs_names = RESIDUAL_OBS_NAMES if self.residual else OBS_NAMES
+        self.obs_dim = len(self.obs_names)
+        self._observation_space(cfg, ref)
+
+    def _initial_gains(self, task, leso_gains, base_gains) -> np.ndarray:
+        if self.action_mode == "residual":
+            if leso_gains is not None:
+                raise ValueError("leso_gains applies to action_mode='torque' only (in "
+                                 "'residual' mode the base_gains set w_o)")
+            if base_gains is None:
+                base_gains = tuned.residual_base_gains(task.config.controller)
+            if np.shape(base_gains) != (self.space.dim,):
+                raise ValueError(f"base_gains must be the {self.space.dim} gains "
+                                 f"{list(self.space.names)} of {task.config.controller}, got "
+                                 f"shape {np.shape(base_gains)}: {base_gains!r}")
+            return self.layout.validate(base_gains)[0].copy()
+        g0 = task.paper_gains().reshape(3, self.pc).copy()
+        if leso_gains is not None:
+            if self.action_mode != "torque":
+                raise ValueError("leso_gains applies to action_mode='torque' only (in 'gains' "
+                                 "mode the action sets w_o)")
+            wo = np.broadcast_to(np.asarray(leso_gains, dtype=float), (3,)) \
+                if np.ndim(leso_gains) == 0 else np.asarray(leso_gains, dtype=float)
+            lo, hi = self.space.lower[0], self.space.upper[0]
+            if wo.shape != (3,) or not np.all(np.isfinite(wo)) or np.any(wo < lo) \
+                    or np.any(wo > hi):
+                raise ValueError(f"leso_gains must be 1 or 3 observer bandwidths w_o in "
+                                 f"[{lo}, {hi}] rad/s, got {leso_gains!r}")
+            g0[:, 0] = wo
+        return g0.reshape(-1)
+
+    def _observation_space(self, cfg, ref) -> None:
         r_max = np.maximum(np.abs(ref[..., 0]).max(axis=(0, 1)), 1.0)
         rd_max = np.abs(ref[..., 1]).max(axis=(0, 1))
         e_max, edot_max = cfg.loss_bounds()
-        hi = np.empty(OBS_DIM)
+        hi = np.empty(self.obs_dim)
         for c in range(3):
             o = OBS_PER_CH * c
             if cfg.failure == "bounded":
@@ -138,12 +170,15 @@ class EnvSetup:
                 # the defaults); the observed rate is the LESO's estimate, given 2x room
                 hi[o + OBS_E] = e_max[c] + edot_max[c] * cfg.dt
                 hi[o + OBS_EDOT] = 2.0 * edot_max[c]
-            else:  # 'rank' (v0): only the numerical guard bounds the state
+            else:  # 'rank': only the numerical guard bounds the state
                 hi[o + OBS_E] = M.ANGLE_MAX + r_max[c]
                 hi[o + OBS_EDOT] = M.RATE_MAX + rd_max[c]
             hi[o + OBS_FHAT] = F_HAT_MAX
             hi[o + OBS_R] = r_max[c]
         hi[OBS_T] = 1.0
+        if self.residual:
+            # beyond 1 + residual_scale the residual cannot bring the sum back inside the limit
+            hi[OBS_UBASE: OBS_UBASE + 3] = 1.0 + self.residual_scale
         lo = -hi
         lo[OBS_T] = 0.0
         # declared in float32; clipping uses the float32 values so obs always lie inside
@@ -201,6 +236,25 @@ class EnvSetup:
         return self.sim.cost(acc, status, self.weights)
 
 
+def check_residual_args(action_mode: str, base_gains, residual_scale) -> float:
+    """The residual scale (default :data:`RESIDUAL_SCALE`); both arguments residual-only."""
+    if action_mode != "residual":
+        for name, v in (("base_gains", base_gains), ("residual_scale", residual_scale)):
+            if v is not None:
+                raise ValueError(f"{name} applies to action_mode='residual' only, got "
+                                 f"action_mode={action_mode!r} and {name}={v!r}")
+        return 0.0
+    if residual_scale is None:
+        return RESIDUAL_SCALE
+    if not (isinstance(residual_scale, (int, float, np.floating, np.integer))
+            and not isinstance(residual_scale, (bool, np.bool_))
+            and 0.0 < float(residual_scale) <= RESIDUAL_SCALE_MAX):
+        raise ValueError(f"residual_scale must be a number in (0, {RESIDUAL_SCALE_MAX}] (the "
+                         f"fraction of the torque limits an action of 1 adds), got "
+                         f"{residual_scale!r}")
+    return float(residual_scale)
+
+
 def resolve_task(task, overrides: dict, action_mode: str, control_period: float) -> Task:
     if isinstance(task, Task):
         if overrides:
@@ -210,10 +264,14 @@ def resolve_task(task, overrides: dict, action_mode: str, control_period: float)
         task = make_task(task, **{**overrides, "control_period": control_period})
     else:
         raise ValueError(f"task must be a task name {sorted(TASKS)} or a Task, got {task!r}")
-    if action_mode == "torque":
+    if action_mode == "residual" and task.config.control != "continuous":
+        raise ValueError(f"action_mode='residual' adds to the continuous law (kernel "
+                         f"MODE_RESIDUAL); the task has control={task.config.control!r}")
+    if action_mode != "gains":
         lim = task.config.torque_limits()
         if not np.all(np.isfinite(lim)):
-            # docs/model.md #7: unlimited tasks get the Table-1-derived limits in torque mode
+            # docs/model.md #7: unlimited tasks get the Table-1-derived limits in torque and
+            # residual mode (the residual is a fraction of the limits)
             paper = task.config.params.paper_torque_limit
             task = task.with_(torque_limit=tuple(np.where(np.isfinite(lim), lim, paper)))
     return task

@@ -1,4 +1,4 @@
-"""The single Gymnasium env ``QuadAttitude-v1`` (and v0): one episode of a task's compiled loop."""
+"""The single Gymnasium env ``QuadAttitude-v0``: one episode of a task's compiled loop."""
 from __future__ import annotations
 
 import dataclasses
@@ -19,7 +19,7 @@ from .compiled import (
     pack,
     step_packed,
 )
-from .layout import O_COST, O_ITSE, O_ME, O_REWARD, OBS_DIM, R0_R, SEED_HIGH
+from .layout import O_COST, O_ITSE, O_ME, O_REWARD, R0_R, SEED_HIGH
 from .setup import EnvSetup
 
 
@@ -35,7 +35,7 @@ class QuadAttitudeEnv(gym.Env):
     task's: ``paper-step`` (Case 1, steps of [1, -1, 0.5] rad, cost = ITSE of all three
     channels) or ``paper-cosine`` (Case 3, eq. (52) on roll, gust x10, cost = roll ITSE).
 
-    Two action modes:
+    Three action modes:
 
     * ``gains`` (default): the agent outputs the 12 NFTSMC-LESO gains, normalised to [-1, 1].
       A constant action is a fixed tuning (its return is minus ``task.evaluate`` of those gains);
@@ -43,6 +43,12 @@ class QuadAttitudeEnv(gym.Env):
     * ``torque``: the agent outputs the three body torques, normalised to the torque limits; the
       LESO still runs (bandwidths ``leso_gains``, default: Table 2's w_o) so its estimates can be
       observed. The NFTSMC law is not used.
+    * ``residual``: the torque is the continuous NFTSMC-LESO law with fixed ``base_gains``
+      (default: ``quad_att_env.tuned.RESIDUAL_BASE``, CMA-ES-tuned on torque-limited Case 1)
+      plus the agent's correction, a fraction ``residual_scale`` of the torque limits, the sum
+      clamped to the limits (kernel ``MODE_RESIDUAL``). A zero action is the base controller
+      exactly: its return is minus ``task.evaluate(base_gains)`` for the same gust, to the last
+      bit. The question "can a learned policy beat the tuned controller?" asked fairly.
 
     ## Action Space
 
@@ -64,48 +70,64 @@ class QuadAttitudeEnv(gym.Env):
     Table-1-derived limits ``params.PAPER_PARAMS.paper_torque_limit`` (docs/model.md #7),
     applied as the task's own actuator limits (also to the kernel's clipping).
 
+    ``residual``: ``Box(-1, 1, (3,), float32)``; the held correction is
+    ``a_c * residual_scale * limit_c`` (default scale 0.25), the applied torque
+    ``clamp(u_law,c(t) + a_c * residual_scale * limit_c, +-limit_c)`` at every RK4 stage, the law
+    continuous as in ``task.evaluate``. Limits as in torque mode (Table-1-derived when the task
+    has none).
+
     ## Observation Space
 
-    ``Box(13,) float32``. Per channel c (roll, pitch, yaw), indices 4c..4c+3, then time:
+    ``Box(13,) float32`` (``residual``: ``Box(16,)``). Per channel c (roll, pitch, yaw), indices
+    4c..4c+3, then time, then (residual mode only) the base law's torque:
 
-    | Num    | Observation                         | Bound +-, v1 | Bound +-, v0        | Unit    |
-    |--------|-------------------------------------|--------------|---------------------|---------|
-    | 4c + 0 | tracking error e = r - angle        | E + Edot dt  | 100 + r_b           | rad     |
-    | 4c + 1 | estimated error rate r_dot - x2_hat | 2 Edot       | 1e4 + max abs r_dot | rad/s   |
-    | 4c + 2 | LESO disturbance estimate x3_hat    | 1e6          | 1e6                 | rad/s^2 |
-    | 4c + 3 | reference r                         | r_b          | r_b                 | rad     |
-    | 12     | normalised time t / T               | [0, 1]       | [0, 1]              | -       |
+    | Num    | Observation                         | Bound +-    | Bound +-, rank | Unit    |
+    |--------|-------------------------------------|-------------|----------------|---------|
+    | 4c + 0 | tracking error e = r - angle        | E + Edot dt | 100 + r_b      | rad     |
+    | 4c + 1 | estimated error rate r_dot - x2_hat | 2 Edot      | 1e4 + rd_b     | rad/s   |
+    | 4c + 2 | LESO disturbance estimate x3_hat    | 1e6         | 1e6            | rad/s^2 |
+    | 4c + 3 | reference r                         | r_b         | r_b            | rad     |
+    | 12     | normalised time t / T               | [0, 1]      | [0, 1]         | -       |
+    | 13 + c | residual only: u_law,c(t_k) / lim_c | 1 + scale   | 1 + scale      | -       |
 
     E, Edot: the loss-of-control bounds (``error_bound`` = pi/2 rad, ``error_rate_bound`` =
     500 rad/s): a running episode has |e| <= E, and the step that loses control adds about
     Edot dt (0.5 rad at dt = 1 ms); the rate observed is the LESO's estimate, given 2x room.
-    r_b = max(1, max abs r of the channel in the task's reference table). Values are clipped to
+    r_b = max(1, max abs r of the channel in the task's reference table), rd_b = max abs r_dot;
+    scale = ``residual_scale``. Values are clipped to
     the bounds (only the step that ends an episode can reach them) and NaN is reported as 0.
     Time is observed because ITSE weights the error by t: without it the reward is not
-    stationary and the problem is not Markov.
+    stationary and the problem is not Markov. The residual policy also sees what the base law
+    asks for at the step start (eq. 25-29 on the LESO state, the kernel's own law), over the
+    limit: within +-1 the law is unsaturated; clipped at +-(1 + residual_scale), beyond which
+    no residual can bring the sum back inside the limit (the saturation margin).
 
     ## Rewards
 
     Minus the task-weighted ITSE accrued over the step, ``-(w . (ITSE(t_k+1) - ITSE(t_k)))``,
     integrated online by the kernel with RK4's own quadrature. The undiscounted return of an
-    episode is minus its task cost (exactly ``-task.evaluate`` for a constant ``gains`` action
-    and the same gust seed), failures included (``failure`` rule, :mod:`quad_att_env.metrics`,
-    docs/model.md #26). The terminating step's reward is ``-(final cost - cost so far)``:
+    episode is minus its task cost (``-task.evaluate`` for a constant ``gains`` action or a zero
+    ``residual`` action and the same gust seed), failures included (``failure`` rule,
+    :mod:`quad_att_env.metrics`, docs/model.md #26): each reward is nudged by at most a few
+    ulps so that the float64 running sum in step order (``ret += r``) is exactly
+    ``-info["episode_cost"]``. The terminating step's reward is ``-(final cost - cost so far)``:
 
-    * v1 (``failure="bounded"``): losing control at t adds the ITSE the errors would have
-      accrued at their bounds until T, ``sum_c w_c E_c^2 (T^2 - t^2) / 2``, so the return is
-      ``-(ITSE(t) + sum_c w_c E_c^2 (T^2 - t^2) / 2)``, >= -C_max = -sum_c w_c E_c^2 T^2 / 2
+    * ``failure="bounded"`` (the default): losing control at t adds the ITSE the errors would
+      have accrued at their bounds until T, ``sum_c w_c E_c^2 (T^2 - t^2) / 2``, so the return
+      is ``-(ITSE(t) + sum_c w_c E_c^2 (T^2 - t^2) / 2)``, >= -C_max = -sum_c w_c E_c^2 T^2 / 2
       (-370.1 on paper-step, -123.4 on paper-cosine), and earlier losses return less. The
       numerical guard returns -C_max.
-    * v0 (``failure="rank"``): no loss rule; divergence returns ``-1e9 * (2 - t_div / T)``.
+    * ``failure="rank"`` (on request): no loss rule; divergence returns
+      ``-1e9 * (2 - t_div / T)``.
 
-    Magnitudes (v1, 20 seeds, default 10 s): paper-step, Table 2's gains 7e-3 unlimited and 4.1
-    (median) under ``torque_limit="paper"``; torque mode at zero or random torque loses control
-    after ~1.2-1.3 s and returns ~-366; non-terminal step rewards are 1e-8 .. 5e-2. paper-cosine:
-    Table 2's gains 2e-3; torque mode loses yaw to the x10 gust within 0.4 s (-123). For
-    learning, scale the reward (e.g. ``gymnasium.wrappers.TransformReward(env, lambda r: r /
-    370.1)`` puts returns in [-1, 0]) and normalise observations (SB3 ``VecNormalize``):
-    ``python -m experiments.rl_demo``.
+    Magnitudes (bounded rule, 20 seeds, default 10 s): paper-step, Table 2's gains 7e-3
+    unlimited and 4.1 (median) under ``torque_limit="paper"``; torque mode at zero or random
+    torque loses control after ~1.2-1.3 s and returns ~-366; non-terminal step rewards are
+    1e-8 .. 5e-2. paper-cosine: Table 2's gains 2e-3; torque mode loses yaw to the x10 gust
+    within 0.4 s (-123). For learning, scale the reward (e.g.
+    ``gymnasium.wrappers.TransformReward(env, lambda r: r / 370.1)`` puts returns in [-1, 0])
+    and normalise observations (SB3 ``VecNormalize``); SB3 on the native vector env:
+    :mod:`quad_att_env.env.sb3`; worked example: ``python -m experiments.rl_demo``.
 
     ``info`` of every step: ``t`` [s], ``itse`` (3,) running per-channel ITSE, ``me`` (3,)
     running max abs e [rad], ``cost`` (running weighted ITSE), ``gust_seed``. The last step's
@@ -124,11 +146,11 @@ class QuadAttitudeEnv(gym.Env):
 
     ## Episode End
 
-    * Termination (v1): loss of control, some channel's |e| beyond E = pi/2 rad or |e_dot|
+    * Termination: loss of control, some channel's |e| beyond E = pi/2 rad or |e_dot|
       beyond Edot = 500 rad/s (checked at every 1 ms kernel step, zero-weight channels
       included: beyond pi/2 the attitude model itself no longer holds); or the numerical guard
-      (an angle beyond +-100 rad, a rate beyond +-1e4 rad/s, a non-finite state). v0: the guard
-      only. Either with the failure return above.
+      (an angle beyond +-100 rad, a rate beyond +-1e4 rad/s, a non-finite state). With
+      ``failure="rank"``: the guard only. Either with the failure return above.
     * Truncation: the task horizon T (10 s by default), i.e. ``ceil(T / control_period)``
       steps (1000 by default). The env truncates itself; the registration sets no fixed
       ``max_episode_steps``, and ``env.spec.max_episode_steps`` reports this env's own episode
@@ -137,40 +159,52 @@ class QuadAttitudeEnv(gym.Env):
     ## Arguments
 
     ```python
-    gym.make("QuadAttitude-v1", task="paper-step", action_mode="gains", control_period=0.01,
-             render_mode=None, leso_gains=None, **overrides)
+    gym.make("QuadAttitude-v0", task="paper-step", action_mode="gains", control_period=0.01,
+             render_mode=None, leso_gains=None, base_gains=None, residual_scale=None,
+             **overrides)
     ```
 
     * ``task``: ``"paper-step"``, ``"paper-cosine"`` or a :class:`~quad_att_env.tasks.Task`.
-    * ``action_mode``: ``"gains"`` or ``"torque"``.
+    * ``action_mode``: ``"gains"``, ``"torque"`` or ``"residual"``.
     * ``control_period``: seconds per env step, a whole multiple of the task's ``dt`` (else
       ``ValueError``). With a task name it is also the task's ``control_period`` (the hold of
       ``control="sampled"``).
     * ``render_mode``: ``None`` or ``"rgb_array"`` (attitude and torque traces, matplotlib Agg).
     * ``leso_gains``: torque mode only, 1 or 3 LESO bandwidths w_o [rad/s].
+    * ``base_gains``: residual mode only, the base law's gain vector (the task's controller
+      layout, within its documented bounds); default ``tuned.residual_base_gains()``
+      (NFTSMC-LESO; other controllers need explicit gains).
+    * ``residual_scale``: residual mode only, in (0, 2]: the fraction of the torque limits an
+      action of +-1 adds (default 0.25). Residual mode needs ``control="continuous"``.
     * ``**overrides``: task overrides, i.e. any ``SimConfig`` field (``gust``, ``amplitude``,
       ``torque_limit``, ``reference``, ``horizon``, ``dt``, ``integrator``, ``control``,
       ``controller``, ``inertia_scale``, ``failure``, ``error_bound``, ``error_rate_bound``,
-      ...) and ``seed``/``seeds``/``weights``. Unknown names raise ``TypeError``. The class
-      itself defaults to ``failure="bounded"`` (v1); the registrations pass ``failure``.
+      ...) and ``seed``/``seeds``/``weights``. Unknown names raise ``TypeError``.
+      ``failure="bounded"`` is the default; ``failure="rank"`` gives the earlier rule.
 
     ## Version History
 
-    * v1: loss-of-control termination (|e| > pi/2 rad or |e_dot| > 500 rad/s) and the bounded
-      ITSE failure return; observation bounds follow the loss bounds; ``info["lost_control"]``.
-    * v0: initial version (quad-att-env 0.1.0): 1e9 divergence penalty, no loss rule. Still
-      registered (``failure="rank"``) for reproducibility; Gymnasium warns it is out of date.
+    * v0 (quad-att-env 0.2): the one registered version. Loss-of-control termination
+      (|e| > pi/2 rad or |e_dot| > 500 rad/s) and the bounded ITSE failure return; observation
+      bounds follow the loss bounds; ``info["lost_control"]``; ``action_mode="residual"``;
+      returns summed exactly. The rule of the first release (1e9 divergence penalty, no loss
+      rule, observation bounds of the guard) is ``gym.make("QuadAttitude-v0",
+      failure="rank")``, with ``make_task(..., failure="rank")`` as its tuning objective. (The
+      development id ``QuadAttitude-v1`` of the bounded rule is gone: while it was registered,
+      Gymnasium warned at every ``gym.make("QuadAttitude-v0")`` that v0 was out of date.)
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
     def __init__(self, task: str | Task = "paper-step", action_mode: str = "gains",
                  control_period: float = 0.01, render_mode: str | None = None,
-                 leso_gains=None, **overrides):
+                 leso_gains=None, base_gains=None, residual_scale: float | None = None,
+                 **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; allowed: "
                              f"{[None] + self.metadata['render_modes']}")
-        self._s = s = EnvSetup(task, action_mode, control_period, leso_gains, overrides)
+        self._s = s = EnvSetup(task, action_mode, control_period, leso_gains, overrides,
+                               base_gains, residual_scale)
         self.task = s.task
         self.action_mode = action_mode
         self.control_period = s.control_period
@@ -184,7 +218,7 @@ class QuadAttitudeEnv(gym.Env):
         self._F, self._I, v = pack(s)
         self._out = v["out"]  # layout O_* of env.layout
         self._out0 = v["out"][0]
-        self._obs = np.zeros((1, OBS_DIM), dtype=np.float32)
+        self._obs = np.zeros((1, s.obs_dim), dtype=np.float32)
         self._obs0 = self._obs[0]
         self._rows = v["rows"]
         self._views = v
@@ -274,7 +308,7 @@ class QuadAttitudeEnv(gym.Env):
     def _observe(self) -> None:
         s, st = self._s, self._st
         observe(st.x, st.acc, st.k, st.status, self._rows, s.r0, s.lohi, s.par, self._obs,
-                self._out)
+                self._out, st.gains, s.sim.cfg, s.icfg)
 
     def _record(self) -> np.ndarray:
         st, s = self._st, self._s

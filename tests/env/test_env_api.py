@@ -1,4 +1,4 @@
-"""API of QuadAttitude-v1: registration, checkers without warnings, arguments, errors, render."""
+"""API of QuadAttitude-v0: registration, checkers without warnings, arguments, errors, render."""
 import os
 import subprocess
 import sys
@@ -12,18 +12,19 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import quad_att_env
 from quad_att_env import make_task
 from quad_att_env.env import OBS_DIM, OBS_NAMES, QuadAttitudeEnv
+from quad_att_env.env.layout import RESIDUAL_OBS_DIM, RESIDUAL_OBS_NAMES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-MODES = ("gains", "torque")
+MODES = ("gains", "torque", "residual")
 
 
 def test_registration_spec():
-    spec = gym.spec("QuadAttitude-v1")
+    spec = gym.spec("QuadAttitude-v0")
     assert spec.entry_point == "quad_att_env.env:QuadAttitudeEnv"
     assert spec.vector_entry_point == "quad_att_env.env:QuadAttitudeVectorEnv"
     # no fixed time limit at registration: the env truncates at its own horizon
     assert spec.max_episode_steps is None
-    env = gym.make("QuadAttitude-v1")
+    env = gym.make("QuadAttitude-v0")
     assert env.spec.max_episode_steps == env.unwrapped.max_episode_steps == 1000
     assert env.unwrapped.task.config.horizon / env.unwrapped.control_period == pytest.approx(1000)
 
@@ -32,7 +33,7 @@ def test_registration_spec():
                                       (dict(horizon=2.0, control_period=0.02), 100),
                                       (dict(horizon=0.105, dt=5e-3, control_period=0.01), 11)])
 def test_time_limit_follows_the_horizon(kw, steps):
-    env = gym.make("QuadAttitude-v1", **kw)
+    env = gym.make("QuadAttitude-v0", **kw)
     assert env.spec.max_episode_steps == env.unwrapped.max_episode_steps == steps
     env.reset(seed=0)
     a = env.unwrapped.task.space.to_symmetric(env.unwrapped.task.paper_gains()).astype(np.float32)
@@ -46,7 +47,7 @@ def test_time_limit_follows_the_horizon(kw, steps):
     assert info["t"] == pytest.approx(kw["horizon"])
     assert info["t_end"] == pytest.approx(kw["horizon"])
     # an explicit time limit still wins, and the outer spec says so
-    short = gym.make("QuadAttitude-v1", max_episode_steps=7, **kw)
+    short = gym.make("QuadAttitude-v0", max_episode_steps=7, **kw)
     assert short.spec.max_episode_steps == 7
 
 
@@ -54,7 +55,7 @@ def test_time_limit_follows_the_horizon(kw, steps):
 def test_sb3_checker_silent_with_a_long_horizon():
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make("QuadAttitude-v1", horizon=20.0)
+    env = gym.make("QuadAttitude-v0", horizon=20.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env, warn=True)
@@ -64,7 +65,7 @@ def test_sb3_checker_silent_with_a_long_horizon():
 def test_make_with_module_prefix_without_import():
     code = ("import sys, gymnasium as gym\n"
             "assert 'quad_att_env' not in sys.modules\n"
-            "env = gym.make('quad_att_env:QuadAttitude-v1')\n"
+            "env = gym.make('quad_att_env:QuadAttitude-v0')\n"
             "obs, _ = env.reset(seed=0)\n"
             "assert obs.shape == (13,)\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
@@ -74,7 +75,7 @@ def test_make_with_module_prefix_without_import():
 
 @pytest.mark.parametrize("mode", MODES)
 def test_gymnasium_checker_passes_without_warnings(mode):
-    env = gym.make("QuadAttitude-v1", action_mode=mode)
+    env = gym.make("QuadAttitude-v0", action_mode=mode)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped)
@@ -86,15 +87,36 @@ def test_gymnasium_checker_passes_without_warnings(mode):
 def test_sb3_checker_passes_without_warnings(mode):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make("QuadAttitude-v1", action_mode=mode)
+    env = gym.make("QuadAttitude-v0", action_mode=mode)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env.unwrapped, warn=True)
     assert [str(w.message) for w in caught] == []
 
 
+@pytest.mark.parametrize("mode", MODES)
+def test_gym_make_is_silent_in_every_mode(mode, capsys):
+    """No warning (Gymnasium's 'out of date' notice included) and no logger output from
+    make, the passive checker's reset/step, the vector env and both env checkers."""
+    import gymnasium.logger
+
+    assert gymnasium.logger.min_level <= gymnasium.logger.WARN  # warnings would be shown
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = gym.make("QuadAttitude-v0", action_mode=mode)
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        venv = gym.make_vec("QuadAttitude-v0", num_envs=2, action_mode=mode)
+        venv.reset(seed=0)
+        venv.step(venv.action_space.sample())
+        gym_check_env(gym.make("QuadAttitude-v0", action_mode=mode).unwrapped)
+    assert [str(w.message) for w in caught] == []
+    out = capsys.readouterr()
+    assert (out.out, out.err) == ("", "")
+
+
 def test_gym_make_env_steps_without_warnings():
-    env = gym.make("QuadAttitude-v1")  # with the PassiveEnvChecker wrapper
+    env = gym.make("QuadAttitude-v0")  # with the PassiveEnvChecker wrapper
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         env.reset(seed=0)
@@ -105,7 +127,7 @@ def test_gym_make_env_steps_without_warnings():
 
 
 def test_checker_with_rgb_render_mode_without_warnings():
-    env = gym.make("QuadAttitude-v1", render_mode="rgb_array", horizon=0.2)
+    env = gym.make("QuadAttitude-v0", render_mode="rgb_array", horizon=0.2)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped)
@@ -118,7 +140,11 @@ def test_spaces(mode):
     assert env.action_space.dtype == np.float32
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     assert env.action_space.shape == ((12,) if mode == "gains" else (3,))
-    assert env.observation_space.shape == (OBS_DIM,) == (len(OBS_NAMES),)
+    if mode == "residual":  # the base law's torque over the limit, after the 13 of every mode
+        assert env.observation_space.shape == (RESIDUAL_OBS_DIM,) == (len(RESIDUAL_OBS_NAMES),)
+        assert RESIDUAL_OBS_NAMES[:OBS_DIM] == OBS_NAMES
+    else:
+        assert env.observation_space.shape == (OBS_DIM,) == (len(OBS_NAMES),)
     assert env.observation_space.dtype == np.float32
     assert np.all(np.isfinite(env.observation_space.low))
     assert np.all(np.isfinite(env.observation_space.high))
@@ -199,7 +225,7 @@ def test_bad_constructor_arguments(kwargs, err, match):
 
 def test_gym_make_unknown_kwarg_is_type_error():
     with pytest.raises(TypeError, match="wind"):
-        gym.make("QuadAttitude-v1", wind=3)
+        gym.make("QuadAttitude-v0", wind=3)
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -31,8 +31,10 @@ def test_constant_gains_return_is_minus_task_cost(name):
     gains = task.space.from_symmetric(a.astype(np.float64))
     cost = task.evaluate(gains, seeds=(gust_seed,))[0]
     assert ret == pytest.approx(-cost, rel=1e-9)
-    # and exactly the online metric the last info reports (up to the summation of increments)
+    # the float64 running sum of the rewards is exactly minus the episode cost
     last = infos[-1]
+    assert ret == -last["episode_cost"]
+    # and the online metric the last info reports
     online = sum(w * last["metrics"][ch]["itse"] for w, ch in zip(task.weights,
                                                                    ("roll", "pitch", "yaw")))
     assert ret == pytest.approx(-online, rel=1e-12)
@@ -72,12 +74,15 @@ def test_control_period_does_not_change_a_fixed_tuning():
 def test_rewards_are_itse_increments():
     env = QuadAttitudeEnv("paper-step", horizon=1.0)
     env.reset(seed=0)
-    prev = 0.0
+    prev = ret = 0.0
     for _ in range(30):
         _, r, _, _, info = env.step(np.zeros(12, np.float32))
         cost = float(env.task.weights @ info["itse"])
-        assert r == pytest.approx(-(cost - prev), rel=1e-12, abs=1e-300)
+        # the increment, nudged by at most a few ulps of the cost (exact_step_reward)
+        assert r == pytest.approx(-(cost - prev), rel=1e-12, abs=4 * np.spacing(cost))
         assert info["cost"] == cost and r <= 0.0
+        ret += r
+        assert ret == -cost
         prev = cost
 
 
