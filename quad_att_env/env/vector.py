@@ -1,4 +1,4 @@
-"""The native vector env of ``QuadAttitude-v1``: N episodes advanced by one kernel call per step."""
+"""The native vector env of ``QuadAttitude-v0``: N episodes advanced by one kernel call per step."""
 from __future__ import annotations
 
 from typing import Any
@@ -14,7 +14,7 @@ from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
 from .compiled import observe
-from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, OBS_DIM, SEED_HIGH
+from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, SEED_HIGH
 from .setup import EnvSetup
 
 
@@ -25,9 +25,13 @@ class QuadAttitudeVectorEnv(VectorEnv):
     (none by default: episodes are truncated at the task horizon, or at the earlier of it and
     ``max_episode_steps`` when one is given). No rendering.
 
-    Autoreset: Gymnasium's ``NEXT_STEP`` mode. An env that ended is reset by the following
-    ``step`` call, which ignores its action and returns its first observation with reward 0,
-    ``terminated = truncated = False``.
+    Autoreset (``autoreset_mode``): Gymnasium's ``NEXT_STEP`` (default): an env that ended is
+    reset by the following ``step`` call, which ignores its action and returns its first
+    observation with reward 0, ``terminated = truncated = False``. ``SAME_STEP`` (what SB3
+    expects, :mod:`quad_att_env.env.sb3`): an env that ends is reset within the same ``step``,
+    which returns its first observation; the last one is in ``infos["final_obs"]`` (an object
+    array, None for the envs that did not end) and that step's infos in
+    ``infos["final_info"]``, as ``SyncVectorEnv(..., autoreset_mode=SAME_STEP)`` does.
 
     Seeding: ``reset(seed=s)`` seeds sub-env i's generator with ``s + i`` (as ``SyncVectorEnv``
     does), ``reset(seed=[s_0, ..., s_N-1])`` with ``s_i``; each sub-env draws its gust seeds
@@ -37,7 +41,15 @@ class QuadAttitudeVectorEnv(VectorEnv):
 
     ``infos``: ``t`` (N,), ``itse`` (N, 3), ``me`` (N, 3), ``cost`` (N,) every step; for the
     envs that ended: ``metrics`` {channel: {metric: (N,)}}, ``episode_cost``, ``diverged``,
-    ``t_end``; for the envs that were reset: ``gust_seed``; each with its ``_key`` mask.
+    ``lost_control``, ``t_end`` (``SAME_STEP``: inside ``final_info``, with the ended
+    episode's ``gust_seed``); for the envs that were reset: ``gust_seed``; each with its
+    ``_key`` mask.
+
+    ``parallel``: how the kernel steps the envs: None (default) over the numba threads when
+    there are several envs and threads, False on the calling thread (better with a few dozen
+    envs, or beside a policy network in the same process on shared cores: numba's idle
+    OpenMP threads spin for a while after each step and slow the network down), True
+    always over the threads. Results never depend on it.
 
     Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
     2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.
@@ -48,14 +60,30 @@ class QuadAttitudeVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, task: str | Task = "paper-step",
                  action_mode: str = "gains", control_period: float = 0.01,
                  leso_gains=None, max_episode_steps: int | None = None,
-                 render_mode: str | None = None, **overrides):
+                 render_mode: str | None = None, base_gains=None,
+                 residual_scale: float | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 parallel: bool | None = None, **overrides):
         if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode is not None:
             raise ValueError(f"QuadAttitudeVectorEnv does not render; render_mode must be None, "
                              f"got {render_mode!r}")
-        self._s = s = EnvSetup(task, action_mode, control_period, leso_gains, overrides)
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        allowed = [m.value for m in modes]
+        if not (isinstance(autoreset_mode, AutoresetMode) or autoreset_mode in allowed) or \
+                AutoresetMode(autoreset_mode) not in modes:
+            raise ValueError(f"autoreset_mode must be one of {allowed} (or AutoresetMode."
+                             f"NEXT_STEP / SAME_STEP), got {autoreset_mode!r}")
+        if not (parallel is None or isinstance(parallel, bool)):
+            raise ValueError(f"parallel must be None, True or False, got {parallel!r}")
+        self.parallel = parallel
+        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        self._s = s = EnvSetup(task, action_mode, control_period, leso_gains, overrides,
+                               base_gains, residual_scale)
         if max_episode_steps is not None and (
                 isinstance(max_episode_steps, bool) or
                 not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
@@ -81,7 +109,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if not sim.gust_seeded:  # one realization for every seed (sine, none): one shared row
             self._st.gust = sim.gust_for(0)[None]
             self._st.gidx[:] = 0
-        self._obs = np.zeros((n, OBS_DIM), dtype=np.float32)
+        self._obs = np.zeros((n, s.obs_dim), dtype=np.float32)
         self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
@@ -126,59 +154,106 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if a.shape != (n, s.adim):
             raise ValueError(f"actions must have shape ({n}, {s.adim}) (action_mode="
                              f"{self.action_mode!r}), got shape {a.shape}")
-        resetting = self._autoreset
+        resetting = self._autoreset  # NEXT_STEP: envs that ended at the previous step
         run = ~resetting
         any_reset = bool(resetting.any())
-        rows = np.flatnonzero(run) if any_reset else self._all
-        if rows.size:
-            s.apply_actions(st, a[rows] if any_reset else a, rows)
-            if any_reset:  # ended envs must not move (they are reset below)
-                st.status[resetting] = K.DONE
-            self._sim.run(st, s.hold, s.icfg)
-            observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs,
-                    self._out)
-        self._steps[rows] += 1
+        self._advance(a, run if any_reset else None)
         status = st.status
         terminated = run & ((status == K.DIVERGED) | (status == K.LOST))
         truncated = run & ~terminated & ((status == K.DONE) |
                                          (self._steps >= self.max_episode_steps))
         ended = terminated | truncated
         if any_reset:  # envs that ended at the previous step start their next episode now
-            rr = np.flatnonzero(resetting)
-            self._reset_rows(rr, [None] * n)
+            self._reset_rows(np.flatnonzero(resetting), [None] * n)
         rewards = self._out[:, O_REWARD].copy()
-        if any_reset:
-            rewards[rr] = 0.0
-        infos: dict[str, Any] = {
-            "t": st.k * s.task.config.dt, "_t": np.ones(n, dtype=bool),
-            "itse": self._out[:, O_ITSE:O_ITSE + 3].copy(), "_itse": np.ones(n, dtype=bool),
-            "me": self._out[:, O_ME:O_ME + 3].copy(), "_me": np.ones(n, dtype=bool),
-            "cost": self._out[:, O_COST].copy(), "_cost": np.ones(n, dtype=bool)}
-        if any_reset:
-            infos["gust_seed"] = np.where(resetting, self._gust_seeds, 0)
-            infos["_gust_seed"] = resetting.copy()
+        rewards[resetting] = 0.0
+        infos = self._step_infos(resetting)
         if ended.any():  # rows that ended now were not reset above: their accumulators stand
-            with np.errstate(all="ignore"):
-                mets = M.from_accumulators(st.acc)
-                cost = s.cost(st.acc, status)
-            infos["metrics"] = {ch: {k: np.where(ended, v, 0.0) for k, v in mets[ch].items()}
-                                for ch in CHANNELS}
-            infos["_metrics"] = ended.copy()
-            infos["episode_cost"] = np.where(ended, cost, 0.0)
-            infos["_episode_cost"] = ended.copy()
-            infos["diverged"] = run & (status == K.DIVERGED)
-            infos["_diverged"] = ended.copy()
-            infos["lost_control"] = run & (status == K.LOST)
-            infos["_lost_control"] = ended.copy()
-            infos["t_end"] = np.where(ended, st.acc[:, K.A_TDIV], 0.0)
-            infos["_t_end"] = ended.copy()
-        self._autoreset = ended
+            final = self._final_infos(ended, run)
+            if self._same_step:
+                infos = self._reset_same_step(ended, infos, final)
+            else:
+                infos.update(final)
+        if not self._same_step:
+            self._autoreset = ended
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs):
         self._started = False
 
+    @property
+    def episode_seeds(self) -> np.ndarray:
+        """The gust seed of each env's current episode (N,)."""
+        return self._gust_seeds.copy()
+
     # --- internals ----------------------------------------------------------------------------
+    def _advance(self, a: np.ndarray, run: np.ndarray | None) -> None:
+        """Apply the actions of the envs that run (all when ``run`` is None), step the kernel
+        once for all of them and observe them."""
+        s, st = self._s, self._st
+        rows = self._all if run is None else np.flatnonzero(run)
+        if rows.size:
+            s.apply_actions(st, a if run is None else a[rows], rows)
+            if run is not None:  # ended envs must not move (they are reset after this)
+                st.status[~run] = K.DONE
+            self._sim.run(st, s.hold, s.icfg, self.parallel)
+            observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs,
+                    self._out, st.gains, self._sim.cfg, s.icfg)
+        self._steps[rows] += 1
+
+    def _step_infos(self, resetting: np.ndarray) -> dict[str, Any]:
+        n, st = self.num_envs, self._st
+        every = np.ones(n, dtype=bool)
+        infos: dict[str, Any] = {
+            "t": st.k * self._s.task.config.dt, "_t": every,
+            "itse": self._out[:, O_ITSE:O_ITSE + 3].copy(), "_itse": every.copy(),
+            "me": self._out[:, O_ME:O_ME + 3].copy(), "_me": every.copy(),
+            "cost": self._out[:, O_COST].copy(), "_cost": every.copy()}
+        if resetting.any():
+            infos["gust_seed"] = np.where(resetting, self._gust_seeds, 0)
+            infos["_gust_seed"] = resetting.copy()
+        return infos
+
+    def _final_infos(self, ended: np.ndarray, run: np.ndarray) -> dict[str, Any]:
+        """The end-of-episode infos (masked by ``ended``) from the standing accumulators."""
+        s, st = self._s, self._st
+        status = st.status
+        with np.errstate(all="ignore"):
+            mets = M.from_accumulators(st.acc)
+            cost = s.cost(st.acc, status)
+        return {
+            "metrics": {ch: {k: np.where(ended, v, 0.0) for k, v in mets[ch].items()}
+                        for ch in CHANNELS}, "_metrics": ended.copy(),
+            "episode_cost": np.where(ended, cost, 0.0), "_episode_cost": ended.copy(),
+            "diverged": run & (status == K.DIVERGED), "_diverged": ended.copy(),
+            "lost_control": run & (status == K.LOST), "_lost_control": ended.copy(),
+            "t_end": np.where(ended, st.acc[:, K.A_TDIV], 0.0), "_t_end": ended.copy()}
+
+    def _reset_same_step(self, ended: np.ndarray, infos: dict, final: dict) -> dict:
+        """SAME_STEP: reset the envs that ended now. Their last observation and step infos
+        move to ``final_obs`` / ``final_info`` (Gymnasium's keys); the top level reports their
+        reset (``t`` = 0, the new ``gust_seed``), as ``SyncVectorEnv`` does."""
+        rows = np.flatnonzero(ended)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for b in rows:
+            final_obs[b] = self._obs[b].copy()
+        final_info = {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                      for k, v in infos.items()}
+        for k in ("_t", "_itse", "_me", "_cost"):
+            final_info[k] = ended.copy()
+        final_info["gust_seed"] = np.where(ended, self._gust_seeds, 0)
+        final_info["_gust_seed"] = ended.copy()
+        final_info.update(final)
+        self._reset_rows(rows, [None] * self.num_envs)
+        for k in ("_itse", "_me", "_cost"):
+            infos[k] = ~ended
+        infos["t"] = np.where(ended, 0.0, infos["t"])
+        infos["gust_seed"] = np.where(ended, self._gust_seeds, 0)
+        infos["_gust_seed"] = ended.copy()
+        infos.update(final_obs=final_obs, _final_obs=ended.copy(), final_info=final_info,
+                     _final_info=ended.copy())
+        return infos
+
     def _split_options(self, options) -> list:
         n = self.num_envs
         if options is None:
@@ -210,4 +285,5 @@ class QuadAttitudeVectorEnv(VectorEnv):
         st.gains[rows] = s.g0_kernel
         self._out[rows] = 0.0
         self._steps[rows] = 0
-        observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs, self._out)
+        observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs, self._out,
+                st.gains, self._sim.cfg, s.icfg)

@@ -12,7 +12,7 @@ from quad_att_env.env import QuadAttitudeEnv, QuadAttitudeVectorEnv
 def test_make_vec_uses_the_native_vector_env():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        venv = gym.make_vec("QuadAttitude-v1", num_envs=4,
+        venv = gym.make_vec("QuadAttitude-v0", num_envs=4,
                             vectorization_mode="vector_entry_point")
     assert [str(w.message) for w in caught] == []
     assert isinstance(venv.unwrapped, QuadAttitudeVectorEnv)
@@ -146,3 +146,63 @@ def test_vector_bad_actions():
         QuadAttitudeVectorEnv(num_envs=0)
     with pytest.raises(TypeError):
         QuadAttitudeVectorEnv(num_envs=2, wind=1)
+
+
+@pytest.mark.parametrize("mode", ["torque", "residual"])
+def test_same_step_autoreset_equals_sync_vector_env(mode):
+    """SAME_STEP: the reset observation comes back at once; final_obs / final_info hold the
+    last ones, exactly as Gymnasium's SyncVectorEnv(autoreset_mode=SAME_STEP) reports them."""
+    n, kw = 3, dict(action_mode=mode, horizon=0.3)
+    if mode == "residual":  # a weak base law, so that env 0's +1 push loses control
+        kw.update(base_gains=(100.0, 1.0, 1.0, 1.0) * 3, residual_scale=2.0)
+    fast = QuadAttitudeVectorEnv(num_envs=n, autoreset_mode="SameStep", **kw)
+    assert fast.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    slow = gym.vector.SyncVectorEnv([lambda: QuadAttitudeEnv(**kw) for _ in range(n)],
+                                    autoreset_mode=AutoresetMode.SAME_STEP)
+    np.testing.assert_array_equal(fast.reset(seed=3)[0], slow.reset(seed=3)[0])
+    rng = np.random.default_rng(2)
+    ended = 0
+    for t in range(80):
+        a = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        a[0] = 1.0
+        o1, r1, te1, tr1, i1 = fast.step(a)
+        o2, r2, te2, tr2, i2 = slow.step(a)
+        for x, y in ((o1, o2), (r1, r2), (te1, te2), (tr1, tr2)):
+            np.testing.assert_array_equal(x, y, err_msg=f"step {t}")
+        done = te1 | tr1
+        if not done.any():
+            assert "final_obs" not in i1
+            continue
+        ended += done.sum()
+        np.testing.assert_array_equal(i1["_final_obs"], i2["_final_obs"])
+        for i in np.flatnonzero(done):
+            np.testing.assert_array_equal(i1["final_obs"][i], i2["final_obs"][i])
+            f1, f2 = i1["final_info"], i2["final_info"]
+            for k in ("t", "cost", "episode_cost", "t_end", "lost_control", "diverged",
+                      "gust_seed"):
+                assert f1[k][i] == f2[k][i] and f1[f"_{k}"][i], (t, i, k)
+            np.testing.assert_array_equal(f1["itse"][i], f2["itse"][i])
+            assert i1["gust_seed"][i] == i2["gust_seed"][i] and i1["t"][i] == 0.0
+        assert not i1["_itse"][done].any()
+    assert ended >= n + 2
+
+
+def test_bad_autoreset_mode_and_parallel():
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        QuadAttitudeVectorEnv(num_envs=2, autoreset_mode=AutoresetMode.DISABLED)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        QuadAttitudeVectorEnv(num_envs=2, autoreset_mode="later")
+    with pytest.raises(ValueError, match="parallel"):
+        QuadAttitudeVectorEnv(num_envs=2, parallel="yes")
+
+
+def test_parallel_and_serial_kernels_agree():
+    a = np.random.default_rng(0).uniform(-1, 1, (20, 12)).astype(np.float32)
+    out = []
+    for p in (True, False):
+        venv = QuadAttitudeVectorEnv(num_envs=20, horizon=0.2, parallel=p)
+        venv.reset(seed=5)
+        out.append([venv.step(a)[:2] for _ in range(5)])
+    for (o1, r1), (o2, r2) in zip(*out, strict=True):
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
