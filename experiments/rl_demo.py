@@ -1,223 +1,384 @@
-"""Learning demonstration: an SB3 agent as the attitude controller (torque mode) of QuadAttitude-v1.
+"""Learning demonstration: can a learned policy beat the best tuned controller on held-out gusts?
 
-    python -m experiments.rl_demo        # PPO, 200k env steps, then the held-out comparison
+    python -m experiments.rl_demo --mode residual   # PPO on the residual of the tuned base law
+    python -m experiments.rl_demo --mode torque     # PPO as the whole controller (torque mode)
+    python -m experiments.rl_demo --mode both       # both, one table
+    python -m experiments.rl_demo --tune-base       # re-run the CMA-ES behind tuned.RESIDUAL_BASE
 
-Task ``paper-step`` (Case 1: steps of [1, -1, 0.5] rad, zoh gust, cost = ITSE of the three
-channels) with the Table-1-derived torque limits (``torque_limit="paper"``, docs/model.md #7):
-1.88 N m on roll and pitch, 0.30 N m on yaw, against a yaw gust of mean 0.2 N m that exceeds the
-yaw limit ~10 % of the time. The control period stays 10 ms.
+Task ``paper-step-limited``: Case 1 (steps of [1, -1, 0.5] rad, zoh gust, cost = ITSE of the
+three channels) with the Table-1-derived torque limits (``torque_limit="paper"``,
+docs/model.md #7): 1.885 N m on roll and pitch, 0.302 N m on yaw. Every controller is scored
+the same way, by :func:`quad_att_env.env.score.score_policy` on the 20 ``HELD_OUT`` gust seeds
+(never used in training, tuning or the exploration below): per-seed cost = ITSE under the
+bounded failure rule, lost = the loss-of-control rule ended the episode. Gain rows are the
+residual env with a zero action, which scores exactly ``task.evaluate(gains)``. The table gives
+the lost count, the median ITSE [interquartile range], the max, and the paired two-sided
+Wilcoxon signed-rank test (``scipy.stats.wilcoxon``) of each row against the base gains over
+the 20 seeds.
 
-What it takes to learn within 200k steps (each tried here; PPO, 8 envs x 256-step rollouts):
+* ``residual``: ``QuadAttitude-v0`` with ``action_mode="residual"``: the torque is the NFTSMC-LESO
+  law with the tuned base gains of ``quad_att_env.tuned`` plus the policy's correction
+  (``RESIDUAL.residual_scale`` x the limits), clamped. PPO through the native vector env
+  (:class:`quad_att_env.env.sb3.QuadAttitudeSB3VecEnv`), observations normalised
+  (``VecNormalize``), rewards scaled by ``RESIDUAL.reward_scale``.
+* ``torque``: the policy is the whole controller; PPO on ``DummyVecEnv`` of single envs with a
+  curriculum over the step size (see ``TORQUE``), as in quad-att-env 0.1.
 
-* observation normalisation (SB3 ``VecNormalize``) and a reward scale (Gymnasium
-  ``TransformReward``, ``REWARD_SCALE`` = 10 / C_max: a loss of control at t = 0 returns -10,
-  a good episode ~ -0.1);
-* a curriculum over the reference (``STEP_SCALES``): Case 1 starts roll and pitch 1 rad from
-  the loss bound of pi/2, where an untrained policy's exploration loses control within ~1 s;
-  envs whose steps are scaled by 0 .. 0.75 start far from it, and since the policy observes the
-  error, what it learns there carries over to the full steps;
-* smooth exploration (gSDE, ``use_sde=True``), learning rate 1e-3, gamma 0.99. Without gSDE
-  (log_std -1 or -1.5, lr 3e-4) PPO still lost control on 20/20 held-out seeds after 200k
-  steps, with or without the curriculum; with gSDE, gamma 0.98 lost 2/20 (scale 10 / C_max)
-  and 11/20 (scale 1 / C_max), and 0/20 (median ITSE 28.7) with the scale 1 / C_max and a
-  learning rate decaying to 0 (``--lr-decay``). SAC ran at ~30 steps/s on the shared cores
-  (200k steps: > 1 h): not used.
-
-The learnt policy is run deterministically on ``HELD_OUT`` gust seeds (training episodes draw
-their seeds from the env's generator over [0, 2^31 - 1): a collision has probability ~1e-8 per
-episode) and reported beside Table 2's NFTSMC-LESO gains and CMA-ES-tuned gains under the same
-limits (``optimizers.make("cmaes", dim=12, budget=600, seed=0)`` on
-``make_task("paper-step", torque_limit="paper")``, gust seed 0). Nothing is saved unless
-``--save`` is given (model zips do not belong in git).
-
-Measured here (2 cores shared with other jobs; seed 0, bit-reproducible): training 105-237 s,
-the whole script 2 min 17 s. Held-out seeds, cost = ITSE (bounded rule), median [max]:
-PPO 0/20 lost, 18.7 [24.8] (seed 1: 0/20, 25.6); Table 2's gains 3/20 lost, 5.5 [363];
-CMA-ES-tuned gains 0/20 lost, 0.095 [0.86].
+Nothing is saved unless ``--save`` is given (model zips do not belong in git).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import time
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 
 import numpy as np
 
-HELD_OUT = tuple(range(1000, 1020))  # gust seeds never used in training or tuning
+HELD_OUT = tuple(range(1000, 1020))  # gust seeds of the table: never trained, tuned or explored
+VALIDATION = tuple(range(2000, 2020))  # gust seeds the hyperparameter exploration was scored on
 TASK = dict(task="paper-step", torque_limit="paper")
 
 
-def c_max(task) -> float:
-    """The bounded rule's cost scale sum_c w_c E_c^2 T^2 / 2 (quad_att_env.metrics)."""
-    from quad_att_env import metrics as M
+@dataclass(frozen=True)
+class ResidualConfig:
+    """The residual agent (defaults: the configuration of the reported run).
 
-    return M.tail_weight(task.weights, task.config.error_bound) * task.horizon ** 2
+    ``advantage``: rewards relative to the base controller on the same gust
+    (:func:`base_advantage`); ``train_steps_per_episode``: training episodes truncated after
+    this many env steps (None: the full horizon; the time observation stays t / T, so the
+    truncated episodes are the first part of the scored ones); ``gate_s``: the policy acts
+    for t < gate_s only (the base law alone afterwards; None: always), in training (by the
+    truncation) and in scoring alike.
+    """
+
+    algo: str = "ppo"           # "ppo" or "td3"
+    steps: int = 300_000
+    n_envs: int = 64
+    residual_scale: float = 1.0
+    reward_scale: float = 1000.0
+    advantage: bool = True
+    train_steps_per_episode: int | None = 150
+    gate_s: float | None = 1.5
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    net: tuple = (64, 64)
+    # PPO
+    n_steps: int = 64           # rollout length per env
+    batch_size: int = 1024
+    n_epochs: int = 5
+    gae_lambda: float = 0.95
+    log_std_init: float = -2.5
+    # TD3
+    action_noise: float = 0.1
+    seed: int = 0
 
 
-REWARD_SCALE = 10.0 / 370.1  # 10 / C_max of paper-step (C_max = 3 (pi/2)^2 10^2 / 2)
+@dataclass(frozen=True)
+class TorqueConfig:
+    """PPO in torque mode, quad-att-env 0.1's demo (gSDE, curriculum, reward 10 / C_max)."""
+
+    steps: int = 200_000
+    n_envs: int = 8
+    n_steps: int = 256
+    learning_rate: float = 1e-3
+    gamma: float = 0.99
+    log_std_init: float = -1.5
+    reward_scale: float = 10.0 / 370.1  # 10 / C_max of paper-step
+    seed: int = 0
 
 
-def gains_results(gains, seeds=HELD_OUT) -> dict:
-    """Per-seed cost and loss flags of a fixed gain vector on the demo's task."""
-    import quad_att_env
-    from quad_att_env import kernel as K
-
-    task = quad_att_env.make_task(TASK["task"], torque_limit=TASK["torque_limit"],
-                                  seeds=tuple(seeds))
-    st = task.simulator.run_batch(np.asarray(gains, dtype=float)[None, :], list(seeds))
-    costs = task.simulator.cost(st.acc, st.status, task.weights)
-    return {"costs": costs, "terminations": int(np.sum(st.status != K.DONE))}
-
-
-def tune(budget: int = 600, seed: int = 0) -> tuple[np.ndarray, float, float]:
-    """CMA-ES on the demo's task (gust seed 0); returns (gains, cost, wall time [s])."""
-    import optimizers
-    import quad_att_env
-
-    task = quad_att_env.make_task(TASK["task"], torque_limit=TASK["torque_limit"])
-    opt = optimizers.make("cmaes", dim=task.space.dim, budget=budget, seed=seed)
-    t0 = time.perf_counter()
-    res = optimizers.minimize(lambda U: task.evaluate(task.space.from_unit(U)), opt)
-    return task.space.from_unit(np.asarray(res.u)), float(res.cost), time.perf_counter() - t0
-
-
-# Training curriculum: env i follows the paper-step reference scaled by STEP_SCALES[i]. Case 1
+RESIDUAL = ResidualConfig()
+TORQUE = TorqueConfig()
+# torque curriculum: env i follows the paper-step reference scaled by STEP_SCALES[i]. Case 1
 # starts 1 rad (roll, pitch) from a loss bound of pi/2: an untrained policy's exploration noise
-# loses control within ~1 s there, and learns little. Smaller steps start far from the bound,
-# and the error observation lets what is learnt there carry over to the full steps.
+# loses control within ~1 s there, and learns little; smaller steps start far from the bound.
 STEP_SCALES = (0.0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0, 1.0)
 PAPER_STEPS = (1.0, -1.0, 0.5)  # rad, Case 1
 
 
-def make_env(step_scale: float = 1.0, reward_scale: float = REWARD_SCALE):
-    """A training env: QuadAttitude-v1 in torque mode on the demo's task with its reference
-    steps scaled by ``step_scale``, reward scaled by ``reward_scale`` (``TransformReward``)."""
-    import gymnasium as gym
+# --- scoring ------------------------------------------------------------------------------------
+def score(policy, mode: str, seeds=HELD_OUT, **env_kwargs):
+    """:func:`score_policy` on the demo's task (``mode``: ``residual`` or ``torque``)."""
+    from quad_att_env.env.score import score_policy
 
-    import quad_att_env  # noqa: F401  (registers QuadAttitude-v1)
+    return score_policy(policy, seeds, action_mode=mode, **{**TASK, **env_kwargs})
+
+
+def score_gains(gains, seeds=HELD_OUT):
+    """Fixed gains: the residual env with a zero action (exactly ``task.evaluate(gains)``)."""
+    return score(lambda obs: np.zeros((len(obs), 3)), "residual", seeds,
+                 base_gains=np.asarray(gains, dtype=float))
+
+
+def sb3_policy(model, vecnorm):
+    """The deterministic policy of a trained SB3 model behind its VecNormalize statistics."""
+    return lambda obs: model.predict(vecnorm.normalize_obs(obs), deterministic=True)[0]
+
+
+def summary(name: str, res, base=None) -> dict:
+    """One table row; ``base``: the scores the Wilcoxon test pairs with (same seeds)."""
+    from scipy import stats
+
+    c = res.cost
+    q25, q75 = np.percentile(c, [25, 75])
+    row = {"name": name, "lost": int(res.lost.sum()), "n": int(c.size),
+           "itse_median": float(np.median(c)), "itse_q25": float(q25), "itse_q75": float(q75),
+           "itse_max": float(np.max(c)), "wilcoxon_p": None, "better": None,
+           "costs": c.tolist()}
+    if base is not None and not np.array_equal(c, base.cost):
+        row["wilcoxon_p"] = float(stats.wilcoxon(c, base.cost).pvalue)
+        row["better"] = int(np.sum(c < base.cost))
+    return row
+
+
+# --- training -----------------------------------------------------------------------------------
+def base_cost_curves(seeds, max_steps: int, **env_kwargs) -> np.ndarray:
+    """(len(seeds), max_steps + 1): the base controller's running cost (``info["cost"]``, the
+    failure price included at a loss) after each env step on each gust seed, held after the
+    episode ends: the residual env with a zero action, the same kernel as the policy's."""
+    from quad_att_env.env import QuadAttitudeVectorEnv
+
+    n = len(seeds)
+    venv = QuadAttitudeVectorEnv(n, action_mode="residual", max_episode_steps=max_steps,
+                                 parallel=False, **env_kwargs)
+    venv.reset(seed=0, options={"gust_seed": [int(s) for s in seeds]})
+    curves = np.zeros((n, max_steps + 1))
+    done = np.zeros(n, dtype=bool)
+    zero = np.zeros((n, 3), dtype=np.float32)
+    for k in range(max_steps):
+        _, _, term, trunc, info = venv.step(zero)
+        curves[:, k + 1] = np.where(done, curves[:, k], info["cost"])
+        done |= term | trunc
+    return curves
+
+
+def base_advantage(venv, **env_kwargs):
+    """``venv`` (a :class:`QuadAttitudeSB3VecEnv` in residual mode) with rewards relative to
+    the base controller on the same gust: step reward + the base's cost increment at that step,
+    and, when the episode terminates early (lost), + the base's cost still to come until the
+    truncation point; so an episode returns ``base cost - policy cost`` (0 for a zero action).
+    The base's rewards do not depend on the policy, so the optimal policy is unchanged; they
+    remove most of the gust's variance from the returns (common random numbers)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class BaseAdvantage(VecEnvWrapper):
+        def reset(self):
+            obs = self.venv.reset()
+            self.n_max = self.venv.vector_env.max_episode_steps
+            self.curves = base_cost_curves([d["gust_seed"] for d in self.venv.reset_infos],
+                                           self.n_max, **env_kwargs)
+            self.k = np.zeros(self.num_envs, dtype=np.int64)
+            return obs
+
+        def step_wait(self):
+            obs, rew, done, infos = self.venv.step_wait()
+            i, k = np.arange(self.num_envs), self.k + 1
+            shaped = rew.astype(np.float64) + self.curves[i, k] - self.curves[i, k - 1]
+            term = done & ~np.array([d["TimeLimit.truncated"] for d in infos])
+            shaped[term] += self.curves[term, self.n_max] - self.curves[term, k[term]]
+            self.k = k
+            if done.any():
+                rows = np.flatnonzero(done)
+                self.curves[rows] = base_cost_curves(
+                    [self.venv.reset_infos[r]["gust_seed"] for r in rows], self.n_max,
+                    **env_kwargs)
+                self.k[rows] = 0
+            return obs, shaped.astype(np.float32), done, infos
+
+    return BaseAdvantage(venv)
+
+
+def _scaled(venv, scale: float):
+    """``venv`` with rewards multiplied by ``scale`` (an SB3 VecEnvWrapper)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class ScaleReward(VecEnvWrapper):
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, rew, done, info = self.venv.step_wait()
+            return obs, rew * np.float32(scale), done, info
+
+    return ScaleReward(venv)
+
+
+def _residual_venv(cfg: ResidualConfig):
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
+
+    venv = QuadAttitudeSB3VecEnv(cfg.n_envs, action_mode="residual",
+                                 residual_scale=cfg.residual_scale,
+                                 max_episode_steps=cfg.train_steps_per_episode, **TASK)
+    venv.seed(cfg.seed)
+    if cfg.advantage:
+        venv = base_advantage(venv, **TASK)
+    return VecNormalize(_scaled(VecMonitor(venv), cfg.reward_scale), norm_obs=True,
+                        norm_reward=False, gamma=cfg.gamma)
+
+
+def _residual_model(cfg: ResidualConfig, venv, verbose: int):
+    from stable_baselines3 import PPO, TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    if cfg.algo == "ppo":
+        return PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+                   n_epochs=cfg.n_epochs, learning_rate=cfg.learning_rate, gamma=cfg.gamma,
+                   gae_lambda=cfg.gae_lambda,
+                   policy_kwargs=dict(log_std_init=cfg.log_std_init, net_arch=list(cfg.net)),
+                   seed=cfg.seed, device="cpu", verbose=verbose)
+    if cfg.algo != "td3":
+        raise ValueError(f"unknown algo {cfg.algo!r}; allowed: ['ppo', 'td3']")
+    import torch
+
+    model = TD3("MlpPolicy", venv, learning_rate=cfg.learning_rate, buffer_size=300_000,
+                learning_starts=0, batch_size=256, gamma=cfg.gamma, train_freq=1,
+                action_noise=NormalActionNoise(np.zeros(3), np.full(3, cfg.action_noise)),
+                policy_kwargs=dict(net_arch=list(cfg.net)), seed=cfg.seed, device="cpu",
+                verbose=verbose)
+    with torch.no_grad():  # start at the base controller: the actor's output layer near 0
+        for actor in (model.actor, model.actor_target):
+            last = [m for m in actor.mu if isinstance(m, torch.nn.Linear)][-1]
+            last.weight.mul_(0.01)
+            last.bias.zero_()
+    return model
+
+
+def train_residual(cfg: ResidualConfig = RESIDUAL, verbose: int = 0):
+    """The residual agent through the native vector env; (model, VecNormalize, wall s)."""
+    venv = _residual_venv(cfg)
+    model = _residual_model(cfg, venv, verbose)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=cfg.steps)
+    venv.training = False
+    return model, venv, time.perf_counter() - t0
+
+
+def gated(policy, gate_s: float | None, horizon: float = 10.0):
+    """``policy`` acting for t < gate_s only (zero residual afterwards): t = obs[12] T."""
+    if gate_s is None:
+        return policy
+    t_gate = gate_s / horizon
+    return lambda obs: policy(obs) * (obs[:, 12] < t_gate)[:, None]
+
+
+def _torque_env(step_scale: float, reward_scale: float):
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    import quad_att_env  # noqa: F401  (registers QuadAttitude-v0)
 
     kw = dict(TASK)
     if step_scale != 1.0:
         kw["reference"] = tuple(step_scale * r for r in PAPER_STEPS)
-    env = gym.make("QuadAttitude-v1", action_mode="torque", **kw)
-    return gym.wrappers.TransformReward(env, lambda r: reward_scale * r)
+    env = gym.make("QuadAttitude-v0", action_mode="torque", **kw)
+    return Monitor(gym.wrappers.TransformReward(env, lambda r: reward_scale * r))
 
 
-def train(algo: str = "ppo", steps: int = 200_000, seed: int = 0, n_envs: int = 8,
-          verbose: int = 0, gamma: float = 0.99, n_steps: int = 256, curriculum: bool = True,
-          log_std_init: float = -1.5, learning_rate: float = 1e-3, sde: bool = True,
-          reward_scale: float = REWARD_SCALE, lr_decay: bool = False):
-    """Train an SB3 agent; returns (model, VecNormalize wrapper, wall time [s])."""
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.monitor import Monitor
+def train_torque(cfg: TorqueConfig = TORQUE, verbose: int = 0):
+    """PPO in torque mode with the step-size curriculum; (model, VecNormalize, wall s)."""
+    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    if algo not in ("ppo", "sac"):
-        raise ValueError(f"unknown algo {algo!r}; allowed: ['ppo', 'sac']")
-    n = n_envs if algo == "ppo" else 1
-    scales = [STEP_SCALES[i % len(STEP_SCALES)] for i in range(n)] if curriculum else [1.0] * n
-    fns = [partial(make_env, sc, reward_scale) for sc in scales]
-    venv = DummyVecEnv([(lambda f=f: Monitor(f())) for f in fns])
-    venv.seed(seed)
-    venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=gamma)
+    scales = [STEP_SCALES[i % len(STEP_SCALES)] for i in range(cfg.n_envs)]
+    venv = DummyVecEnv([partial(_torque_env, sc, cfg.reward_scale) for sc in scales])
+    venv.seed(cfg.seed)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=cfg.gamma)
+    model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=256, n_epochs=10,
+                gamma=cfg.gamma, gae_lambda=0.95, learning_rate=cfg.learning_rate,
+                use_sde=True, sde_sample_freq=4,
+                policy_kwargs=dict(log_std_init=cfg.log_std_init, net_arch=[64, 64]),
+                seed=cfg.seed, device="cpu", verbose=verbose)
     t0 = time.perf_counter()
-    if algo == "ppo":
-        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=10,
-                    gamma=gamma, gae_lambda=0.95, ent_coef=0.0,
-                    learning_rate=(lambda f: learning_rate * f) if lr_decay else learning_rate,
-                    use_sde=sde, sde_sample_freq=4 if sde else -1,
-                    policy_kwargs=dict(log_std_init=log_std_init, net_arch=[64, 64]),
-                    seed=seed, device="cpu", verbose=verbose)
-    else:
-        model = SAC("MlpPolicy", venv, learning_rate=3e-4, buffer_size=200_000,
-                    learning_starts=5_000, batch_size=256, gamma=gamma, train_freq=1,
-                    gradient_steps=1, policy_kwargs=dict(net_arch=[64, 64]), seed=seed,
-                    device="cpu", verbose=verbose)
-    model.learn(total_timesteps=steps)
+    model.learn(total_timesteps=cfg.steps)
+    venv.training = False
     return model, venv, time.perf_counter() - t0
 
 
-def evaluate_policy(model, vecnorm, seeds=HELD_OUT) -> dict:
-    """Deterministic episodes of the policy on the gust ``seeds`` in an unscaled v1 env."""
-    import gymnasium as gym
+def tune_base(budget: int = 2000, seed: int = 0) -> dict:
+    """The CMA-ES run recorded in ``quad_att_env/tuned.py`` (gust bank RESIDUAL_BASE_BANK)."""
+    from experiments.tune import tune
+    from quad_att_env import tuned
 
-    env = gym.make("QuadAttitude-v1", action_mode="torque", **TASK)
-    costs, terms, t_end = [], 0, []
-    for s in seeds:
-        obs, _ = env.reset(seed=0, options={"gust_seed": int(s)})
-        ret, done = 0.0, False
-        while not done:
-            a, _ = model.predict(vecnorm.normalize_obs(obs[None]), deterministic=True)
-            obs, r, term, trunc, info = env.step(a[0].astype(np.float32))
-            ret += r
-            done = term or trunc
-        terms += int(term)
-        costs.append(info["episode_cost"])
-        t_end.append(info["t_end"])
-        assert abs(ret + info["episode_cost"]) <= 1e-9 * max(1.0, info["episode_cost"])
-    return {"costs": np.array(costs), "terminations": terms, "t_end": np.array(t_end)}
+    out = tune(TASK["task"], "cmaes", budget, seed, gust_seeds=tuned.RESIDUAL_BASE_BANK,
+               progress=False, torque_limit=TASK["torque_limit"])
+    out.pop("history")
+    return out
 
 
-def _summary(name: str, res: dict) -> dict:
-    c = res["costs"]
-    return {"name": name, "terminations": int(res["terminations"]), "n": int(c.size),
-            "itse_median": float(np.median(c)), "itse_mean": float(np.mean(c)),
-            "itse_max": float(np.max(c))}
+# --- the command --------------------------------------------------------------------------------
+def run(mode: str, residual: ResidualConfig = RESIDUAL, torque: TorqueConfig = TORQUE,
+        seeds=HELD_OUT, save: str | None = None, verbose: int = 0) -> dict:
+    """Train what ``mode`` asks for and score everything on ``seeds``; the table as a dict."""
+    import quad_att_env
+    from quad_att_env import tuned
+
+    base = score_gains(tuned.residual_base_gains(), seeds)
+    rows = [summary("base: CMA-ES-tuned NFTSMC-LESO gains (tuned.py)", base),
+            summary("Table 2 NFTSMC-LESO gains", score_gains(quad_att_env.paper_gains(), seeds),
+                    base)]
+    walls = {}
+    trained = ((("residual", train_residual, residual),) if mode in ("residual", "both") else ())
+    trained += ((("torque", train_torque, torque),) if mode in ("torque", "both") else ())
+    for name, train, cfg in trained:
+        model, vecnorm, walls[name] = train(cfg, verbose)
+        pol = sb3_policy(model, vecnorm)
+        kw = {}
+        if name == "residual":
+            pol, kw = gated(pol, cfg.gate_s), {"residual_scale": cfg.residual_scale}
+        res = score(pol, name, seeds, **kw)
+        algo = getattr(cfg, "algo", "ppo").upper()
+        rows.append(summary(f"{algo} {name} policy ({cfg.steps} steps, {walls[name]:.0f} s)",
+                            res, base))
+        if save:
+            model.save(f"{save}_{name}_model")
+            vecnorm.save(f"{save}_{name}_vecnormalize.pkl")
+    return {"rows": rows, "train_wall_s": walls, "seeds": list(seeds),
+            "residual": asdict(residual), "torque": asdict(torque)}
+
+
+def format_table(out: dict) -> str:
+    lines = [f"gust seeds {out['seeds'][0]}..{out['seeds'][-1]}; cost = ITSE (bounded rule); "
+             f"Wilcoxon: paired, two-sided, against the base gains",
+             f"{'controller':56s} {'lost':>5s} {'median':>8s} {'IQR':>19s} {'max':>8s} "
+             f"{'p':>8s} {'better':>6s}"]
+    for r in out["rows"]:
+        p = "-" if r["wilcoxon_p"] is None else f"{r['wilcoxon_p']:.2g}"
+        b = "-" if r["better"] is None else f"{r['better']}/{r['n']}"
+        lines.append(f"{r['name']:56s} {r['lost']:2d}/{r['n']:2d} {r['itse_median']:8.4g} "
+                     f"[{r['itse_q25']:8.4g}, {r['itse_q75']:8.4g}] {r['itse_max']:8.4g} "
+                     f"{p:>8s} {b:>6s}")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.rl_demo", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", default="ppo", choices=["ppo", "sac"])
-    ap.add_argument("--steps", type=int, default=200_000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--tune-budget", type=int, default=600)
-    ap.add_argument("--gamma", type=float, default=0.99)
-    ap.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per env")
-    ap.add_argument("--log-std-init", type=float, default=-1.5)
-    ap.add_argument("--no-curriculum", action="store_true")
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--no-sde", action="store_true",
-                    help="PPO: independent Gaussian exploration instead of gSDE")
-    ap.add_argument("--reward-scale", type=float, default=REWARD_SCALE)
-    ap.add_argument("--lr-decay", action="store_true", help="PPO: learning rate decays to 0")
-    ap.add_argument("--save", default=None, help="path prefix to save the model and VecNormalize")
+    ap.add_argument("--mode", default="residual", choices=["residual", "torque", "both"])
+    ap.add_argument("--steps", type=int, default=None,
+                    help="env steps per policy (default: each config's, at most 1e6)")
+    ap.add_argument("--seed", type=int, default=0, help="training seed")
+    ap.add_argument("--tune-base", action="store_true",
+                    help="only re-run the CMA-ES tuning of the base gains and print it")
+    ap.add_argument("--save", default=None, help="path prefix to save models and VecNormalize")
     ap.add_argument("--verbose", type=int, default=0)
     args = ap.parse_args(argv)
-    if not 1 <= args.steps <= 200_000:
-        raise SystemExit(f"--steps must be in [1, 200000] (the demo's budget), got {args.steps}")
-
+    if args.steps is not None and not 1 <= args.steps <= 1_000_000:
+        ap.error(f"--steps must be in [1, 1000000], got {args.steps}")
+    if args.tune_base:
+        print(json.dumps(tune_base(), indent=1))
+        return 0
     import torch
 
-    import quad_att_env
-
     torch.set_num_threads(1)
-    task = quad_att_env.make_task(TASK["task"], torque_limit=TASK["torque_limit"])
-    rows = [_summary("Table 2 NFTSMC-LESO gains", gains_results(task.paper_gains()))]
-    tuned, tuned_cost, tune_wall = tune(args.tune_budget, args.seed)
-    rows.append(_summary(f"CMA-ES tuned gains ({args.tune_budget} evals, gust seed 0, "
-                         f"{tune_wall:.0f} s)", gains_results(tuned)))
-    model, vecnorm, wall = train(args.algo, args.steps, args.seed, args.n_envs, args.verbose,
-                                args.gamma, args.n_steps, not args.no_curriculum,
-                                args.log_std_init, args.lr, not args.no_sde,
-                                args.reward_scale, args.lr_decay)
-    vecnorm.training = False
-    res = evaluate_policy(model, vecnorm)
-    rows.append(_summary(f"{args.algo.upper()} torque policy ({args.steps} steps, {wall:.0f} s)",
-                         res))
-    if args.save:
-        model.save(args.save + "_model")
-        vecnorm.save(args.save + "_vecnormalize.pkl")
-    print(f"held-out gust seeds {HELD_OUT[0]}..{HELD_OUT[-1]}; cost = ITSE (bounded rule, "
-          f"C_max = {c_max(task):.1f})")
-    print(f"{'controller':64s} {'lost':>5s} {'median':>9s} {'mean':>9s} {'max':>9s}")
-    for r in rows:
-        print(f"{r['name']:64s} {r['terminations']:2d}/{r['n']:2d} {r['itse_median']:9.4g} "
-              f"{r['itse_mean']:9.4g} {r['itse_max']:9.4g}")
-    print(json.dumps({"rows": rows, "train_wall_s": wall, "tuned_gains": tuned.tolist(),
-                      "tuned_cost_seed0": tuned_cost}))
+    over = {"seed": args.seed} | ({} if args.steps is None else {"steps": args.steps})
+    out = run(args.mode, replace(RESIDUAL, **over), replace(TORQUE, **over), save=args.save,
+              verbose=args.verbose)
+    print(format_table(out))
+    print(json.dumps(out))
     return 0
 
 

@@ -60,12 +60,15 @@ def score_policy(policy, seeds, **env_kwargs) -> PolicyScores:
     (:class:`QuadAttitudeVectorEnv` arguments: task, action_mode, base_gains, residual_scale,
     task overrides ...). Actions are cast to float32 (the action space's dtype) and clipped to
     [-1, 1], as SB3's ``predict`` does. An episode that ends early is scored at its end; its
-    env then runs on, unscored, until the last episode ends."""
+    env then runs on, unscored, until the last episode ends. The kernel runs on the calling
+    thread unless ``parallel=`` says otherwise."""
     seeds = tuple(check_seed(s) for s in seeds)
     if not seeds:
         raise ValueError("score_policy needs at least one gust seed")
     n = len(seeds)
-    venv = QuadAttitudeVectorEnv(num_envs=n, **env_kwargs)
+    # the kernel on this thread between the policy's calls (a threaded kernel's idle OpenMP
+    # threads spin and slow a policy network down; see QuadAttitudeVectorEnv's ``parallel``)
+    venv = QuadAttitudeVectorEnv(num_envs=n, **{"parallel": False, **env_kwargs})
     obs, _ = venv.reset(seed=0, options={"gust_seed": list(seeds)})
     done = np.zeros(n, dtype=bool)
     cost, t_end = np.zeros(n), np.zeros(n)

@@ -1,4 +1,6 @@
 """Agents: a short SB3 PPO run per action mode, an external policy loop, benchmark rows."""
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -77,3 +79,51 @@ def test_bench_rows_shape():
         assert r["value"] > 0 and r["baseline"] > 0
         assert r["ratio"] > 0  # one repeat: the paired ratio is value / baseline
         assert r["ratio"] == pytest.approx(r["value"] / r["baseline"])
+
+
+@pytest.mark.rl
+def test_base_advantage_returns_base_cost_minus_policy_cost():
+    """The demo's reward relative to the base on the same gust: a zero action returns 0, any
+    policy returns base cost - its cost (lost episodes included: a weak base law, pushed)."""
+    from experiments.rl_demo import base_advantage, base_cost_curves
+    from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
+
+    weak = (100.0, 1.0, 1.0, 1.0) * 3
+    kw = dict(torque_limit="paper", base_gains=weak)
+    venv = base_advantage(QuadAttitudeSB3VecEnv(3, action_mode="residual", residual_scale=2.0,
+                                                max_episode_steps=40, **kw), **kw)
+    venv.seed(1)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    ret, n_term, n_ep = np.zeros(3), 0, 0
+    for t in range(130):
+        a = np.zeros((3, 3), np.float32) if t < 40 else rng.uniform(-1, 1, (3, 3))
+        a[2] = 1.0 if t >= 40 else 0.0  # env 2 pushes: loses control
+        _, r, done, infos = venv.step(a.astype(np.float32))
+        ret += r
+        for i in np.flatnonzero(done):
+            c_base = base_cost_curves([infos[i]["gust_seed"]], 40, **kw)[0, -1]
+            want = c_base - infos[i]["episode_cost"]
+            if t < 40:
+                assert abs(ret[i]) < 1e-6  # float32 rewards of a zero action: 0 each
+            assert ret[i] == pytest.approx(want, rel=1e-5, abs=1e-6)
+            n_term += not infos[i]["TimeLimit.truncated"]
+            n_ep += 1
+            ret[i] = 0.0
+    assert n_ep >= 6 and n_term >= 1
+
+
+@pytest.mark.rl
+def test_rl_demo_runs_end_to_end():
+    from experiments.rl_demo import RESIDUAL, TORQUE, format_table, run
+
+    res = replace(RESIDUAL, steps=256, n_envs=4, n_steps=32, batch_size=64)
+    tq = replace(TORQUE, steps=256, n_envs=2, n_steps=64)
+    out = run("both", res, tq, seeds=(1000, 1001, 1002))
+    names = [r["name"] for r in out["rows"]]
+    assert len(names) == 4 and names[0].startswith("base") and "torque" in names[3]
+    base, table2 = out["rows"][:2]
+    assert base["lost"] == 0 and base["wilcoxon_p"] is None
+    assert table2["itse_median"] > 10 * base["itse_median"] and table2["wilcoxon_p"] < 1
+    assert set(out["train_wall_s"]) == {"residual", "torque"}
+    assert "Wilcoxon" in format_table(out)
