@@ -59,15 +59,15 @@ class ResidualConfig:
     residual_scale: float = 1.0
     reward_scale: float = 1000.0
     advantage: bool = True
-    train_steps_per_episode: int | None = 150
-    gate_s: float | None = 1.5
+    train_steps_per_episode: int | None = 100
+    gate_s: float | None = 1.0
     learning_rate: float = 3e-4
     gamma: float = 0.99
     net: tuple = (64, 64)
     # PPO
-    n_steps: int = 64           # rollout length per env
-    batch_size: int = 1024
-    n_epochs: int = 5
+    n_steps: int = 100          # rollout length per env: one training episode
+    batch_size: int = 1600
+    n_epochs: int = 10
     gae_lambda: float = 0.95
     log_std_init: float = -2.5
     # TD3

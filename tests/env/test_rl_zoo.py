@@ -32,6 +32,7 @@ def test_zoo_hyperparameters_build_ppo_on_the_env():
     venv = VecNormalize(venv, **ast.literal_eval(hp.pop("normalize")))
     hp["policy_kwargs"] = eval(hp["policy_kwargs"], {"dict": dict})  # the zoo's own parsing
     model = PPO(env=venv, device="cpu", **{**hp, "n_steps": 32, "batch_size": 64})
+    assert venv.get_attr("spec")[0].max_episode_steps == 100
     model.learn(64)
     assert model.num_timesteps >= 64
 
