@@ -25,6 +25,45 @@ the 20 seeds.
   curriculum over the step size (see ``TORQUE``), as in quad-att-env 0.1.
 
 Nothing is saved unless ``--save`` is given (model zips do not belong in git).
+
+How much room there is. The base gains (CMA-ES, 2000 evaluations on gust seeds 0..15) cost
+0.0549 (median over 20 seeds), 95 % of it in the first second: the roll and pitch steps are
+torque-limited (20 rad/s^2), and the base's roll ITSE (0.0171-0.0175) is already at the
+bang-bang bound of a double integrator without gust (0.0175, computed here by searching the
+switch time); yaw saturates 41 % of the time under its 0.30 N m limit and a 0.2 N m mean
+gust. An open-loop residual (10 time pieces of 0.1 s per channel over the first second,
+CMA-ES, 40 iterations on 8 training seeds, scale 1) gained 0.16 % on the validation seeds
+(16/20 better). A learned residual can only win by a fraction of a percent.
+
+What was tried (PPO unless said, 64 envs through the adapter, VecNormalize on observations,
+seed 0; scored on the 20 VALIDATION seeds 2000..2019, never on the held-out ones; "+x %" is
+the median over the seeds of the policy's cost relative to the base's on the same seed,
+"k/20" the seeds where the policy costs less, p the paired Wilcoxon test; wall time of the
+training on the 2 shared cores, load average 5-9):
+
+* 50k steps, residual scale 0.25, log_std -2, reward x 20: +1.5 %, 1/20 (the untrained
+  policy's small non-zero output already costs this much).
+* 300k steps, same: +6.8 %, 0/20 (723 s). The policy drifts in the steady state (t > 1 s,
+  where the base's cost is ~0): a mean residual of ~0.08 and its feedback through the 10 ms
+  hold cost +0.003 ITSE on pitch, a signal PPO cannot see among the gusts' variance.
+* scale 1.0, log_std -2.5: +6.9 %, 0/20 (424 s). (VecNormalize reward normalisation and
+  gamma 0.98 / n_steps 128 were started and stopped unfinished.)
+* the reward relative to the base controller on the same gust (:func:`base_advantage`; the
+  return is base cost - policy cost), x 1000: +0.79 %, 3/20 (384 s); with scale 1.0,
+  log_std -2.5: +0.26 %, 4/20, p = 0.11 (653 s).
+* + training episodes of 1.5 s and the residual gated to t < 1.5 s: +0.12 %, 3/20 (506 s);
+  + n_epochs 10, n_steps 150, batch 2400: -0.02 %, 14/20, p = 0.036 (885 s); n_epochs 20
+  and lr 1e-4: -0.01 %, 12/20, p = 0.62 (444 s).
+* TD3 (16 envs, actor output layer scaled to ~0, Gaussian action noise 0.1 or 0.05, lr 1e-3
+  or 3e-4, 200k steps): +0.61 % and +0.80 %, 1/20 and 2/20 (217-233 s).
+* 1 s training episodes, gate 1 s, n_epochs 10, n_steps 100, batch 1600 (the defaults):
+  -0.06 %, 15/20, p = 0.044 (437 s). The same for 400k steps: -0.02 %, 12/20, p = 0.47
+  (900 s); with training seed 1: +0.02 %, 6/20, p = 0.036 in the base's favour (493 s).
+
+So on the validation seeds the residual policy ties the base to within a few hundredths of a
+percent: one training seed wins (p < 0.05), another loses (p < 0.05), longer training does
+not help. The reported run uses those defaults with seed 0 (chosen on the validation seeds,
+before any held-out score was seen).
 """
 from __future__ import annotations
 
