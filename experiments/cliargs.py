@@ -122,11 +122,43 @@ def name_in(available, what: str):
     return check
 
 
-def add_executor_args(p: argparse.ArgumentParser) -> None:
-    """``--workers N | --dask ADDRESS | --dask-local N`` (the leaderboard and paper commands)."""
+def time_limit(text: str):
+    """``"auto"``, or seconds >= 0 (0: no limit)."""
+    if text == "auto":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be 'auto' or seconds >= 0 (0: no limit), got "
+                                         f"{text!r}")
+    return v
+
+
+def memory_mb(text: str) -> int:
+    """An integer >= 64 (MiB)."""
+    return _int(text, 64)
+
+
+def add_executor_args(p: argparse.ArgumentParser, cell_timeout: bool = False) -> None:
+    """``--workers N | --dask ADDRESS | --dask-local N``, ``--preload MODULE`` and
+    ``--cell-memory MB`` (the leaderboard and paper commands); ``--cell-timeout S`` where
+    cells are timed."""
     ex = p.add_mutually_exclusive_group()
     ex.add_argument("--workers", type=positive_int, default=None,
                     help="local processes (default 2; 1 = serial in this process)")
     ex.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
     ex.add_argument("--dask-local", type=positive_int, metavar="N",
                     help="a local Dask cluster of N workers")
+    p.add_argument("--preload", action=Names, metavar="MODULE", default=[],
+                   help="modules imported here and by every worker before its first job "
+                        "(plug-ins that register optimizers)")
+    p.add_argument("--cell-memory", type=memory_mb, metavar="MB", default=None,
+                   help="address-space limit of each pool worker process (a runaway cell gets "
+                        "MemoryError and is stored failed, 'out of memory'); pool only")
+    if cell_timeout:
+        p.add_argument("--cell-timeout", type=time_limit, metavar="S", default="auto",
+                       help="wall seconds after which a cell is stored failed ('timed out "
+                            "after S s') and its worker replaced; default auto: a multiple of "
+                            "the cell's estimate, with a floor (docs/leaderboard.md); 0: none")

@@ -26,11 +26,23 @@ def add_parser(sub):
                    help="names from optimizers.available() (space or comma separated)")
     p.add_argument("--runs", type=A.positive_int, help="paired runs per (task, optimizer)")
     p.add_argument("--budget", type=A.positive_int, help="evaluations per run")
-    A.add_executor_args(p)
+    A.add_executor_args(p, cell_timeout=True)
     p.add_argument("--store", default="leaderboard.db", help="SQLite store (created if missing)")
     p.add_argument("--out", default="leaderboard", type=A.writable_dir,
                    help="directory for CSVs, markdown, figures")
-    p.add_argument("--report-only", action="store_true", help="rebuild the report, run nothing")
+    p.add_argument("--report-only", action="store_true",
+                   help="rebuild the report from the store (read only), run nothing")
+    op = p.add_mutually_exclusive_group()
+    op.add_argument("--check-store", action="store_true",
+                    help="SQLite's integrity_check and the store's own checks (every done run "
+                         "complete, every cell id matching its spec); exit 1 if anything is "
+                         "wrong")
+    op.add_argument("--merge", metavar="OTHER.db", type=A.existing_file,
+                    help="copy the runs, references, policies and paper blocks of another "
+                         "store into --store (one transaction); cells held by both with "
+                         "other results are refused (exit 1)")
+    op.add_argument("--backup", metavar="COPY.db",
+                    help="write a consistent copy of --store (while a coordinator runs too)")
     p.add_argument("--dry-run", action="store_true",
                    help="print the plan, its estimate and its cells; run and write nothing")
     p.add_argument("--retry-failed", action="store_true", help="rerun cells stored as failed")
@@ -62,52 +74,95 @@ def add_parser(sub):
 def run_leaderboard_cli(args, out=None) -> int:
     """Validate everything, run the pending cells (each stored as it ends), write the report."""
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
-    from .engine import Executor
-    from .pipeline import collect, run
+    from .engine import import_modules
     from .plan import build_plan
-    from .store import Store, StoreError
-
-    try:
-        plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
-                          runs=args.runs, budget=args.budget, seed=args.seed,
-                          workers=args.dask_local or args.workers or 2)
-    except ValueError as exc:
-        return A.fail(PROG, str(exc))
+    from .store import StoreError
 
     def say(line):
         print(line, file=out, flush=True)
 
-    if args.dry_run:
-        return _dry_run(plan, say)
     try:
-        store = Store(args.store)
-    except StoreError as exc:
+        if args.check_store or args.merge or args.backup:
+            return _store_op(args, say)
+        import_modules(args.preload)                 # plug-ins name optimizers of the plan
+        plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
+                          runs=args.runs, budget=args.budget, seed=args.seed,
+                          workers=args.dask_local or args.workers or 2)
+        if args.dry_run:
+            return _dry_run(plan, say)
+        res, files = _run(plan, args, say)
+    except (ValueError, StoreError) as exc:   # StoreError: also a full disk mid-run
         return A.fail(PROG, str(exc))
+    _summary(res, args.out, files, say)
+    return 0
+
+
+def _run(plan, args, say):
+    """Open (and, to run cells, claim) the store, run or collect, write the report."""
+    from .engine import Executor
+    from .pipeline import collect, run
+    from .store import Store
+
+    store = Store(args.store, readonly=args.report_only)
+    executor = bar = None
     try:
-        executor = None
-        if not args.report_only:
-            executor = (Executor.dask(args.dask, args.dask_local)
-                        if args.dask or args.dask_local else Executor(args.workers or 2))
-    except ValueError as exc:
-        store.close()
-        return A.fail(PROG, str(exc))
-    bar = _Bar(quiet=args.quiet)
-    try:
-        plan.time_model(log=say)
-        for line in plan.describe():
-            say(line)
-        if executor is not None:
-            say(f"running on {executor.describe()}")
-        res = (collect(plan, store) if executor is None else
-               run(plan, store, executor, progress=bar, retry_failed=args.retry_failed, log=say))
-        files = res.report(args.out)
+        if args.report_only:
+            res = collect(plan, store)
+        else:
+            with store.claim(say):               # refused at once if another one writes
+                kw = {"memory_mb": args.cell_memory, "preload": args.preload}
+                executor = (Executor.dask(args.dask, args.dask_local, **kw)
+                            if args.dask or args.dask_local else
+                            Executor(args.workers or 2, **kw))
+                bar = _Bar(quiet=args.quiet)
+                plan.time_model(log=say)
+                for line in plan.describe():
+                    say(line)
+                say(f"running on {executor.describe()}")
+                res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
+                          log=say, cell_timeout=args.cell_timeout or None)
+        return res, res.report(args.out)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         if executor is not None:
             executor.close()
         store.close()
-    _summary(res, args.out, files, say)
-    return 0
+
+
+def _store_op(args, say) -> int:
+    """--check-store, --backup COPY, --merge OTHER (exit 1: problems found, cells refused)."""
+    import os
+
+    from .pipeline import check_store
+    from .store import Store, using
+
+    if args.check_store:
+        problems, n = check_store(args.store)
+        for p in problems:
+            say(f"  {p}")
+        say(f"store {args.store}: {n} runs, " + (f"{len(problems)} problem(s)" if problems
+                                                 else "integrity ok, every run consistent"))
+        return 1 if problems else 0
+    if args.backup:
+        with using(Store(args.store, readonly=True)) as st:
+            st.backup(args.backup)
+        say(f"store {args.store} copied to {args.backup}")
+        return 0
+    if os.path.exists(args.store) and os.path.samefile(args.merge, args.store):
+        raise ValueError(f"--merge {args.merge!r} is the --store itself")
+    with using(Store(args.merge, readonly=True)) as other, using(Store(args.store)) as st, \
+            st.claim(say):
+        got = st.merge_from(other)
+    say(f"merged {args.merge} into {args.store}: {got['runs']} runs, {got['refs']} references, "
+        f"{got['policies']} policies, {got['blocks']} paper blocks")
+    for c in got["conflicts"]:
+        say(f"  refused: {c}")
+    if got["conflicts"]:
+        say(f"{len(got['conflicts'])} conflicting entries were refused (kept as in "
+            f"{args.store}): results should depend only on the cell, so look for a changed "
+            f"dependency or a damaged store")
+    return 1 if got["conflicts"] else 0
 
 
 def _dry_run(plan, say) -> int:

@@ -14,11 +14,12 @@ without running anything (``--report-only``). A notebook calls them as the CLI d
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 from .engine import Executor, run_cells
-from .plan import Plan, estimate_wall, pending
+from .plan import Cell, Plan, estimate_wall, pending
 from .store import Store, provenance, using
 from .tasks import Objective, Scenarios, TaskSpec, heldout_scenarios, train_scenarios
 
@@ -31,7 +32,8 @@ def paper_ref(store: Store, spec: TaskSpec, bank: Scenarios, name: str) -> float
         obj = Objective(spec, bank)
         g = obj.paper_gains()
         v = float(obj(g[None])[0])
-        store.put_ref(spec.hash, bank.hash, name, [float(x) for x in g], v)
+        if not store.readonly:      # a read-only store: computed, not stored
+            store.put_ref(spec.hash, bank.hash, name, [float(x) for x in g], v)
     return v
 
 
@@ -118,32 +120,137 @@ def collect(plan: Plan, store) -> Results:
                        [p for p in st.policies() if p["task_hash"] in hashes], provenance())
 
 
+#: the default per-cell time limit: this many times the cell's estimate (CPU seconds, idle
+#: cores) ...
+TIMEOUT_FACTOR = 10.0
+#: ... and never less than this (a loaded machine; a fresh worker loading or compiling the
+#: kernel, which took 7 min of wall time at a load average of 7 on 2 cores)
+TIMEOUT_FLOOR_S = 600.0
+
+
+def cell_time_limit(model, cell_timeout="auto"):
+    """``cell -> seconds`` for :func:`.engine.run_cells`: ``"auto"`` (TIMEOUT_FACTOR x the
+    cell's estimate, at least TIMEOUT_FLOOR_S), a number of seconds for every cell, or None /
+    0 (no limit)."""
+    if cell_timeout == "auto":
+        return lambda c: max(TIMEOUT_FLOOR_S, TIMEOUT_FACTOR * model.cell_s(c))
+    if not cell_timeout:
+        return None
+    if isinstance(cell_timeout, bool) or not isinstance(cell_timeout, (int, float)) \
+            or not cell_timeout > 0:
+        raise ValueError(f"cell_timeout must be 'auto', seconds > 0 or None, got "
+                         f"{cell_timeout!r}")
+    return float(cell_timeout)
+
+
 def run(plan: Plan, store, executor: Executor | None = None, progress=None,
-        retry_failed: bool = False, log=None) -> Results:
+        retry_failed: bool = False, log=None, cell_timeout="auto") -> Results:
     """Run the plan's cells the store does not hold (failed ones too with ``retry_failed``),
     storing each as it finishes, and return :func:`collect`'s results with this call's counts.
 
-    ``store``: a :class:`Store` or a path; ``executor``: where cells run (default: serially
-    here); ``progress(n_finished, n_todo, cell, result)`` is called after each stored cell;
-    ``log(line)`` receives the coordinator's messages (default: the time model's on stderr,
-    nothing else)."""
+    ``store``: a :class:`Store` or a path; it is claimed for this call (StoreBusy if another
+    coordinator writes it). ``executor``: where cells run (default: serially here);
+    ``cell_timeout``: see :func:`cell_time_limit` (a cell past it is stored failed, "timed
+    out after N s"); ``progress(n_finished, n_todo, cell, result)`` is called after each
+    stored cell; ``log(line)`` receives the coordinator's messages (default: the time
+    model's on stderr, nothing else)."""
     t0 = time.perf_counter()
-    with using(store) as st:
+    with using(store) as st, st.claim(log):
         ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
         model = plan.time_model(log)
+        limit = cell_time_limit(model, cell_timeout)
         skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
         todo = pending(plan.cells, skip, model.cell_s)
         if log is not None:
             log(f"{len(plan.cells) - len(todo)} cells already stored, {len(todo)} to run")
         prov = provenance()
-        n = 0
-        for cell, result in run_cells(todo, executor):
+        stored: set[str] = set()
+        told = len(executor.events) if executor is not None else 0
+        for cell, result in run_cells(todo, executor, time_limit=limit):
+            if cell.id in stored:       # an executor never yields a cell twice; kept so
+                continue
             st.put_result(cell, result, prov)
-            n += 1
+            stored.add(cell.id)
+            if executor is not None and log is not None:
+                for e in executor.events[told:]:
+                    log(f"executor: {e}")
+                told = len(executor.events)
             if progress is not None:
-                progress(n, len(todo), cell, result)
+                progress(len(stored), len(todo), cell, result)
         res = collect(plan, st)
     workers = executor.workers if executor is not None else 1
-    res.ran, res.wall_s = n, time.perf_counter() - t0
+    res.ran, res.wall_s = len(stored), time.perf_counter() - t0
     res.estimate_s = estimate_wall([model.cell_s(c) for c in todo], workers) if todo else None
     return res
+
+
+# ------------------------------------------------------------------------------------------------
+# the store's own consistency (quadatt leaderboard --check-store)
+# ------------------------------------------------------------------------------------------------
+def check_store(path: str) -> tuple[list[str], int]:
+    """``(problems, n_runs)`` of the store at ``path``: SQLite's ``integrity_check``, then
+    every run: its cell id recomputed from its stored spec, scenarios, optimizer, budget,
+    seeds and version; a ``done`` run complete (costs finite, evaluations = budget, its
+    history ending at the final cost, its held-out curve at the held-out cost). StoreError if
+    the file is not a store (not SQLite, another program's, another schema version)."""
+    with using(Store(path, readonly=True, quick_check=False)) as st:
+        problems = [f"SQLite integrity_check: {r}" for r in st.integrity() if r != "ok"]
+        if problems:
+            return problems, 0
+        rows = st.runs()
+    for r in rows:
+        problems += [f"run {r['cell_id']} ({r['task']}, {r['optimizer']}, run {r['run']}): {p}"
+                     for p in row_problems(r)]
+    return problems, len(rows)
+
+
+def row_problems(r: dict) -> list[str]:
+    """What is wrong with one stored run (empty: nothing)."""
+    try:
+        cell = _cell_of(r)
+    except (TypeError, ValueError, KeyError) as exc:
+        return [f"its identity columns cannot be read ({type(exc).__name__}: {exc})"]
+    out = []
+    if cell.task.hash != r["task_hash"]:
+        out.append(f"task_hash {r['task_hash']} is not its task spec's ({cell.task.hash})")
+    if cell.heldout.hash != r["heldout_hash"]:
+        out.append(f"heldout_hash {r['heldout_hash']} is not its plan seed's bank "
+                   f"({cell.heldout.hash})")
+    if cell.train != train_scenarios(cell.task, cell.plan_seed, cell.run):
+        out.append(f"its training scenarios are not run {cell.run}'s of its plan seed")
+    if cell.id != r["cell_id"]:
+        out.append(f"its cell id does not match its spec (recomputed {cell.id})")
+    if r["status"] == "done":
+        out += _incomplete(r)
+    elif r["status"] != "failed":
+        out.append(f"status {r['status']!r} is neither done nor failed")
+    return out
+
+
+def _cell_of(r: dict) -> Cell:
+    spec = dict(r["task_spec"])
+    spec["overrides"] = tuple(tuple(kv) for kv in spec["overrides"])
+    task = TaskSpec(**spec)
+    inertia = (None if r["train_inertia"] is None
+               else tuple(tuple(float(x) for x in v) for v in r["train_inertia"]))
+    return Cell(task, r["optimizer"], r["params"], int(r["run"]), int(r["budget"]),
+                int(r["plan_seed"]), int(r["optimizer_seed"]),
+                Scenarios(tuple(int(g) for g in r["train_seeds"]), inertia),
+                heldout_scenarios(task, int(r["plan_seed"])), r["version"])
+
+
+def _incomplete(r: dict) -> list[str]:
+    out = []
+    for c in ("final_cost", "heldout_cost"):
+        if not isinstance(r[c], (int, float)) or not math.isfinite(r[c]):
+            out.append(f"done, but {c} is {r[c]!r}")
+    if r["evaluations"] != r["budget"]:
+        out.append(f"done, but {r['evaluations']} evaluations of a budget of {r['budget']}")
+    hist, curve = r["history"] or [], r["heldout_curve"] or []
+    if not hist or hist[-1][1] != r["final_cost"]:
+        out.append("done, but its history does not end at its final cost")
+    if not curve or curve[-1] != [r["budget"], r["heldout_cost"]]:
+        out.append("done, but its held-out curve does not end at (budget, held-out cost)")
+    if not r["best_gains"]:
+        out.append("done, but it has no best gains")
+    return out

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import time
 from contextlib import contextmanager
 from datetime import datetime, timezone
 
@@ -63,7 +64,23 @@ BLOCK_COLUMNS = [
 
 
 class StoreError(ValueError):
-    """The store cannot be used (unwritable path, not a store, other schema version)."""
+    """The store cannot be used: missing directory, not SQLite, damaged, another program's
+    database, another schema version, read-only, a full disk. The message names the file and
+    what to do; the file is never changed by the refusal."""
+
+
+class StoreBusy(StoreError):
+    """Another live coordinator is writing the store (its lock file names it)."""
+
+
+#: ``PRAGMA application_id`` of a quad-att-env store (the header's "QATE"): a store is
+#: recognised by it (or, written before it, by its ``schema`` and ``runs`` tables) before
+#: anything is written to the file
+APPLICATION_ID = 0x51415445
+SQLITE_MAGIC = b"SQLite format 3\x00"
+LOCK_SUFFIX = ".lock"
+HEARTBEAT_S = 15.0      # the lock file's mtime is touched this often by its coordinator
+LOCK_GRACE_S = 120.0    # a lock from another host untouched this long is stale
 
 
 def _ddl(name, cols, key=None) -> str:
@@ -80,47 +97,177 @@ def _select(name, cols, order) -> str:
     return f"SELECT {', '.join(c for c, _ in cols)} FROM {name} ORDER BY {order}"
 
 
-class Store:
-    """Open (or create) the store at ``path``; raises :class:`StoreError` if unusable."""
+def _ro_uri(path: str) -> str:
+    from urllib.parse import quote
 
-    def __init__(self, path: str):
+    return f"file:{quote(os.path.abspath(path))}?mode=ro"
+
+
+def _damaged(path: str, what: str) -> StoreError:
+    return StoreError(f"store {path!r} is damaged ({what}); it was not changed. Restore it "
+                      f"from a backup, or move it aside and rerun (its cells run again); "
+                      f"'quadatt leaderboard --check-store --store {path}' lists what SQLite "
+                      f"finds")
+
+
+def inspect(path: str, check: bool = True) -> str:
+    """``"new"`` (no file, or an empty one) or ``"ours"`` (a store of this schema version),
+    read through a read-only connection; StoreError for anything else (a directory, a file
+    that is not SQLite, a damaged file (``check``: SQLite's ``quick_check``), another
+    program's database, another schema version). Nothing is written."""
+    if os.path.isdir(path):
+        raise StoreError(f"store {path!r} is a directory; give a file path")
+    if not os.path.exists(path) or os.path.getsize(path) == 0:
+        return "new"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(SQLITE_MAGIC))
+    except OSError as exc:
+        raise StoreError(f"store {path!r} cannot be read ({exc}); check its "
+                         f"permissions") from None
+    if head != SQLITE_MAGIC:
+        raise StoreError(f"store {path!r} is not an SQLite file (it does not start with "
+                         f"{SQLITE_MAGIC!r}); it was not changed: give another --store path")
+    try:
+        con = sqlite3.connect(_ro_uri(path), uri=True)
+    except sqlite3.Error as exc:
+        raise StoreError(f"store {path!r} cannot be opened as SQLite ({exc}); it was not "
+                         f"changed") from None
+    try:
+        return _inspect_db(path, con, check)
+    except sqlite3.DatabaseError as exc:
+        raise _damaged(path, f"SQLite: {exc}") from None
+    finally:
+        con.close()
+
+
+def _inspect_db(path: str, con: sqlite3.Connection, check: bool) -> str:
+    if check:
+        qc = [r[0] for r in con.execute("PRAGMA quick_check")]
+        if qc != ["ok"]:
+            raise _damaged(path, "SQLite quick_check: " + "; ".join(qc[:3]))
+    tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    app = con.execute("PRAGMA application_id").fetchone()[0]
+    if app != APPLICATION_ID and not (app == 0 and {"schema", "runs"} <= tables):
+        if not tables and app == 0:
+            return "new"
+        raise StoreError(f"{path!r} is an SQLite database of another program (tables "
+                         f"{sorted(tables)}, application_id {app}), not a leaderboard store; "
+                         f"it was not changed: give another --store path")
+    rows = (con.execute("SELECT version FROM schema").fetchall() if "schema" in tables
+            else [])
+    if rows != [(SCHEMA_VERSION,)]:
+        v = [r[0] for r in rows]
+        newer = bool(v) and max(v) > SCHEMA_VERSION
+        raise StoreError(f"store {path!r} has schema version {v}; this quad-att-env reads and "
+                         f"writes only version {SCHEMA_VERSION}"
+                         + ("; upgrade quad-att-env to use it" if newer else "")
+                         + "; it was not changed (or use another --store)")
+    return "ours"
+
+
+def _writable(path: str) -> None:
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise StoreError(f"store {path!r}: directory {parent!r} does not exist")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise StoreError(f"store {path!r} is read-only; make it writable to run cells "
+                         f"(--report-only reads it as it is); it was not changed")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise StoreError(f"store {path!r}: its directory {parent!r} is read-only (SQLite "
+                         f"writes its journal and the lock beside the store); make it "
+                         f"writable or copy the store elsewhere (--report-only reads it as "
+                         f"it is); it was not changed")
+
+
+def write_error(path: str, exc: Exception) -> StoreError:
+    """A StoreError naming the file and what to do for a failed write or commit."""
+    msg = str(exc)
+    low = msg.lower()
+    if "full" in low or getattr(exc, "errno", None) == 28:
+        return StoreError(f"store {path!r}: the disk is full ({msg}); the write was rolled "
+                          f"back and what was stored before is intact. Free space on the file "
+                          f"system of {os.path.dirname(os.path.abspath(path))!r} (or move the "
+                          f"store) and rerun: finished cells are kept")
+    if "readonly" in low or "read-only" in low:
+        return StoreError(f"store {path!r} became read-only ({msg}); make it and its "
+                          f"directory writable and rerun: finished cells are kept")
+    if "malformed" in low or "corrupt" in low or "not a database" in low:
+        return _damaged(path, f"SQLite: {msg}")
+    if "locked" in low or "busy" in low:
+        return StoreError(f"store {path!r} stayed locked by another process ({msg}); wait "
+                          f"for it and rerun")
+    return StoreError(f"store {path!r} cannot be written ({type(exc).__name__}: {msg}); "
+                      f"what was stored before is intact")
+
+
+class Store:
+    """Open (or create) the store at ``path``; raises :class:`StoreError` if unusable.
+
+    The file is inspected through a read-only connection first (:func:`inspect`): a file
+    that is not a store of this schema version is refused before anything is written.
+    ``readonly``: read it only (``--report-only``, a notebook next to a running coordinator;
+    WAL: readers never block the writer); a missing store is then an error. ``quick_check``:
+    refuse a damaged file at once (SQLite's ``quick_check``; off for ``--check-store``, which
+    reports what ``integrity_check`` finds). Writers of runs take the coordinator lock
+    (:meth:`claim`)."""
+
+    def __init__(self, path: str, readonly: bool = False, quick_check: bool = True):
         self.path = str(path)
+        self.readonly = readonly
+        self._lock = None
+        self._claims = 0
         parent = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(parent):
             raise StoreError(f"store {self.path!r}: directory {parent!r} does not exist")
+        state = inspect(self.path, check=quick_check)
+        if readonly:
+            if state == "new":
+                raise StoreError(f"store {self.path!r} does not exist (or is empty): nothing to "
+                                 f"read; run without --report-only first")
+            self._db = sqlite3.connect(_ro_uri(self.path), uri=True, timeout=30,
+                                       isolation_level=None)
+            return
+        _writable(self.path)
         try:
             self._db = sqlite3.connect(self.path, timeout=30, isolation_level=None)
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=FULL")
-            tables = {r[0] for r in self._db.execute(
-                "SELECT name FROM sqlite_master WHERE type='table'")}
         except sqlite3.Error as exc:
-            raise StoreError(f"store {self.path!r} cannot be opened as SQLite: {exc}") from None
-        self._check_schema(tables)
-        try:
-            with self.transaction():
-                self._db.execute("CREATE TABLE IF NOT EXISTS schema (version INTEGER)")
-                if not self._db.execute("SELECT 1 FROM schema").fetchall():
-                    self._db.execute("INSERT INTO schema VALUES (?)", (SCHEMA_VERSION,))
-                self._db.execute(_ddl("runs", RUN_COLUMNS))
-                self._db.execute(_ddl("policies", POLICY_COLUMNS))
-                self._db.execute(_ddl("refs", REF_COLUMNS, key=REF_KEY))
-                self._db.execute(_ddl("paper_evals", BLOCK_COLUMNS))
-        except sqlite3.Error as exc:
-            raise StoreError(f"store {self.path!r} cannot be written: {exc}") from None
+            raise write_error(self.path, exc) from None
+        with self.transaction():
+            self._db.execute(f"PRAGMA application_id={APPLICATION_ID}")
+            self._db.execute("CREATE TABLE IF NOT EXISTS schema (version INTEGER)")
+            if not self._db.execute("SELECT 1 FROM schema").fetchall():
+                self._db.execute("INSERT INTO schema VALUES (?)", (SCHEMA_VERSION,))
+            self._db.execute(_ddl("runs", RUN_COLUMNS))
+            self._db.execute(_ddl("policies", POLICY_COLUMNS))
+            self._db.execute(_ddl("refs", REF_COLUMNS, key=REF_KEY))
+            self._db.execute(_ddl("paper_evals", BLOCK_COLUMNS))
 
-    def _check_schema(self, tables: set[str]) -> None:
-        if "schema" in tables:
-            rows = self._db.execute("SELECT version FROM schema").fetchall()
-            if rows != [(SCHEMA_VERSION,)]:
-                self._db.close()
-                raise StoreError(f"store {self.path!r} has schema version "
-                                 f"{[r[0] for r in rows]}; this leaderboard reads and writes "
-                                 f"only version {SCHEMA_VERSION} (use another --store)")
-        elif tables:
-            self._db.close()
-            raise StoreError(f"store {self.path!r} is an SQLite file but not a leaderboard store "
-                             f"(tables {sorted(tables)}); use another --store")
+    # ---- the coordinator lock -----------------------------------------------------------
+    @contextmanager
+    def claim(self, log=None):
+        """Hold the store's coordinator lock (``PATH.lock``, re-entrant): StoreBusy if
+        another live process holds it; a lock left by a process that is gone is taken over
+        (``log`` is told). Readers never take it."""
+        if self.readonly:
+            raise StoreError(f"store {self.path!r} was opened read-only: it cannot run cells")
+        if self._claims == 0:
+            self._lock = _Lock(self.path + LOCK_SUFFIX, self.path)
+            self._lock.acquire(log)
+        self._claims += 1
+        try:
+            yield self
+        finally:
+            self._claims -= 1
+            if self._claims == 0:
+                self._lock.release()
+                self._lock = None
+
+    def _check_claim(self) -> None:
+        if self._lock is not None:
+            self._lock.check()
 
     @property
     def db(self) -> sqlite3.Connection:
@@ -129,9 +276,12 @@ class Store:
         return self._db
 
     def transaction(self) -> _Txn:
-        return _Txn(self._db)
+        return _Txn(self)
 
     def close(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+            self._lock, self._claims = None, 0
         self._db.close()
 
     # ---- runs ----------------------------------------------------------------------------
@@ -147,10 +297,15 @@ class Store:
         self.put_run(run_row(cell, result, prov))
 
     def put_run(self, row: dict) -> None:
-        """Insert (or replace a failed) run row in one transaction."""
+        """Insert (or replace a failed) run row in one transaction; a ``done`` row is never
+        replaced (a cell is stored once: StoreError)."""
         vals = [json.dumps(row.get(c)) if c in JSON_COLUMNS else row.get(c)
                 for c, _ in RUN_COLUMNS]
         with self.transaction():
+            if self._db.execute("SELECT 1 FROM runs WHERE cell_id=? AND status='done'",
+                                (row["cell_id"],)).fetchone():
+                raise StoreError(f"store {self.path!r} already holds cell {row['cell_id']} "
+                                 f"as done: a cell is stored once")
             self._db.execute(_replace("runs", RUN_COLUMNS), vals)
 
     def runs(self, cell_ids=None) -> list[dict]:
@@ -162,6 +317,75 @@ class Store:
             if cell_ids is None or d["cell_id"] in cell_ids:
                 out.append(d)
         return out
+
+    # ---- checks, merges, backups ---------------------------------------------------------
+    def integrity(self) -> list[str]:
+        """SQLite's ``integrity_check`` (``["ok"]`` for a sound file)."""
+        try:
+            return [r[0] for r in self._db.execute("PRAGMA integrity_check")]
+        except sqlite3.DatabaseError as exc:
+            return [f"SQLite: {exc}"]
+
+    def merge_from(self, other: "Store") -> dict:
+        """Copy into this store, in ONE transaction, what ``other`` holds and this one does
+        not: runs (a ``done`` run also replaces a ``failed`` one), references, policies,
+        paper blocks. A run whose cell id both hold as ``done`` but whose results differ
+        (every column but :data:`VOLATILE`), or a reference or block of the same key with
+        another value, is a conflict: left as it is here and listed. Returns
+        ``{"runs": n, "refs": n, "policies": n, "blocks": n, "conflicts": [text]}``."""
+        mine = {r["cell_id"]: r for r in self.runs()}
+        out = {"runs": 0, "refs": 0, "policies": 0, "blocks": 0, "conflicts": []}
+        with self.transaction():
+            for r in other.runs():
+                have = mine.get(r["cell_id"])
+                if have is not None and have["status"] == "done":
+                    if r["status"] == "done" and _result(r) != _result(have):
+                        out["conflicts"].append(_diff("run", r["cell_id"], have, r))
+                    continue
+                if have is None or r["status"] == "done":
+                    self._put_row("runs", RUN_COLUMNS, r)
+                    out["runs"] += 1
+            out["refs"] += self._merge_table(other, "refs", REF_COLUMNS, 3, out["conflicts"])
+            out["policies"] += self._merge_table(other, "policies", POLICY_COLUMNS, 1, None)
+            out["blocks"] += self._merge_table(other, "paper_evals", BLOCK_COLUMNS, 1,
+                                               out["conflicts"])
+        return out
+
+    def _put_row(self, table, cols, row) -> None:
+        vals = [json.dumps(row.get(c)) if table == "runs" and c in JSON_COLUMNS
+                else row.get(c) for c, _ in cols]
+        self._db.execute(_replace(table, cols), vals)
+
+    def _merge_table(self, other, table, cols, nkey, conflicts) -> int:
+        """Rows of ``other``'s ``table`` whose first ``nkey`` columns are new here; a key
+        held by both with other values is a conflict (``conflicts`` None: keep ours)."""
+        names = [c for c, _ in cols]
+        sql = f"SELECT {', '.join(names)} FROM {table}"
+        here = {r[:nkey]: r for r in self._db.execute(sql)}
+        n = 0
+        for r in other._db.execute(sql):
+            if r[:nkey] not in here:
+                self._db.execute(_replace(table, cols), r)
+                n += 1
+            elif conflicts is not None and _core(table, names, r) != _core(table, names,
+                                                                            here[r[:nkey]]):
+                conflicts.append(f"{table} {r[:nkey]}: differs between the stores")
+        return n
+
+    def backup(self, dest: str) -> None:
+        """A consistent copy at ``dest`` (SQLite's online backup; a running coordinator is
+        not blocked). ``dest`` must not exist."""
+        if os.path.exists(dest):
+            raise StoreError(f"backup {dest!r} exists; give a new file (nothing was changed)")
+        _writable(dest)
+        try:
+            out = sqlite3.connect(dest)
+            try:
+                self._db.backup(out)
+            finally:
+                out.close()
+        except sqlite3.Error as exc:
+            raise write_error(dest, exc) from None
 
     # ---- references ----------------------------------------------------------------------
     def put_ref(self, task_hash, heldout_hash, name, gains, cost) -> None:
@@ -223,19 +447,174 @@ def using(store):
         st.close()
 
 
-class _Txn:
-    """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on error): one atomic write."""
+def _commit(db: sqlite3.Connection) -> None:
+    """COMMIT. Test hook: the fault tests replace it (monkeypatch) with one raising
+    ``sqlite3.OperationalError("database or disk is full")`` to simulate a full disk."""
+    db.execute("COMMIT")
 
-    def __init__(self, db):
-        self.db = db
+
+class _Txn:
+    """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on error): one atomic write. An SQLite
+    error becomes a :class:`StoreError` naming the file and what to do; a coordinator that
+    lost its lock (:meth:`Store.claim`) writes nothing."""
+
+    def __init__(self, store: Store):
+        self.store, self.db = store, store._db
 
     def __enter__(self):
-        self.db.execute("BEGIN IMMEDIATE")
+        self.store._check_claim()
+        try:
+            self.db.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as exc:
+            raise write_error(self.store.path, exc) from None
         return self.db
 
-    def __exit__(self, exc_type, *_):
-        self.db.execute("ROLLBACK" if exc_type else "COMMIT")
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            if exc_type is None:
+                _commit(self.db)
+                return False
+        except sqlite3.Error as err:
+            exc = err
+        if self.db.in_transaction:
+            try:
+                self.db.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass
+        if isinstance(exc, sqlite3.Error):
+            raise write_error(self.store.path, exc) from None
         return False
+
+
+class _Lock:
+    """``PATH.lock``: an exclusive ``flock`` (the kernel drops it when its process dies, so a
+    SIGKILLed coordinator never leaves a live lock) holding JSON {pid, host, started}; its
+    mtime is a heartbeat touched every HEARTBEAT_S while held (a lock of another host untouched
+    for LOCK_GRACE_S is stale; ``flock`` may not span hosts on a network file system)."""
+
+    def __init__(self, path: str, store_path: str):
+        self.path, self.store_path = path, store_path
+        self.fd, self.me, self._stop = None, None, None
+
+    def acquire(self, log=None) -> None:
+        import fcntl
+        import platform
+
+        fd = self._open_locked()
+        old = self._read(fd)
+        host = platform.node()
+        if old and old.get("host") != host and time.time() - os.fstat(fd).st_mtime < \
+                LOCK_GRACE_S:
+            os.close(fd)
+            raise StoreBusy(self._busy(old, "its heartbeat is fresh"))
+        self.me = {"pid": os.getpid(), "host": host,
+                   "started": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(self.me).encode(), 0)
+            os.fsync(fd)
+        except OSError as exc:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+            raise write_error(self.store_path, exc) from None
+        self.fd = fd
+        if old and log is not None:
+            log(f"took over the lock {self.path!r} of pid {old.get('pid')} on "
+                f"{old.get('host')} (started {old.get('started')}): that process is gone")
+        self._beat()
+
+    def _open_locked(self) -> int:
+        import fcntl
+
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise write_error(self.store_path, exc) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                old = self._read(fd)
+                os.close(fd)
+                raise StoreBusy(self._busy(old, "it holds the lock")) from None
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                return fd
+            os.close(fd)  # released and removed meanwhile: lock the new file
+
+    def _busy(self, old, why) -> str:
+        old = old or {}
+        return (f"store {self.store_path!r} is being written by another coordinator: pid "
+                f"{old.get('pid', '?')} on host {old.get('host', '?')}, started "
+                f"{old.get('started', '?')} ({why}; lock file {self.path!r}). Wait for it to "
+                f"finish, or read the store meanwhile with --report-only")
+
+    @staticmethod
+    def _read(fd):
+        try:
+            return json.loads(os.pread(fd, 4096, 0).decode() or "null")
+        except (OSError, ValueError):
+            return None
+
+    def _beat(self) -> None:
+        import threading
+
+        self._stop = threading.Event()
+
+        def beat(stop=self._stop, path=self.path):
+            while not stop.wait(HEARTBEAT_S):
+                try:
+                    os.utime(path)
+                except OSError:
+                    pass
+
+        threading.Thread(target=beat, name="store-lock-heartbeat", daemon=True).start()
+
+    def check(self) -> None:
+        """StoreError unless the lock file still names this process (fencing)."""
+        if self.fd is None:
+            return
+        try:
+            with open(self.path, encoding="utf-8") as fh:
+                now = json.load(fh)
+        except (OSError, ValueError):
+            now = None
+        if now != self.me:
+            raise StoreError(f"store {self.store_path!r}: this coordinator (pid "
+                             f"{os.getpid()}) lost its lock {self.path!r} (now {now}); "
+                             f"nothing more is written")
+
+    def release(self) -> None:
+        import fcntl
+
+        if self.fd is None:
+            return
+        self._stop.set()
+        try:
+            os.unlink(self.path)
+        except OSError:
+            pass
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+        self.fd = None
+
+
+def _result(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k not in VOLATILE}
+
+
+def _core(table, names, row) -> tuple:
+    """A row without its creation time and wall time (blocks computed twice differ there)."""
+    skip = {"created", "wall_s", "version"} if table == "paper_evals" else set()
+    return tuple(v for n, v in zip(names, row, strict=True) if n not in skip)
+
+
+def _diff(what, key, ours, theirs) -> str:
+    cols = sorted(k for k in _result(ours) if ours.get(k) != theirs.get(k))
+    return f"{what} {key}: both stores hold it as done with other results (columns {cols})"
 
 
 def run_row(cell, result: dict, prov: dict) -> dict:

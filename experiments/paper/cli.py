@@ -35,11 +35,12 @@ def add_parser(sub):
 def _executor(args):
     from experiments.leaderboard.engine import Executor
 
+    kw = {"memory_mb": args.cell_memory, "preload": args.preload}
     if args.dask or args.dask_local:
-        return Executor.dask(args.dask, args.dask_local)
+        return Executor.dask(args.dask, args.dask_local, **kw)
     # quick: a pool's start-up (numba loading in every spawned worker) costs more than the
     # quick plan itself
-    return Executor(args.workers or (1 if args.quick else 2))
+    return Executor(args.workers or (1 if args.quick and not args.cell_memory else 2), **kw)
 
 
 def _command(args) -> str:
@@ -61,22 +62,29 @@ def run_paper_cli(args, out=None) -> int:
     def say(line):
         print(line, file=out, flush=True)
 
+    from experiments.leaderboard.engine import JobFailed
+
+    executor = None
     try:
-        store = Store(args.store or os.path.join(args.out, "paper.db"))
+        store = Store(args.store or os.path.join(args.out, "paper.db"),
+                      readonly=args.report_only)
     except StoreError as exc:
         return A.fail(PROG, str(exc))
     try:
-        executor = None if args.report_only else _executor(args)
-    except ValueError as exc:
-        store.close()
-        return A.fail(PROG, str(exc))
-    try:
         say(cfg.label)
-        if executor is not None:
-            say(f"running on {executor.describe()}")
-        res = (collect_paper(cfg, store, args.seed) if executor is None
-               else run_paper(cfg, store, executor, args.seed, log=say))
+        if args.report_only:
+            res = collect_paper(cfg, store, args.seed)
+        else:
+            with store.claim(say):        # one coordinator per store
+                executor = _executor(args)
+                say(f"running on {executor.describe()}")
+                res = run_paper(cfg, store, executor, args.seed, log=say)
         files = res.report(store, args.out, _command(args))
+    except (ValueError, StoreError) as exc:
+        return A.fail(PROG, str(exc))
+    except JobFailed as exc:              # a Case 2/3 block whose workers kept dying
+        print(f"{PROG}: {exc}; the blocks and cells stored so far are kept", file=sys.stderr)
+        return 1
     finally:
         if executor is not None:
             executor.close()

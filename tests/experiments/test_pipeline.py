@@ -147,10 +147,10 @@ def test_paper_jobs_go_through_the_executor(tmp_path, monkeypatch):
     seen = []
     real = engine.Executor.map_unordered
 
-    def spy(self, fn, jobs, key=None):
+    def spy(self, fn, jobs, key=None, **kw):
         jobs = list(jobs)
         seen.append((fn.__name__, len(jobs)))
-        return real(self, fn, jobs, key)
+        return real(self, fn, jobs, key, **kw)
 
     monkeypatch.setattr(engine.Executor, "map_unordered", spy)
     db = str(tmp_path / "p.db")

@@ -1,0 +1,246 @@
+"""Plug-in optimizers that misbehave in a worker process, and the processes of a real Dask
+cluster, for the fault tests (``tests/experiments/test_faults*.py``).
+
+Imported by the tests and, through ``Executor(preload=[...])`` / ``--preload``, by every
+worker: importing it registers ``fault-kill`` (SIGKILLs its own worker at its first ask),
+``fault-hang`` (never returns from its first ask), ``fault-alloc`` (allocates 16 GiB at its
+first ask, only under a memory limit), ``fault-slow`` (``random`` whose first ask sleeps 3 s)
+and ``fault-hang-here`` (hangs in any process: for the serial time limit). The
+first three misbehave only in a worker process (a pool worker, a Dask worker): the
+coordinator's time model probes every optimizer of a plan in its own process, where they
+behave as ``random``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import optimizers
+from optimizers.baselines import RandomSearch
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+MODULE = "tests.experiments.fault_helpers"
+
+
+def in_worker() -> bool:
+    import multiprocessing as mp
+
+    if mp.parent_process() is not None:
+        return True
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return True
+    except (ImportError, ValueError):
+        return False
+
+
+class KillsItsWorker(RandomSearch):
+    def _ask(self):
+        if in_worker():
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super()._ask()
+
+
+class Hangs(RandomSearch):
+    everywhere = False
+
+    def _ask(self):
+        while self.everywhere or in_worker():
+            time.sleep(0.05)
+        return super()._ask()
+
+
+class HangsHere(Hangs):
+    everywhere = True
+
+
+class Allocates(RandomSearch):
+    def _ask(self):
+        if in_worker():
+            import resource
+
+            if resource.getrlimit(resource.RLIMIT_AS)[0] == resource.RLIM_INFINITY:
+                raise RuntimeError("fault-alloc runs only under a memory limit (it would take "
+                                   "16 GiB of a shared machine)")
+            hog = np.ones(2 ** 31)          # 16 GiB, touched
+            hog[-1] = 0.0
+        return super()._ask()
+
+
+class Slow(RandomSearch):
+    """``random``, but its first ask in a worker sleeps 3 s (a cell surely running when a
+    test kills its worker)."""
+
+    def _ask(self):
+        if in_worker() and self.n_evals == 0:
+            time.sleep(3.0)
+        return super()._ask()
+
+
+for _name, _cls in (("fault-kill", KillsItsWorker), ("fault-hang", Hangs),
+                    ("fault-hang-here", HangsHere), ("fault-alloc", Allocates),
+                    ("fault-slow", Slow)):
+    if _name not in optimizers.available():
+        optimizers.register(_name, _cls, description="a fault test's misbehaving plug-in")
+
+
+# ------------------------------------------------------------------------------------------------
+# processes
+# ------------------------------------------------------------------------------------------------
+def die_on_3(x):
+    """An executor job: SIGKILLs its worker for x == 3, else returns x * x."""
+    if x == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x * x
+
+
+def sleep_then_pid(x):
+    """An executor job: sleeps x seconds, returns the worker's pid."""
+    time.sleep(x)
+    return os.getpid()
+
+
+def raises(x):
+    raise KeyError(f"job {x} raised")
+
+
+def alive(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(pred, timeout: float, what: str, every: float = 0.05):
+    """Poll ``pred()`` until truthy (returned) or fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(every)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+class Cluster:
+    """``dask scheduler`` and ``dask worker`` processes on loopback (random free ports),
+    started from the venv's ``dask`` next to ``sys.executable``; :meth:`stop` ends each by
+    its pid (SIGTERM, then SIGKILL) and is idempotent."""
+
+    def __init__(self, tmp, workers: int = 2, nanny: bool = False):
+        self.tmp, self.procs, self.logs = str(tmp), [], []
+        dask = os.path.join(os.path.dirname(sys.executable), "dask")
+        if not os.path.exists(dask):
+            dask = shutil.which("dask")
+        assert dask, "the dask CLI is not installed next to sys.executable"
+        self.dask = dask
+        self.env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get(
+            "PYTHONPATH", "")}
+        port = free_port()
+        self.address = f"tcp://127.0.0.1:{port}"
+        self._start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                  "--no-dashboard"])
+        for k in range(workers):
+            self._start(f"worker{k}", ["worker", self.address, "--host", "127.0.0.1",
+                                       "--nthreads", "1", "--no-dashboard", "--name", f"w{k}"]
+                        + ([] if nanny else ["--no-nanny"]))
+
+    def _start(self, name, args):
+        log = open(os.path.join(self.tmp, f"{name}.log"), "w")
+        self.logs.append(log)
+        self.procs.append(subprocess.Popen([self.dask, *args], cwd=ROOT, env=self.env,
+                                           stdout=log, stderr=subprocess.STDOUT))
+
+    @property
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.procs]
+
+    def client(self, n_workers: int, timeout: float = 300):
+        c = wait_for(lambda: _try_client(self.address), timeout, "the scheduler", every=0.5)
+        c.wait_for_workers(n_workers, timeout=timeout)
+        return c
+
+    def worker_pids(self, client) -> dict[str, int]:
+        return {a: w["pid"] for a, w in client.scheduler_info()["workers"].items()}
+
+    def descendants(self) -> list[int]:
+        """Every live process under the ones started here (a nanny's worker)."""
+        out, todo = [], list(self.pids)
+        while todo:
+            pid = todo.pop()
+            try:
+                kids = open(f"/proc/{pid}/task/{pid}/children").read().split()
+            except OSError:
+                kids = []
+            for k in map(int, kids):
+                out.append(k)
+                todo.append(k)
+        return out
+
+    def stop(self) -> list[int]:
+        """End every process started here (and their children); return those still alive
+        (empty)."""
+        everyone = self.pids + self.descendants()
+        for p in reversed(self.procs):           # workers first, the scheduler last
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in reversed(self.procs):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=20)
+        for pid in everyone:
+            if alive(pid):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        for log in self.logs:
+            log.close()
+        time.sleep(0.1)
+        return [pid for pid in everyone if alive(pid)]
+
+    def log_text(self) -> str:
+        out = []
+        for f in sorted(os.listdir(self.tmp)):
+            if f.endswith(".log"):
+                with open(os.path.join(self.tmp, f)) as fh:
+                    out.append(f"--- {f}\n" + fh.read()[-3000:])
+        return "\n".join(out)
+
+
+def _try_client(address):
+    from dask.distributed import Client
+
+    try:
+        return Client(address, timeout="2s")
+    except (OSError, TimeoutError):
+        return None
+
+
+def lock_owner(db: str):
+    """The JSON of ``db``'s coordinator lock file, or None."""
+    try:
+        with open(db + ".lock") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
