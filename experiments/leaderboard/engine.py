@@ -474,31 +474,35 @@ class Executor:
                                                             wall_s=now - t0), on_fault)
 
     def _dask_map(self, fn, jobs, key, limit, on_fault):
-        from dask.distributed import FIRST_COMPLETED, wait
+        from distributed import as_completed
 
         todo = deque(range(len(jobs)))
         futs: dict = {}                          # future -> job index
         started: dict = {}                       # future -> (monotonic start, worker address)
         timed = any(limit(j) is not None for j in jobs)
+        done = as_completed(loop=self.client.loop)   # this client's, not the default one
+        polled = -POLL_S
         try:
             while todo or futs:
                 cap = max(1, sum(self.client.nthreads().values()))
                 while todo and len(futs) < cap:  # one job per worker thread: no queue to age
                     i = todo.popleft()
                     kw = {"key": key(jobs[i])} if key is not None else {}
-                    futs[self.client.submit(_in_dask_worker, fn, jobs[i], self.preload,
-                                            pure=False, **kw)] = i
-                try:
-                    done = wait(list(futs), timeout=POLL_S if timed else 30,
-                                return_when=FIRST_COMPLETED).done
-                except TimeoutError:
-                    done = ()
-                for f in done:
+                    f = self.client.submit(_in_dask_worker, fn, jobs[i], self.preload,
+                                           pure=False, **kw)
+                    futs[f] = i
+                    done.add(f)
+                ready = [f for f in done.next_batch(block=False) if f in futs] \
+                    if done.has_ready() else []
+                for f in ready:                  # (a future cancelled here is not in futs)
                     i = futs.pop(f)
                     started.pop(f, None)
                     yield jobs[i], self._dask_outcome(f, jobs[i], on_fault)
-                if timed:
+                if timed and time.monotonic() - polled >= POLL_S:
+                    polled = time.monotonic()
                     yield from self._dask_timeouts(jobs, futs, started, limit, on_fault)
+                if not ready:
+                    time.sleep(POLL_S / 20)
         finally:
             self.client.cancel([f for f in futs if not f.done()])
 

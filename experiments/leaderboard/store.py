@@ -54,6 +54,7 @@ POLICY_COLUMNS = [
 ]
 
 
+TABLES = ("schema", "runs", "policies", "refs", "paper_evals")
 REF_COLUMNS = [("task_hash", "TEXT"), ("heldout_hash", "TEXT"), ("name", "TEXT"),
                ("gains", "TEXT"), ("heldout_cost", "REAL")]
 REF_KEY = "task_hash, heldout_hash, name"
@@ -97,10 +98,20 @@ def _select(name, cols, order) -> str:
     return f"SELECT {', '.join(c for c, _ in cols)} FROM {name} ORDER BY {order}"
 
 
-def _ro_uri(path: str) -> str:
+def _ro_uri(path: str, immutable: bool = False) -> str:
+    """A read-only SQLite URI; ``immutable``: no locks, no ``-wal``/``-shm`` files created
+    (for looking at a file that may not be ours; committed WAL content is not seen)."""
     from urllib.parse import quote
 
-    return f"file:{quote(os.path.abspath(path))}?mode=ro"
+    return f"file:{quote(os.path.abspath(path))}?mode=ro" + ("&immutable=1" if immutable
+                                                             else "")
+
+
+def _wal_pending(path: str) -> bool:
+    try:
+        return os.path.getsize(path + "-wal") > 0
+    except OSError:
+        return False
 
 
 def _damaged(path: str, what: str) -> StoreError:
@@ -111,8 +122,9 @@ def _damaged(path: str, what: str) -> StoreError:
 
 
 def inspect(path: str, check: bool = True) -> str:
-    """``"new"`` (no file, or an empty one) or ``"ours"`` (a store of this schema version),
-    read through a read-only connection; StoreError for anything else (a directory, a file
+    """``"new"`` (no file, or an empty one), ``"ours"`` (a store of this schema version) or
+    ``"upgrade"`` (one written before the marker or a table existed), read through a
+    read-only connection; StoreError for anything else (a directory, a file
     that is not SQLite, a damaged file (``check``: SQLite's ``quick_check``), another
     program's database, another schema version). Nothing is written."""
     if os.path.isdir(path):
@@ -128,8 +140,8 @@ def inspect(path: str, check: bool = True) -> str:
     if head != SQLITE_MAGIC:
         raise StoreError(f"store {path!r} is not an SQLite file (it does not start with "
                          f"{SQLITE_MAGIC!r}); it was not changed: give another --store path")
-    try:
-        con = sqlite3.connect(_ro_uri(path), uri=True)
+    try:   # immutable unless a WAL holds commits the main file does not have yet
+        con = sqlite3.connect(_ro_uri(path, immutable=not _wal_pending(path)), uri=True)
     except sqlite3.Error as exc:
         raise StoreError(f"store {path!r} cannot be opened as SQLite ({exc}); it was not "
                          f"changed") from None
@@ -163,7 +175,12 @@ def _inspect_db(path: str, con: sqlite3.Connection, check: bool) -> str:
                          f"writes only version {SCHEMA_VERSION}"
                          + ("; upgrade quad-att-env to use it" if newer else "")
                          + "; it was not changed (or use another --store)")
-    return "ours"
+    return "ours" if app == APPLICATION_ID and set(TABLES) <= tables else "upgrade"
+
+
+def _can_write(path: str) -> bool:
+    parent = os.path.dirname(os.path.abspath(path))
+    return os.access(path, os.W_OK) and os.access(parent, os.W_OK | os.X_OK)
 
 
 def _writable(path: str) -> None:
@@ -225,8 +242,16 @@ class Store:
             if state == "new":
                 raise StoreError(f"store {self.path!r} does not exist (or is empty): nothing to "
                                  f"read; run without --report-only first")
-            self._db = sqlite3.connect(_ro_uri(self.path), uri=True, timeout=30,
-                                       isolation_level=None)
+            # a writable file: a plain connection (it tidies the WAL up at close); else, as
+            # nothing can write it, immutable (no -shm to create beside it)
+            try:
+                self._db = (sqlite3.connect(self.path, timeout=30, isolation_level=None)
+                            if _can_write(self.path) else
+                            sqlite3.connect(_ro_uri(self.path, not _wal_pending(self.path)),
+                                            uri=True, timeout=30, isolation_level=None))
+            except sqlite3.Error as exc:
+                raise StoreError(f"store {self.path!r} cannot be opened for reading ({exc})"
+                                 ) from None
             return
         _writable(self.path)
         try:
@@ -235,6 +260,8 @@ class Store:
             self._db.execute("PRAGMA synchronous=FULL")
         except sqlite3.Error as exc:
             raise write_error(self.path, exc) from None
+        if state == "ours":
+            return                      # nothing to create: opening writes nothing
         with self.transaction():
             self._db.execute(f"PRAGMA application_id={APPLICATION_ID}")
             self._db.execute("CREATE TABLE IF NOT EXISTS schema (version INTEGER)")
@@ -462,6 +489,9 @@ class _Txn:
         self.store, self.db = store, store._db
 
     def __enter__(self):
+        if self.store.readonly:
+            raise StoreError(f"store {self.store.path!r} was opened read-only: nothing can "
+                             f"be written")
         self.store._check_claim()
         try:
             self.db.execute("BEGIN IMMEDIATE")

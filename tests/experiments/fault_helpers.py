@@ -94,6 +94,26 @@ for _name, _cls in (("fault-kill", KillsItsWorker), ("fault-hang", Hangs),
         optimizers.register(_name, _cls, description="a fault test's misbehaving plug-in")
 
 
+def small_plan(*opts, runs: int = 2, budget: int = 30):
+    """The quick plan's paper-step (2 s horizon) with ``opts`` (default random + fault-slow)."""
+    from experiments import leaderboard as L
+
+    return L.build_plan("quick", tasks=["paper-step"], optimizers=list(opts) or
+                        ["random", "fault-slow"], runs=runs, budget=budget)
+
+
+def rows_of(db):
+    """A store's runs by cell id, without the columns that vary between identical reruns."""
+    from experiments.leaderboard import store
+
+    s = store.Store(db, readonly=True)
+    try:
+        return {r["cell_id"]: {k: v for k, v in r.items() if k not in store.VOLATILE}
+                for r in s.runs()}
+    finally:
+        s.close()
+
+
 # ------------------------------------------------------------------------------------------------
 # processes
 # ------------------------------------------------------------------------------------------------
@@ -167,7 +187,8 @@ class Cluster:
         log = open(os.path.join(self.tmp, f"{name}.log"), "w")
         self.logs.append(log)
         self.procs.append(subprocess.Popen([self.dask, *args], cwd=ROOT, env=self.env,
-                                           stdout=log, stderr=subprocess.STDOUT))
+                                           stdout=log, stderr=subprocess.STDOUT,
+                                           preexec_fn=_die_with_parent))
 
     @property
     def pids(self) -> list[int]:
@@ -179,7 +200,8 @@ class Cluster:
         return c
 
     def worker_pids(self, client) -> dict[str, int]:
-        return {a: w["pid"] for a, w in client.scheduler_info()["workers"].items()}
+        """``{address: pid}`` of the connected workers."""
+        return client.run(os.getpid)
 
     def descendants(self) -> list[int]:
         """Every live process under the ones started here (a nanny's worker)."""
@@ -228,11 +250,20 @@ class Cluster:
         return "\n".join(out)
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGKILL it when the test process dies (Linux), so not even
+    a SIGKILLed pytest leaves a cluster behind; the fixture stops it by pid otherwise."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+
+
 def _try_client(address):
     from dask.distributed import Client
 
     try:
-        return Client(address, timeout="2s")
+        return Client(address, timeout="2s", set_as_default=False)
     except (OSError, TimeoutError):
         return None
 

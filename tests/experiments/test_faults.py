@@ -13,35 +13,11 @@ import pytest
 
 from experiments import leaderboard as L
 from experiments.cli import main
-from experiments.leaderboard import engine, store
+from experiments.leaderboard import engine
 from tests.experiments import fault_helpers as F
 from tests.experiments.lb_helpers import table
 
 PRELOAD = [F.MODULE]
-# 2 tasks' worth of small cells: the quick plan's 2 s horizon, budget 30
-SMALL = dict(tasks=["paper-step"], runs=2, budget=30)
-
-
-def rows_of(db):
-    s = store.Store(db, readonly=True)
-    try:
-        return {r["cell_id"]: {k: v for k, v in r.items() if k not in store.VOLATILE}
-                for r in s.runs()}
-    finally:
-        s.close()
-
-
-def small_plan(*opts):
-    return L.build_plan("quick", optimizers=list(opts), **SMALL)
-
-
-@pytest.fixture(scope="module")
-def serial(tmp_path_factory):
-    """The serial store of random + fault-slow (fault-slow is random, slower in workers)."""
-    db = str(tmp_path_factory.mktemp("serial") / "serial.db")
-    res = L.run(small_plan("random", "fault-slow"), db)
-    assert (res.done, res.failed) == (4, 0)
-    return rows_of(db)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -98,7 +74,8 @@ def test_bad_limits_are_refused():
 # ------------------------------------------------------------------------------------------------
 # leaderboard cells
 # ------------------------------------------------------------------------------------------------
-def test_pool_worker_killed_mid_cell_the_plan_completes_equal_to_serial(serial, tmp_path):
+def test_pool_worker_killed_mid_cell_the_plan_completes_equal_to_serial(small_serial, tmp_path):
+    plan, serial = small_serial
     db = str(tmp_path / "killed.db")
     killed, lines = [], []
     with engine.Executor(2, preload=PRELOAD) as ex:
@@ -114,7 +91,7 @@ def test_pool_worker_killed_mid_cell_the_plan_completes_equal_to_serial(serial, 
         watcher = threading.Thread(target=killer, args=(stop,), daemon=True)
         watcher.start()
         try:
-            res = L.run(small_plan("random", "fault-slow"), db, ex, log=lines.append)
+            res = L.run(plan, db, ex, log=lines.append)
         finally:
             stop.set()
             watcher.join(10)
@@ -123,7 +100,7 @@ def test_pool_worker_killed_mid_cell_the_plan_completes_equal_to_serial(serial, 
         assert any("died (signal 9)" in e and "rerun (attempt 1 of 3)" in e for e in ex.events)
     assert any(line.startswith("executor: a worker died (signal 9)") for line in lines)
     assert (res.done, res.failed, res.ran) == (4, 0, 4)
-    assert rows_of(db) == serial
+    assert F.rows_of(db) == serial
     assert table(db, "SELECT COUNT(*), COUNT(DISTINCT cell_id) FROM runs") == [(4, 4)]
 
 
