@@ -11,6 +11,15 @@ are submitted and results come back: serially in this process, on a local proces
 Dask cluster (:func:`connect_dask`, :func:`check_cluster`). :func:`run_cells` yields results as
 cells finish, in any order; every result depends only on its cell, so serial, pool and Dask
 runs are bit-identical.
+
+Faults (docs/leaderboard.md, "Faults"): the pool is a small supervisor of spawned worker
+processes, one job each, so it knows which job a dead or killed worker was running
+(``concurrent.futures``' pool breaks as a whole, without saying which job or signal): a
+worker that dies is replaced and its job rerun, a job is given up after ``attempts`` deaths,
+one past its time limit has its worker killed, and each worker may run under an address-space
+limit. On Dask the scheduler retries (``allowed_failures``) and the coordinator times jobs from
+what the scheduler reports executing. A job given up on becomes a :class:`Fault`; for a cell,
+a ``failed`` result naming it (:func:`failed_cell`).
 """
 from __future__ import annotations
 
@@ -222,7 +231,11 @@ class _Pool:
             p.start()
             child.close()
             self.procs[i], self.conns[i] = p, parent
-        self.conns[i].send((fn, job))
+        try:
+            self.conns[i].send((fn, job))
+        except OSError:                          # it died idle, just now: a fresh one
+            self.kill(i)
+            self.send(i, fn, job)
 
     def pids(self) -> list[int]:
         return [p.pid for p in self.procs if p is not None and p.is_alive()]
@@ -318,6 +331,7 @@ class Executor:
             if client is not None or workers == 1:
                 raise ValueError(f"a per-job memory limit ({memory_mb} MiB) needs a local pool "
                                  f"(workers >= 2); on Dask set the workers' --memory-limit")
+        import_modules(preload)
         self.workers, self.client, self.attempts = workers, client, attempts
         self.memory_mb, self.preload = memory_mb, tuple(preload)
         self._cluster = local_cluster
@@ -325,7 +339,6 @@ class Executor:
         self._busy: dict = {}               # pool slot -> (job, start, limit) while mapping
         self.events: list[str] = []         # what the executor did about faults, in order
         self._allowed_failures = None       # the scheduler's value before ours (restored)
-        import_modules(self.preload)
         if client is not None:
             self._allowed_failures = client.run_on_scheduler(_set_allowed_failures,
                                                              n=attempts - 1)
@@ -335,9 +348,18 @@ class Executor:
              timeout: float = 3.0, **kw) -> "Executor":
         """On the scheduler at ``address`` (checked: reachable, same version), or on a local
         Dask cluster of ``local`` worker processes; ValueError if that cannot be done."""
+        if kw.get("memory_mb") is not None:
+            raise ValueError(f"a per-job memory limit ({kw['memory_mb']} MiB) needs a local "
+                             f"pool; on Dask set the workers' --memory-limit")
+        import_modules(kw.get("preload", ()))
         client = connect_dask(address, local, timeout)
         n = local if local is not None else max(1, len(client.scheduler_info()["workers"]))
-        return cls(n, client, local_cluster=client.cluster if local is not None else None, **kw)
+        try:
+            return cls(n, client, local_cluster=client.cluster if local is not None else None,
+                       **kw)
+        except Exception:
+            client.close()
+            raise
 
     @property
     def kind(self) -> str:

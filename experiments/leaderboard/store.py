@@ -7,6 +7,14 @@ of episodes of ``quadatt paper``'s Cases 2 and 3, keyed by their content hash). 
 coordinator writes each run as soon as it ends, in ONE transaction (WAL journal), so a SIGKILL
 at any moment leaves either the whole row or nothing, and a rerun (which skips ``done`` cells)
 stores each cell exactly once. Lists (seeds, histories, gains, payloads) are stored as JSON text.
+
+Faults (docs/leaderboard.md, "Faults"): a file is inspected read-only (immutable: no journal
+files appear beside it) before anything is written - a store carries ``PRAGMA application_id``
+:data:`APPLICATION_ID`; another program's SQLite file, a file that is not SQLite, a damaged
+file (``quick_check``), another schema version or a read-only place is refused with a
+:class:`StoreError` naming the file and what to do. An SQLite error in a write (a full disk)
+rolls the transaction back and becomes a StoreError. One coordinator writes runs at a time
+(:meth:`Store.claim`: ``PATH.lock``, an ``flock`` the kernel drops when its holder dies).
 """
 from __future__ import annotations
 
@@ -128,7 +136,8 @@ def inspect(path: str, check: bool = True) -> str:
     that is not SQLite, a damaged file (``check``: SQLite's ``quick_check``), another
     program's database, another schema version). Nothing is written."""
     if os.path.isdir(path):
-        raise StoreError(f"store {path!r} is a directory; give a file path")
+        raise StoreError(f"store {path!r} cannot be opened: it is a directory; give a file "
+                         f"path")
     if not os.path.exists(path) or os.path.getsize(path) == 0:
         return "new"
     try:
@@ -160,9 +169,12 @@ def _inspect_db(path: str, con: sqlite3.Connection, check: bool) -> str:
             raise _damaged(path, "SQLite quick_check: " + "; ".join(qc[:3]))
     tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     app = con.execute("PRAGMA application_id").fetchone()[0]
-    if app != APPLICATION_ID and not (app == 0 and {"schema", "runs"} <= tables):
-        if not tables and app == 0:
-            return "new"
+    if not tables and app == 0:
+        return "new"
+    # a store written before the marker: its ``schema (version INTEGER)`` table
+    legacy = app == 0 and "schema" in tables and [c[1] for c in con.execute(
+        "PRAGMA table_info(schema)")] == ["version"]
+    if app != APPLICATION_ID and not legacy:
         raise StoreError(f"{path!r} is an SQLite database of another program (tables "
                          f"{sorted(tables)}, application_id {app}), not a leaderboard store; "
                          f"it was not changed: give another --store path")

@@ -143,6 +143,25 @@ def alive(pid: int) -> bool:
         return False
 
 
+def spawned_children() -> list[int]:
+    """Live children of this process that are multiprocessing spawn workers (a pool's)."""
+    me = os.getpid()
+    try:
+        kids = [int(k) for t in os.listdir(f"/proc/{me}/task")
+                for k in open(f"/proc/{me}/task/{t}/children").read().split()]
+    except OSError:
+        return []
+    out = []
+    for k in kids:
+        try:
+            cmd = open(f"/proc/{k}/cmdline", "rb").read()
+        except OSError:
+            continue
+        if b"spawn_main" in cmd and alive(k):
+            out.append(k)
+    return out
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -20,6 +20,14 @@ from tests.experiments.lb_helpers import table
 PRELOAD = [F.MODULE]
 
 
+@pytest.fixture(autouse=True)
+def no_worker_left():
+    """Every pool worker a test starts is gone when it ends (checked by pid)."""
+    assert F.spawned_children() == [], "a pool worker of an earlier test is alive"
+    yield
+    F.wait_for(lambda: F.spawned_children() == [], 30, "the pool workers to end")
+
+
 # ------------------------------------------------------------------------------------------------
 # the executor alone (plain jobs: no kernel)
 # ------------------------------------------------------------------------------------------------

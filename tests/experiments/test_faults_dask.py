@@ -108,3 +108,22 @@ def test_a_hanging_cell_on_dask_times_out_and_the_plan_completes(dask_cluster, t
 
 def _allowed_failures(dask_scheduler=None):
     return dask_scheduler.allowed_failures
+
+
+def test_a_cell_that_kills_every_dask_worker_is_stored_failed_after_allowed_failures(
+        dask_cluster, tmp_path):
+    cluster = dask_cluster(workers=2, nanny=True)       # nannies restart the killed workers
+    with cluster.client(2, START_S) as c:
+        default = c.run_on_scheduler(_allowed_failures)
+    db = str(tmp_path / "kw.db")
+    plan = F.small_plan("random", "fault-kill", runs=1, budget=20)
+    with engine.Executor.dask(cluster.address, preload=[F.MODULE], attempts=2) as ex:
+        assert ex.client.run_on_scheduler(_allowed_failures) == 1
+        res = L.run(plan, db, ex)
+    with cluster.client(1, START_S) as c:                # ours was restored at close
+        assert c.run_on_scheduler(_allowed_failures) == default
+    assert (res.done, res.failed, res.missing) == (1, 1, 0)
+    rows = dict(table(db, "SELECT optimizer, status || ': ' || COALESCE(error, '') FROM runs"))
+    assert rows == {"random": "done: ", "fault-kill": "failed: worker died (Dask KilledWorker) "
+                                                     "2 times running this cell"}
+    assert cluster.stop() == []
