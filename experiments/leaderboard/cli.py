@@ -135,7 +135,7 @@ def _store_op(args, say) -> int:
     import os
 
     from .pipeline import check_store
-    from .store import Store, using
+    from .store import Store
 
     if args.check_store:
         problems, n = check_store(args.store)
@@ -145,14 +145,13 @@ def _store_op(args, say) -> int:
                                                  else "integrity ok, every run consistent"))
         return 1 if problems else 0
     if args.backup:
-        with using(Store(args.store, readonly=True)) as st:
+        with Store(args.store, readonly=True) as st:
             st.backup(args.backup)
         say(f"store {args.store} copied to {args.backup}")
         return 0
     if os.path.exists(args.store) and os.path.samefile(args.merge, args.store):
         raise ValueError(f"--merge {args.merge!r} is the --store itself")
-    with using(Store(args.merge, readonly=True)) as other, using(Store(args.store)) as st, \
-            st.claim(say):
+    with Store(args.merge, readonly=True) as other, Store(args.store) as st, st.claim(say):
         got = st.merge_from(other)
     say(f"merged {args.merge} into {args.store}: {got['runs']} runs, {got['refs']} references, "
         f"{got['policies']} policies, {got['blocks']} paper blocks")

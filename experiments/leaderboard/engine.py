@@ -358,7 +358,10 @@ class Executor:
             return cls(n, client, local_cluster=client.cluster if local is not None else None,
                        **kw)
         except Exception:
+            cluster = client.cluster if local is not None else None
             client.close()
+            if cluster is not None:
+                cluster.close()
             raise
 
     @property

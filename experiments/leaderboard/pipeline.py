@@ -193,7 +193,7 @@ def check_store(path: str) -> tuple[list[str], int]:
     seeds and version; a ``done`` run complete (costs finite, evaluations = budget, its
     history ending at the final cost, its held-out curve at the held-out cost). StoreError if
     the file is not a store (not SQLite, another program's, another schema version)."""
-    with using(Store(path, readonly=True, quick_check=False)) as st:
+    with Store(path, readonly=True, quick_check=False) as st:
         problems = [f"SQLite integrity_check: {r}" for r in st.integrity() if r != "ok"]
         if problems:
             return problems, 0

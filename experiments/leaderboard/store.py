@@ -317,6 +317,13 @@ class Store:
     def transaction(self) -> _Txn:
         return _Txn(self)
 
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+
     def close(self) -> None:
         if self._lock is not None:
             self._lock.release()
