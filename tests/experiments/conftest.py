@@ -13,11 +13,32 @@ def small_serial(tmp_path_factory):
     of budget 30, run serially here; rows by cell id without the volatile columns."""
     from experiments import leaderboard as L
 
-    plan = F.small_plan()
-    db = str(tmp_path_factory.mktemp("serial") / "serial.db")
-    res = L.run(plan, db)
+    with F.plugins():
+        plan = F.small_plan()
+        db = str(tmp_path_factory.mktemp("serial") / "serial.db")
+        res = L.run(plan, db)
     assert (res.done, res.failed) == (4, 0)
     return plan, F.rows_of(db)
+
+
+@pytest.fixture
+def plugins():
+    """The misbehaving plug-ins registered here for one test (gone after it)."""
+    with F.plugins():
+        yield
+
+
+@pytest.fixture(autouse=True)
+def no_plugin_left():
+    """No test of this folder leaves the fault plug-ins registered (a ``--preload`` run
+    outside :func:`plugins` would): the optimizer tests run every registered name."""
+    yield
+    from optimizers import registry
+
+    left = [n for n in F.PLUGINS if n in registry._REGISTRY]
+    for n in left:
+        registry._REGISTRY.pop(n)
+    assert not left, f"plug-ins {left} were left registered"
 
 
 @pytest.fixture

@@ -1,14 +1,14 @@
-"""Plug-in optimizers that misbehave in a worker process, and the processes of a real Dask
-cluster, for the fault tests (``tests/experiments/test_faults*.py``).
+"""Helpers of the fault tests (``tests/experiments/test_faults*.py``): the misbehaving plug-ins
+of :mod:`tests.experiments.fault_plugins`, registered only inside :func:`plugins`, store
+readers, and the processes of a real Dask cluster.
 
-Imported by the tests and, through ``Executor(preload=[...])`` / ``--preload``, by every
-worker: importing it registers ``fault-kill`` (SIGKILLs its own worker at its first ask),
+Workers import ``fault_plugins`` through ``Executor(preload=[...])`` / ``--preload``; importing
+it registers ``fault-kill`` (SIGKILLs its own worker at its first ask),
 ``fault-hang`` (never returns from its first ask), ``fault-alloc`` (allocates 16 GiB at its
 first ask, only under a memory limit), ``fault-slow`` (``random`` whose first ask sleeps 3 s)
-and ``fault-hang-here`` (hangs in any process: for the serial time limit). The
-first three misbehave only in a worker process (a pool worker, a Dask worker): the
-coordinator's time model probes every optimizer of a plan in its own process, where they
-behave as ``random``.
+and ``fault-hang-here`` (hangs in any process: for the serial time limit). All but the last
+misbehave only in a worker process (a pool worker, a Dask worker): the coordinator's time
+model probes every optimizer of a plan in its own process, where they behave as ``random``.
 """
 from __future__ import annotations
 
@@ -20,78 +20,29 @@ import socket
 import subprocess
 import sys
 import time
-
-import numpy as np
-
-import optimizers
-from optimizers.baselines import RandomSearch
+from contextlib import contextmanager
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-MODULE = "tests.experiments.fault_helpers"
+MODULE = "tests.experiments.fault_plugins"      # what workers import (--preload)
+PLUGINS = ("fault-kill", "fault-hang", "fault-hang-here", "fault-alloc", "fault-slow")
 
 
-def in_worker() -> bool:
-    import multiprocessing as mp
+@contextmanager
+def plugins():
+    """The misbehaving plug-ins registered in this process for the ``with`` block, then
+    unregistered again (the optimizer tests iterate over every registered name: ``fault-hang``
+    would hang them); a CLI run with ``--preload`` inside the block imports nothing new."""
+    import importlib
 
-    if mp.parent_process() is not None:
-        return True
+    from optimizers import registry
+
+    importlib.import_module(MODULE)
     try:
-        from distributed import get_worker
-
-        get_worker()
-        return True
-    except (ImportError, ValueError):
-        return False
-
-
-class KillsItsWorker(RandomSearch):
-    def _ask(self):
-        if in_worker():
-            os.kill(os.getpid(), signal.SIGKILL)
-        return super()._ask()
-
-
-class Hangs(RandomSearch):
-    everywhere = False
-
-    def _ask(self):
-        while self.everywhere or in_worker():
-            time.sleep(0.05)
-        return super()._ask()
-
-
-class HangsHere(Hangs):
-    everywhere = True
-
-
-class Allocates(RandomSearch):
-    def _ask(self):
-        if in_worker():
-            import resource
-
-            if resource.getrlimit(resource.RLIMIT_AS)[0] == resource.RLIM_INFINITY:
-                raise RuntimeError("fault-alloc runs only under a memory limit (it would take "
-                                   "16 GiB of a shared machine)")
-            hog = np.ones(2 ** 31)          # 16 GiB, touched
-            hog[-1] = 0.0
-        return super()._ask()
-
-
-class Slow(RandomSearch):
-    """``random``, but its first ask in a worker sleeps 3 s (a cell surely running when a
-    test kills its worker)."""
-
-    def _ask(self):
-        if in_worker() and self.n_evals == 0:
-            time.sleep(3.0)
-        return super()._ask()
-
-
-for _name, _cls in (("fault-kill", KillsItsWorker), ("fault-hang", Hangs),
-                    ("fault-hang-here", HangsHere), ("fault-alloc", Allocates),
-                    ("fault-slow", Slow)):
-    if _name not in optimizers.available():
-        optimizers.register(_name, _cls, description="a fault test's misbehaving plug-in")
+        yield
+    finally:
+        for name in PLUGINS:
+            registry._REGISTRY.pop(name, None)
+        sys.modules.pop(MODULE, None)
 
 
 def small_plan(*opts, runs: int = 2, budget: int = 30):

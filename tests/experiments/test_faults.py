@@ -18,6 +18,7 @@ from tests.experiments import fault_helpers as F
 from tests.experiments.lb_helpers import table
 
 PRELOAD = [F.MODULE]
+pytestmark = pytest.mark.usefixtures("plugins")
 
 
 @pytest.fixture(autouse=True)

@@ -19,6 +19,7 @@ from tests.experiments.lb_helpers import table
 
 pytest.importorskip("dask.distributed")
 
+pytestmark = pytest.mark.usefixtures("plugins")
 START_S = 300   # a cold scheduler and workers on a loaded 2-core machine
 
 
