@@ -204,34 +204,42 @@ class Reference:
                 for c in range(3):
                     for j in range(9):
                         integ[c][j] += dt * q1[c][j]
-            t_end = (k + 1) * dt
-            finite = all(math.isfinite(v) for v in state[0] + state[1] + sum(state[2], []))
-            if (not finite or any(abs(a) > ANGLE_MAX for a in state[0])
-                    or any(abs(w) > RATE_MAX for w in state[1])
-                    or any(abs(v) >= 1e200 for v in sum(state[2], []))):
-                return {"diverged": True, "lost": False, "t_div": t_end,
-                        "cost": self.failure_cost(t_end, None)}
-            if self.lost_control(state, self.ref[k][2]):
-                return {"diverged": False, "lost": True, "t_div": t_end,
-                        "cost": self.failure_cost(t_end, [integ[c][0] for c in range(3)])}
+            failed = self._failure(state, k, integ)
+            if failed is not None:
+                return failed
         if cfg.control == "sampled" and n % hold == 0:
             held = [self.control(c, state[2][c], self.ref[n - 1][2][c]) for c in range(3)]
         _, _, uN, fN = self.derivative(state, n * dt, n - 1, 2, held)
         sample(n - 1, 2, state, uN)
         trace.append((n * dt, state, uN, fN))
-        T = cfg.horizon
-        out = {"diverged": False, "lost": False, "t_div": None, "channels": []}
-        for c in range(3):
-            itse, ise, ie, iae, sf, sfh, sff, sfhfh, sffh = integ[c]
-            mf, mh = sf / T, sfh / T
-            den = math.sqrt(max(sff / T - mf * mf, 0) * max(sfhfh / T - mh * mh, 0))
-            out["channels"].append({
-                "itse": itse, "rmse": math.sqrt(ise / T), "me": me[c], "mean_e": ie / T,
+        return {"diverged": False, "lost": False, "t_div": None,
+                "channels": [self._channel_metrics(integ[c], me[c], maxu[c], tv[c])
+                             for c in range(3)],
+                "trace": trace}
+
+    def _failure(self, state, k, integ):
+        """The status after step k (one rule with the kernel's): None while the run goes on."""
+        t_end = (k + 1) * self.c.dt
+        finite = all(math.isfinite(v) for v in state[0] + state[1] + sum(state[2], []))
+        if (not finite or any(abs(a) > ANGLE_MAX for a in state[0])
+                or any(abs(w) > RATE_MAX for w in state[1])
+                or any(abs(v) >= 1e200 for v in sum(state[2], []))):
+            return {"diverged": True, "lost": False, "t_div": t_end,
+                    "cost": self.failure_cost(t_end, None)}
+        if self.lost_control(state, self.ref[k][2]):
+            return {"diverged": False, "lost": True, "t_div": t_end,
+                    "cost": self.failure_cost(t_end, [integ[c][0] for c in range(3)])}
+        return None
+
+    def _channel_metrics(self, integ, me, maxu, tv):
+        """One channel's metrics from its integrals over the horizon T."""
+        T = self.c.horizon
+        itse, ise, ie, iae, sf, sfh, sff, sfhfh, sffh = integ
+        mf, mh = sf / T, sfh / T
+        den = math.sqrt(max(sff / T - mf * mf, 0) * max(sfhfh / T - mh * mh, 0))
+        return {"itse": itse, "rmse": math.sqrt(ise / T), "me": me, "mean_e": ie / T,
                 "mae": iae / T, "robustness": 100 * (sffh / T - mf * mh) / den if den else math.nan,
-                "max_abs_u": maxu[c], "tv_u": tv[c],
-            })
-        out["trace"] = trace
-        return out
+                "max_abs_u": maxu, "tv_u": tv}
 
 
 def _combine(d1, d2, d3, d4):

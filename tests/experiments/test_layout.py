@@ -20,7 +20,7 @@ MAX_LINES = 60
 #: rule -> files allowed to break it until their rewrite lands (being split, see branch report)
 PENDING = {
     "sql": set(),
-    "length": {"experiments/bench/kernel.py"},
+    "length": set(),
 }
 
 
