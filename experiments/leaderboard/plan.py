@@ -48,21 +48,28 @@ class PlanConfig:
     excluded: tuple[tuple[str, str], ...] = ()   # (task or optimizer, why it is not here)
 
 
-#: The default plan's optimizers: every registered one except those in DEFAULT_EXCLUDED.
-DEFAULT_OPTIMIZERS = ("foa", "afoa", "foa-direct", "afoa-direct", "afoa-scaled",
-                      "afoa-direct-scaled", "foa-direct-shrink", "iga", "random", "sobol",
-                      "cmaes", "cmaes-ipop", "de", "one-plus-one-es", "nelder-mead",
-                      "ng:NGOpt", "ng:TwoPointsDE", "ng:PSO", "optuna:tpe")
-_FULL_ONLY = "in the full plan: the default plan holds Case 1 as printed in ~30 min on 2 cores"
+#: The default plan's optimizers: one per family (the paper's three, the scale-free AFOA
+#: reading, the two non-adaptive baselines, four classic black-box methods, the Nevergrad and
+#: Optuna peers); every other registered one is in DEFAULT_EXCLUDED with its reason.
+DEFAULT_OPTIMIZERS = ("foa", "afoa", "afoa-scaled", "iga", "random", "sobol", "cmaes", "de",
+                      "one-plus-one-es", "nelder-mead", "ng:NGOpt", "optuna:tpe")
+DEFAULT_TASKS = ("paper-step", "paper-step-limited")
+_FULL = "in the full plan"
+_ABLATION = ("an FOA-grid ablation variant: it runs in the paper report's Case 1 and " + _FULL)
 _SB3 = ("an SB3 baseline: one gradient update per asked batch makes its run 2-3x the others' "
-        "(docs/leaderboard.md)")
+        "(docs/leaderboard.md); " + _FULL)
 DEFAULT_EXCLUDED = (
-    ("paper-cosine", _FULL_ONLY),
-    ("paper-step-limited", _FULL_ONLY),
-    ("robust", _FULL_ONLY + "; 4 episodes per evaluation"),
+    ("paper-cosine", "Case 2's reference signal; " + _FULL),
+    ("robust", "4 episodes per evaluation: with both step tasks it takes the plan past 30 min on "
+               "2 cores (docs/leaderboard.md); " + _FULL),
+    ("foa-direct", _ABLATION), ("afoa-direct", _ABLATION), ("afoa-direct-scaled", _ABLATION),
+    ("foa-direct-shrink", _ABLATION),
+    ("cmaes-ipop", "a restart variant of cmaes, which represents the family; " + _FULL),
+    ("ng:TwoPointsDE", "Nevergrad's DE (de represents the family); " + _FULL),
+    ("ng:PSO", "one Nevergrad peer (ng:NGOpt, its default) represents the library; " + _FULL),
     ("ppo", _SB3), ("sac", _SB3), ("td3", _SB3),
     ("optuna:gp", "refits a Gaussian process at every ask: its run takes 1.5x the median run "
-                  "or more"),
+                  "or more; " + _FULL),
 )
 
 PLANS = {
@@ -70,14 +77,15 @@ PLANS = {
                         runs=3, budget=60, horizon=2.0, time_target_s=60.0,
                         label="QUICK plan (smoke test): 2 s horizons, budget 60, 3 runs, "
                               "4 optimizers; not comparable to the default plan"),
-    "default": PlanConfig("default", ("paper-step",), DEFAULT_OPTIMIZERS, runs=10, budget=2000,
+    "default": PlanConfig("default", DEFAULT_TASKS, DEFAULT_OPTIMIZERS, runs=15, budget=2000,
                           horizon=None, time_target_s=1800.0,
-                          label="default plan: 10 s horizons (as printed), budget 2000 "
-                                "evaluations (G_s 20 x T_max 100), 10 paired runs",
+                          label="default plan: Case 1's step with and without torque limits, "
+                                "10 s horizons, budget 2000 evaluations (G_s 20 x T_max 100), "
+                                "15 paired runs",
                           excluded=DEFAULT_EXCLUDED),
-    "full": PlanConfig("full", None, None, runs=10, budget=2000, horizon=None, time_target_s=None,
+    "full": PlanConfig("full", None, None, runs=15, budget=2000, horizon=None, time_target_s=None,
                        label="full plan: every task and every installed optimizer, budget 2000, "
-                             "10 paired runs"),
+                             "15 paired runs"),
 }
 
 
