@@ -23,6 +23,10 @@ from optimizers import RNGSandbox
 
 from . import tasks as T
 
+#: the env's action modes an agent may use (``residual``: on the tuned base gains of
+#: ``quad_att_env.tuned``, which the row's paired test compares the policy with)
+MODES = ("gains", "torque", "residual")
+
 
 def resolve_agent(spec: str):
     """('sb3', class) or ('object', obj) for an agent spec; ValueError if it cannot be imported."""
@@ -115,30 +119,77 @@ def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):
     return TrainingEnv()
 
 
-def heldout_cost(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> tuple[float, int]:
-    """(cost, episodes) of the agent's deterministic policy on the task's held-out bank."""
-    from quad_att_env.metrics import PENALTY
+def heldout_episodes(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> dict:
+    """The agent's deterministic policy on every held-out episode of the task (rows: inertia
+    variants, columns: the bank's gust seeds): ``cost``, ``t_end``, ``lost``, ``diverged``
+    (K, G) and ``peak_torque`` (K, G, 3; max |u| of the applied torque per channel [N m])."""
+    from quad_att_env.params import CHANNELS
 
     held = T.heldout_scenarios(spec, plan_seed)
     obj = T.Objective(spec, held)
-    per_variant = []
-    for task in obj.tasks:
+    shape = (len(obj.tasks), len(held.gusts))
+    out = {k: np.zeros(shape) for k in ("cost", "t_end")}
+    out |= {k: np.zeros(shape, dtype=bool) for k in ("lost", "diverged")}
+    out["peak_torque"] = np.zeros(shape + (3,))
+    for v, task in enumerate(obj.tasks):
         env = _make_env(task, mode)
-        costs, t_end, diverged = [], [], False
-        for g in held.gusts:
+        for j, g in enumerate(held.gusts):
             obs, _ = env.reset(seed=0, options={"gust_seed": g})
             done = False
             while not done:
                 obs, _, term, trunc, info = env.step(act(agent, obs))
                 done = term or trunc
-            costs.append(info["episode_cost"])
-            t_end.append(info["t_end"])
-            diverged |= bool(info["diverged"])
+            out["cost"][v, j], out["t_end"][v, j] = info["episode_cost"], info["t_end"]
+            out["lost"][v, j], out["diverged"][v, j] = info["lost_control"], info["diverged"]
+            out["peak_torque"][v, j] = [info["metrics"][c]["max_abs_u"] for c in CHANNELS]
         env.close()
-        # as Task.evaluate: the bank mean, or the penalty on the mean time to divergence
-        per_variant.append(PENALTY * (2.0 - np.mean(t_end) / task.horizon) if diverged
-                           else float(np.mean(costs)))
-    return float(T.combine(np.array(per_variant)[:, None], PENALTY)[0]), held.n_episodes
+    out["horizon"] = obj.tasks[0].horizon
+    return out
+
+
+def combined_cost(ep: dict) -> float:
+    """The held-out cost of :func:`heldout_episodes`' results, combined exactly as
+    :meth:`quad_att_env.Task.evaluate` (per variant: the bank mean, or the penalty on the mean
+    time to divergence) and :func:`.tasks.combine` (over variants) combine them."""
+    from quad_att_env.metrics import PENALTY
+
+    per_variant = [PENALTY * (2.0 - np.mean(t) / ep["horizon"]) if d.any() else float(np.mean(c))
+                   for c, t, d in zip(ep["cost"], ep["t_end"], ep["diverged"], strict=True)]
+    return float(T.combine(np.array(per_variant)[:, None], PENALTY)[0])
+
+
+def heldout_cost(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> tuple[float, int]:
+    """(cost, episodes) of the agent's deterministic policy on the task's held-out bank."""
+    ep = heldout_episodes(agent, spec, plan_seed, mode)
+    return combined_cost(ep), int(ep["cost"].size)
+
+
+def zero_residual(obs):
+    """The residual mode's base controller as an agent: no correction."""
+    return np.zeros(3, dtype=np.float32)
+
+
+def episode_summary(ep: dict, base: dict | None = None) -> dict:
+    """Distribution columns of a policy row over its held-out episodes: median and IQR of the
+    episode cost, the lost-control share, the peak torque per channel (max over episodes) and,
+    given the base controller's episodes (``base``, same bank), the paired two-sided Wilcoxon
+    signed-rank test of the policy against it (``scipy.stats.wilcoxon``; None when every
+    episode ties) and the episodes the policy wins."""
+    from scipy import stats
+
+    c = ep["cost"].ravel()
+    q25, q50, q75 = np.percentile(c, [25, 50, 75])
+    row = {"heldout_median": float(q50), "heldout_q25": float(q25), "heldout_q75": float(q75),
+           "lost_share": float(ep["lost"].mean()),
+           "peak_torque": ep["peak_torque"].max(axis=(0, 1)).tolist()}
+    if base is not None:
+        b = base["cost"].ravel()
+        row |= {"base_heldout_cost": combined_cost(base),
+                "base_heldout_median": float(np.median(b)),
+                "base_lost_share": float(base["lost"].mean()),
+                "wilcoxon_p": None if np.array_equal(c, b) else float(stats.wilcoxon(c, b).pvalue),
+                "wins": int(np.sum(c < b))}
+    return row
 
 
 def train_or_load(kind, obj, spec, mode, timesteps, seed, plan_seed, load=None):
@@ -178,9 +229,12 @@ def evaluate_agent(store, agent: str, task: str = "paper-step", mode: str = "gai
                                                  plan_seed, load)
             if save:
                 model.save(save)
-            cost, n_held = heldout_cost(model, spec, plan_seed, mode)
-            row.update(train_episodes=n_ep, train_steps=n_steps, heldout_cost=cost,
-                       heldout_episodes=n_held, status="done", error=None)
+            ep = heldout_episodes(model, spec, plan_seed, mode)
+            base = (heldout_episodes(zero_residual, spec, plan_seed, mode)
+                    if mode == "residual" else None)
+            row.update(train_episodes=n_ep, train_steps=n_steps, heldout_cost=combined_cost(ep),
+                       heldout_episodes=int(ep["cost"].size), status="done", error=None,
+                       **episode_summary(ep, base))
         except Exception as exc:  # stored as failed, like a leaderboard run
             row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
         row["ended"] = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
@@ -198,8 +252,8 @@ def _check(agent, task, mode, timesteps, plan, load, save):
     spec = T.get_spec(task)
     if plan not in PLANS:
         raise ValueError(f"unknown plan {plan!r}; allowed: {list(PLANS)}")
-    if mode not in ("gains", "torque"):
-        raise ValueError(f"mode must be 'gains' or 'torque', got {mode!r}")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
     if isinstance(timesteps, bool) or not isinstance(timesteps, int) or timesteps < 1:
         raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
     if load and not os.path.isfile(load):
