@@ -94,6 +94,32 @@ def test_sb3_checker_passes_without_warnings(mode):
     assert [str(w.message) for w in caught] == []
 
 
+FRESH_MAKE = """
+import gymnasium as gym
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import quad_att_env
+
+for mode in ("gains", "torque", "residual"):
+    env = gym.make("QuadAttitude-v0", action_mode=mode)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    check_env(env.unwrapped)
+    sb3_check_env(env.unwrapped, warn=True)
+print("ok")
+"""
+
+
+@pytest.mark.rl
+def test_fresh_interpreter_with_warnings_as_errors():
+    """``python -W error``: importing the package, gym.make in every action mode, a step and
+    both env checkers raise no warning (import-time ones included) and print nothing."""
+    r = subprocess.run([sys.executable, "-W", "error", "-c", FRESH_MAKE], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert (r.returncode, r.stdout, r.stderr) == (0, "ok\n", "")
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_gym_make_is_silent_in_every_mode(mode, capsys):
     """No warning (Gymnasium's 'out of date' notice included) and no logger output from
