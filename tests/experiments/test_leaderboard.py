@@ -158,13 +158,16 @@ def test_default_plan_is_a_fixed_definition_whatever_the_machine(monkeypatch):
     import optimizers
 
     here = plan.build_plan("default", workers=2)
-    assert [t.name for t in here.tasks] == ["paper-step"]
-    assert (here.runs, here.budget, here.time_target_s) == (10, 2000, 1800.0)
-    assert len(plan.DEFAULT_OPTIMIZERS) == 19
+    assert [t.name for t in here.tasks] == ["paper-step", "paper-step-limited"]
+    assert (here.runs, here.budget, here.time_target_s) == (15, 2000, 1800.0)
+    assert plan.DEFAULT_OPTIMIZERS == ("foa", "afoa", "afoa-scaled", "iga", "random", "sobol",
+                                       "cmaes", "de", "one-plus-one-es", "nelder-mead",
+                                       "ng:NGOpt", "optuna:tpe")
     assert here.optimizers == [o for o in plan.DEFAULT_OPTIMIZERS if o in optimizers.available()]
     excluded = dict(e.split(": ", 1) for e in here.excluded)
-    assert set(excluded) >= {"paper-cosine", "paper-step-limited", "robust", "ppo", "sac", "td3",
-                             "optuna:gp"}
+    # every registered optimizer and task is either in the plan or excluded with its reason
+    assert set(excluded) | set(plan.DEFAULT_OPTIMIZERS) | set(plan.DEFAULT_TASKS) == (
+        set(optimizers.available()) | set(T.TASKS))
     assert all(len(why) > 20 for why in excluded.values())   # each with its reason
     assert not set(excluded) & (set(here.optimizers) | {t.name for t in here.tasks})
     # a machine 1000x slower: the same cells, only a warning that the target is exceeded
