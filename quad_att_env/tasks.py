@@ -76,15 +76,28 @@ class Task:
 
     def evaluate(self, gains, seeds=None, parallel: bool | None = None) -> np.ndarray:
         """Costs (B,) of gain vectors (B, d) (or one (d,)), averaged over the gust bank."""
+        seeds = self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
+        st = self.simulator.run_batch(*self.episodes(gains, seeds), parallel)
+        return self.costs(st.acc, st.status, len(seeds))
+
+    def episodes(self, gains, seeds=None) -> tuple[np.ndarray, list[int]]:
+        """The episodes :meth:`evaluate` runs: (gains (B S, d), seeds (B S)), every gain vector
+        with every seed of the bank (``seeds``, default the task's), gain-major. Any batch of
+        episodes of this configuration may run them in one ``simulator.run_batch`` call (each
+        episode's result depends only on its gains and seed); :meth:`costs` prices them."""
         g = self.simulator.layout.validate(gains)
         seeds = self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
-        b, s = g.shape[0], len(seeds)
-        st = self.simulator.run_batch(np.repeat(g, s, axis=0), list(seeds) * b, parallel)
-        c = self.simulator.cost(st.acc, st.status, self.weights).reshape(b, s)
+        return np.repeat(g, len(seeds), axis=0), list(seeds) * g.shape[0]
+
+    def costs(self, acc, status, n_seeds: int | None = None) -> np.ndarray:
+        """Costs (B,) from the accumulators and statuses of the B x ``n_seeds`` episodes of
+        :meth:`episodes`, in its order (``n_seeds`` default: the task's bank)."""
+        s = len(self.seeds) if n_seeds is None else int(n_seeds)
+        c = self.simulator.cost(acc, status, self.weights).reshape(-1, s)
         if self.config.failure == "bounded":
             return c.mean(axis=1)
-        div = (st.status == K.DIVERGED).reshape(b, s)
-        t_end = st.acc[:, K.A_TDIV].reshape(b, s)
+        div = (np.asarray(status) == K.DIVERGED).reshape(-1, s)
+        t_end = np.atleast_2d(acc)[:, K.A_TDIV].reshape(-1, s)
         pen = M.PENALTY * (2.0 - t_end.mean(axis=1) / self.horizon)
         return np.where(div.any(axis=1), pen, c.mean(axis=1))
 

@@ -58,65 +58,98 @@ def single_thread() -> None:
 def run_cell(cell: Cell) -> dict:
     """Run one cell; never raises (an exception becomes a ``failed`` result)."""
     t0 = time.perf_counter()
-    out = {"cell_id": cell.id, "started": _now(), "host": platform.node(),
-           "platform": platform.platform()}
+    out = cell_header(cell)
     try:
         out.update(_run(cell))
         out["status"], out["error"] = "done", None
-    except MemoryError as exc:  # the worker's memory limit (Executor(memory_mb=...))
-        out["status"] = "failed"
-        out["error"] = f"out of memory (MemoryError: {exc})\n{traceback.format_exc(limit=8)}"
     except Exception as exc:  # a failed run is a row, the plan goes on
-        out["status"] = "failed"
-        out["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=8)}"
+        out.update(failure(exc))
     out["ended"] = _now()
     out["wall_s"] = time.perf_counter() - t0
     return out
 
 
+def cell_header(cell: Cell) -> dict:
+    """The provenance fields every result of ``cell`` starts with."""
+    return {"cell_id": cell.id, "started": _now(), "host": platform.node(),
+            "platform": platform.platform()}
+
+
+def failure(exc: Exception) -> dict:
+    """The ``status`` and ``error`` of a run that raised ``exc`` (called in its handler)."""
+    if isinstance(exc, MemoryError):  # the worker's memory limit (Executor(memory_mb=...))
+        return {"status": "failed",
+                "error": f"out of memory (MemoryError: {exc})\n{traceback.format_exc(limit=8)}"}
+    return {"status": "failed",
+            "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=8)}"}
+
+
 def _run(cell: Cell) -> dict:
-    import optimizers
-
-    train = Objective(cell.task, cell.train)
-    heldout = Objective(cell.task, cell.heldout)
-    scored: dict[bytes, float] = {}  # held-out cost by incumbent (unit-cube bytes)
-
-    def score(u: np.ndarray) -> float:
-        key = u.tobytes()
-        if key not in scored:
-            scored[key] = float(heldout(train.from_unit(u[None]))[0])
-        return scored[key]
-
-    marks = checkpoints(cell.budget)
-    history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
-    curve: list[tuple[int, float]] = []     # (evaluation count, held-out cost of the incumbent)
-    best_u, best = None, np.inf
-    n = 0
-    opt = optimizers.make(cell.optimizer, dim=train.space.dim, budget=cell.budget,
-                          seed=cell.optimizer_seed)
+    run = CellRun(cell)
     try:
-        while not opt.stop():
-            U = opt.ask()
-            costs = train(train.from_unit(U))
-            opt.tell(U, costs)
-            for u, c in zip(U, costs, strict=True):          # the incumbent after each evaluation
-                n += 1
-                if c < best:
-                    best, best_u = float(c), np.array(u)
-                    history.append((n, best))
-                while marks and marks[0] <= n:
-                    curve.append((marks.pop(0), score(best_u)))
+        while (U := run.ask()) is not None:
+            run.tell(U, run.train(run.train.from_unit(U)))
+        return run.result()
     finally:
-        opt.close()
-    assert n == opt.n_evals == cell.budget, (n, opt.n_evals, cell.budget)
-    u_rec, c_rec = opt.recommend()
-    assert c_rec == best, (c_rec, best)
-    return {
-        "evaluations": n, "episodes_train": train.episodes, "episodes_heldout": heldout.episodes,
-        "final_cost": best, "heldout_cost": score(best_u),
-        "best_gains": [float(g) for g in train.from_unit(best_u)],
-        "history": history, "heldout_curve": curve,
-    }
+        run.close()
+
+
+class CellRun:
+    """One cell's run, a step at a time: :meth:`ask` the optimizer (None at its budget), price
+    the points on ``train`` (here or, for several runs at once, :mod:`.lockstep`), :meth:`tell`
+    the costs, then :meth:`result`. The incumbent is scored on the held-out bank at the anytime
+    checkpoints as it passes them; history and counts are kept as it goes."""
+
+    def __init__(self, cell: Cell):
+        import optimizers
+
+        self.cell = cell
+        self.train = Objective(cell.task, cell.train)
+        self.heldout = Objective(cell.task, cell.heldout)
+        self.scored: dict[bytes, float] = {}  # held-out cost by incumbent (unit-cube bytes)
+        self.marks = checkpoints(cell.budget)
+        self.history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
+        self.curve: list[tuple[int, float]] = []     # (evaluation count, held-out incumbent)
+        self.best_u, self.best, self.n = None, np.inf, 0
+        self.opt = None
+        self.opt = optimizers.make(cell.optimizer, dim=self.train.space.dim, budget=cell.budget,
+                                   seed=cell.optimizer_seed)
+
+    def score(self, u: np.ndarray) -> float:
+        key = u.tobytes()
+        if key not in self.scored:
+            self.scored[key] = float(self.heldout(self.train.from_unit(u[None]))[0])
+        return self.scored[key]
+
+    def ask(self) -> np.ndarray | None:
+        return None if self.opt.stop() else self.opt.ask()
+
+    def tell(self, U: np.ndarray, costs: np.ndarray) -> None:
+        self.opt.tell(U, costs)
+        for u, c in zip(U, costs, strict=True):          # the incumbent after each evaluation
+            self.n += 1
+            if c < self.best:
+                self.best, self.best_u = float(c), np.array(u)
+                self.history.append((self.n, self.best))
+            while self.marks and self.marks[0] <= self.n:
+                self.curve.append((self.marks.pop(0), self.score(self.best_u)))
+
+    def result(self) -> dict:
+        cell, opt, best = self.cell, self.opt, self.best
+        assert self.n == opt.n_evals == cell.budget, (self.n, opt.n_evals, cell.budget)
+        u_rec, c_rec = opt.recommend()
+        assert c_rec == best, (c_rec, best)
+        return {
+            "evaluations": self.n, "episodes_train": self.train.episodes,
+            "episodes_heldout": self.heldout.episodes, "final_cost": best,
+            "heldout_cost": self.score(self.best_u),
+            "best_gains": [float(g) for g in self.train.from_unit(self.best_u)],
+            "history": self.history, "heldout_curve": self.curve,
+        }
+
+    def close(self) -> None:
+        if self.opt is not None:
+            self.opt.close()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -652,13 +685,19 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ATTEMPTS - 1) -> int:
     return old
 
 
-def run_cells(cells, executor: Executor | None = None, time_limit=None):
+def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep=False):
     """Yield ``(cell, result)`` as cells finish (on ``executor``; default serial): the
     result of :func:`run_cell`, or a ``failed`` result whose error names the fault (a cell
     whose worker died ``executor.attempts`` times, timed out after ``time_limit(cell)``
     seconds, or ran out of memory). Every result depends only on its cell: serial, pool and
-    Dask runs are bit-identical."""
+    Dask runs are bit-identical. ``lockstep``: the cells with small asks run in groups
+    (:mod:`.lockstep`), with the same results."""
     executor = executor if executor is not None else Executor()
+    if lockstep:
+        from .lockstep import run_cells as in_groups
+
+        yield from in_groups(cells, executor, time_limit)
+        return
     yield from executor.map_unordered(run_cell, cells, key=_cell_key, time_limit=time_limit,
                                       on_fault=failed_cell)
 
@@ -679,7 +718,8 @@ def _cell_key(cell: Cell) -> str:
 # Dask
 # ------------------------------------------------------------------------------------------------
 #: what every node of a cluster must import (the jobs' functions live there)
-JOB_MODULES = ("experiments.leaderboard.engine", "experiments.paper.cases")
+JOB_MODULES = ("experiments.leaderboard.engine", "experiments.leaderboard.lockstep",
+               "experiments.paper.cases")
 
 
 def connect_dask(address=None, local=None, timeout: float = 3.0):
