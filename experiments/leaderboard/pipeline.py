@@ -144,7 +144,7 @@ def cell_time_limit(model, cell_timeout="auto"):
 
 
 def run(plan: Plan, store, executor: Executor | None = None, progress=None,
-        retry_failed: bool = False, log=None, cell_timeout="auto") -> Results:
+        retry_failed: bool = False, log=None, cell_timeout="auto", lockstep: bool = True) -> Results:
     """Run the plan's cells the store does not hold (failed ones too with ``retry_failed``),
     storing each as it finishes, and return :func:`collect`'s results with this call's counts.
 
@@ -153,7 +153,9 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     ``cell_timeout``: see :func:`cell_time_limit` (a cell past it is stored failed, "timed
     out after N s"); ``progress(n_finished, n_todo, cell, result)`` is called after each
     stored cell; ``log(line)`` receives the coordinator's messages (default: the time
-    model's on stderr, nothing else)."""
+    model's on stderr, nothing else); ``lockstep``: the cells of sequential optimizers run in
+    groups, several runs' asks in one kernel call (:mod:`.lockstep`; the same stored numbers,
+    a group timed as the sum of its cells' limits)."""
     t0 = time.perf_counter()
     with using(store) as st, st.claim(log):
         ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
@@ -166,7 +168,7 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         prov = provenance()
         stored: set[str] = set()
         told = len(executor.events) if executor is not None else 0
-        for cell, result in run_cells(todo, executor, time_limit=limit):
+        for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep):
             if cell.id in stored:       # an executor never yields a cell twice; kept so
                 continue
             st.put_result(cell, result, prov)

@@ -216,6 +216,12 @@ class Objective:
         self.episodes += g.shape[0] * self.scenarios.n_episodes
         return combine(costs, self.penalty)
 
+    @property
+    def shares_lanes(self) -> bool:
+        """One core task (no inertia variants): its episodes may share a kernel call with
+        other objectives' of the same configuration (:func:`evaluate_together`)."""
+        return len(self.tasks) == 1
+
     def from_unit(self, U) -> np.ndarray:
         return self.space.from_unit(U)
 
@@ -225,3 +231,35 @@ class Objective:
     def nominal_task(self):
         """The first variant's core task (figures simulate it)."""
         return self.tasks[0]
+
+
+def evaluate_together(objectives: list[Objective], gains: list) -> list[np.ndarray]:
+    """``[obj(g) for obj, g in zip(objectives, gains)]`` in ONE kernel call: the union of their
+    episodes (each with its own objective's gust seeds) goes to one ``run_batch`` and the
+    results are split back and priced by each objective's task (``Task.episodes`` /
+    ``Task.costs``, the two halves of ``Task.evaluate``). Every episode's result depends only
+    on its gains and seed, so the costs and episode counts are exactly those of the separate
+    calls. The objectives must share one core configuration and weights (``shares_lanes``
+    and the same spec); ValueError otherwise. A gain batch the layout refuses raises before
+    anything runs."""
+    if len(objectives) != len(gains) or not objectives:
+        raise ValueError(f"{len(objectives)} objectives for {len(gains)} gain batches")
+    first = objectives[0]
+    lead = first.tasks[0]
+    for obj in objectives:     # one spec and controller: one core configuration and weights
+        if not obj.shares_lanes or (obj.spec, obj.controller) != (first.spec, first.controller):
+            raise ValueError(f"objective {obj.spec.name!r} ({len(obj.tasks)} variants) does not "
+                             f"share the configuration of {first.spec.name!r}; only "
+                             f"objectives of one spec with no inertia variants run together")
+    parts = [obj.tasks[0].episodes(np.atleast_2d(np.asarray(g, dtype=float)))
+             for obj, g in zip(objectives, gains, strict=True)]
+    st = lead.simulator.run_batch(np.concatenate([p[0] for p in parts]),
+                                  [s for p in parts for s in p[1]])
+    out, i = [], 0
+    for obj, (_, seeds) in zip(objectives, parts, strict=True):
+        n = len(seeds)
+        c = obj.tasks[0].costs(st.acc[i:i + n], st.status[i:i + n])
+        obj.episodes += n
+        out.append(combine(c[None], obj.penalty))
+        i += n
+    return out

@@ -1,0 +1,236 @@
+"""Lockstep: several cells of one task in one process, their asks priced in one kernel call.
+
+The kernel runs a batch of episodes in SIMD lanes (``quad_att_env.kernel``, LANES_MIN .. LANES
+episodes at a time); below LANES_MIN it runs them one at a time, at about twice the cost per
+episode. A sequential optimizer (Nelder-Mead, the (1+1)-ES: one point per ask) never fills a
+lane group on its own, so its runs are grouped: :func:`jobs` turns the cells to run into jobs,
+a :class:`Group` for the cells the rule below picks and the plain :class:`.plan.Cell` for the
+others, and :func:`run_group` steps a group's runs together. Each round every unfinished run
+is asked (:meth:`.engine.CellRun.ask`), the union of the points goes to one kernel call
+(:func:`.tasks.evaluate_together`: each episode with its own run's training seeds, so common
+random numbers and every stored number are those of :func:`.engine.run_cell`), and the costs
+are split back and told to each run. Held-out scoring, evaluation counts and history are the
+per-cell code (:class:`.engine.CellRun`); a run whose optimizer raises is a ``failed`` result
+with its traceback and the others go on.
+
+The rule (docs/leaderboard.md, "Time"), fixed and free of timings: a cell is grouped when its
+task has no inertia variants (one core configuration: its episodes can share a kernel call)
+and its optimizer's natural batch (``batch_size`` at the cell's dimension and budget) times the
+task's episodes per evaluation is below :data:`SMALL_ASK` episodes. The cells of one task and
+optimizer go in groups of at most :data:`GROUP_MAX`, in the order given.
+
+A group is one Executor job: it is timed, rerun after a worker death and given up as one. Its
+time limit is the sum of its cells' limits. A group the executor gives up on (its worker died
+``attempts`` times, it timed out or ran out of memory) is rerun cell by cell, so a run that
+kills or hangs its worker fails alone, with its own reason, as it would ungrouped.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from . import engine as E
+from .plan import Cell
+from .tasks import Objective, evaluate_together
+
+#: a cell whose asks hold fewer episodes than this is grouped: the kernel's lanes need
+#: LANES_MIN (4) to run at all and are near their best per-episode cost from 8 on
+#: (docs/leaderboard.md, "Time")
+SMALL_ASK = 8
+#: at most this many cells in a group (16 one-point asks: 16 lanes a round)
+GROUP_MAX = 16
+
+
+@dataclass(frozen=True)
+class Group:
+    """Cells of one task stepped together in one process (an Executor job)."""
+
+    cells: tuple[Cell, ...]
+
+    @property
+    def key(self) -> str:
+        from .tasks import digest
+
+        return "group-" + digest([c.id for c in self.cells])
+
+
+@lru_cache(maxsize=None)
+def ask_episodes(optimizer: str, task) -> int:
+    """Episodes in one natural ask of ``optimizer`` on ``task`` (a TaskSpec): its
+    ``batch_size`` at the task's dimension (budget 2000, seed 0: the batch does not depend on
+    them for any registered optimizer) times the task's episodes per evaluation; 0 when the
+    optimizer cannot be built here (its cells run alone and fail with their error)."""
+    import optimizers
+
+    try:
+        dim = _dim(task)
+        opt = optimizers.make(optimizer, dim=dim, budget=2000, seed=0)
+        try:
+            k = int(opt.batch_size)
+        finally:
+            opt.close()
+    except Exception:  # a broken optimizer is not grouped: its own cell reports the error
+        return 0
+    return k * task.episodes_per_eval
+
+
+@lru_cache(maxsize=None)
+def _dim(task) -> int:
+    from .tasks import heldout_scenarios
+
+    return Objective(task, heldout_scenarios(task, 0)).space.dim
+
+
+def grouped(cell: Cell) -> bool:
+    """The rule: no inertia variants and fewer than SMALL_ASK episodes per ask."""
+    return cell.train.inertia is None and 0 < ask_episodes(cell.optimizer, cell.task) < SMALL_ASK
+
+
+def jobs(cells) -> list:
+    """The Executor jobs for ``cells``: a :class:`Group` per task and optimizer (at most
+    GROUP_MAX cells, in the order given) for the grouped cells, the others as they are; a
+    group sits where its first cell was."""
+    out, open_ = [], {}
+    for c in cells:
+        if not grouped(c):
+            out.append(c)
+            continue
+        k = (c.task.hash, c.optimizer)
+        if k not in open_ or len(out[open_[k]]) >= GROUP_MAX:
+            open_[k] = len(out)
+            out.append([])
+        out[open_[k]].append(c)
+    return [Group(tuple(j)) if isinstance(j, list) and len(j) > 1
+            else (j[0] if isinstance(j, list) else j) for j in out]
+
+
+# ------------------------------------------------------------------------------------------------
+# one group
+# ------------------------------------------------------------------------------------------------
+def run_group(group: Group) -> list[dict]:
+    """Run a group's cells in lockstep; one result per cell, in order (never raises).
+
+    ``started``: the group's start; ``ended``: when the cell's run ended; ``wall_s``: the
+    cell's share of the group's time (its own asks, tells and held-out scoring, plus the
+    kernel calls in proportion to its episodes)."""
+    outs = [E.cell_header(c) for c in group.cells]
+    runs: dict[int, E.CellRun] = {}
+    spent = [0.0] * len(group.cells)
+    for i, c in enumerate(group.cells):
+        t0 = time.perf_counter()
+        try:
+            runs[i] = E.CellRun(c)
+        except Exception as exc:
+            _end(outs[i], E.failure(exc), spent[i])
+        spent[i] += time.perf_counter() - t0
+    try:
+        while runs:
+            _round(runs, outs, spent)
+    finally:
+        for r in runs.values():
+            r.close()
+    return outs
+
+
+def _round(runs: dict, outs: list, spent: list) -> None:
+    """One lockstep round: ask every run, price the union of the asks in one kernel call,
+    tell each run its costs; a run that ends or raises leaves ``runs``."""
+    asked = {}
+    for i, r in list(runs.items()):
+        t0 = time.perf_counter()
+        try:
+            U = r.ask()
+            if U is None:
+                _end(outs[i], {**r.result(), "status": "done", "error": None}, spent[i])
+                runs.pop(i).close()
+            else:
+                asked[i] = (U, r.train.from_unit(U))
+        except Exception as exc:
+            _fail(runs, outs, i, exc, spent)
+        spent[i] += time.perf_counter() - t0
+    if not asked:
+        return
+    t0 = time.perf_counter()
+    try:
+        costs = evaluate_together([runs[i].train for i in asked], [g for _, g in asked.values()])
+    except Exception:  # the layout refused a batch: price them one by one, as run_cell does
+        costs = [_alone(runs, outs, i, g, spent) for i, (_, g) in asked.items()]
+    share = (time.perf_counter() - t0) / sum(len(U) for U, _ in asked.values())
+    for (i, (U, _)), c in zip(asked.items(), costs, strict=True):
+        spent[i] += share * len(U)
+        if c is None:
+            continue
+        t1 = time.perf_counter()
+        try:
+            runs[i].tell(U, c)
+        except Exception as exc:
+            _fail(runs, outs, i, exc, spent)
+        spent[i] += time.perf_counter() - t1
+
+
+def _alone(runs, outs, i, gains, spent) -> np.ndarray | None:
+    try:
+        return runs[i].train(gains)
+    except Exception as exc:
+        _fail(runs, outs, i, exc, spent)
+        return None
+
+
+def _fail(runs, outs, i, exc, spent) -> None:
+    _end(outs[i], E.failure(exc), spent[i])
+    runs.pop(i).close()
+
+
+def _end(out: dict, fields: dict, spent: float) -> None:
+    out.update(fields)
+    out["ended"] = E._now()
+    out["wall_s"] = spent
+
+
+# ------------------------------------------------------------------------------------------------
+# through the Executor
+# ------------------------------------------------------------------------------------------------
+def run_job(job) -> list[dict] | dict:
+    """A worker's job of :func:`jobs`: :func:`run_group` or :func:`.engine.run_cell`."""
+    return run_group(job) if isinstance(job, Group) else E.run_cell(job)
+
+
+_GIVEN_UP = object()
+
+
+def run_cells(cells, executor, time_limit=None):
+    """Yield ``(cell, result)`` as :func:`.engine.run_cells` does, the grouped cells stepped
+    in lockstep (:func:`jobs`). A group given up on is rerun cell by cell."""
+    limit = E._as_limit(time_limit)
+
+    def job_limit(job):
+        if not isinstance(job, Group):
+            return limit(job)
+        each = [limit(c) for c in job.cells]
+        return None if any(s is None for s in each) else sum(each)
+
+    def on_fault(job, fault):
+        if isinstance(job, Group):
+            executor.events.append(f"a group of {len(job.cells)} cells was given up "
+                                   f"({fault.reason('group')}): its cells rerun one by one")
+            return _GIVEN_UP
+        return E.failed_cell(job, fault)
+
+    rerun = []
+    for job, res in executor.map_unordered(run_job, jobs(cells), key=_job_key,
+                                           time_limit=job_limit, on_fault=on_fault):
+        if res is _GIVEN_UP:
+            rerun += job.cells
+        elif isinstance(job, Group):
+            yield from zip(job.cells, res, strict=True)
+        else:
+            yield job, res
+    if rerun:
+        yield from E.run_cells(rerun, executor, time_limit=limit, lockstep=False)
+
+
+def _job_key(job) -> str:
+    return job.key if isinstance(job, Group) else E._cell_key(job)
