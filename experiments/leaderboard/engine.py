@@ -685,18 +685,20 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ATTEMPTS - 1) -> int:
     return old
 
 
-def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep=False):
+def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep=False,
+              seconds=None):
     """Yield ``(cell, result)`` as cells finish (on ``executor``; default serial): the
     result of :func:`run_cell`, or a ``failed`` result whose error names the fault (a cell
     whose worker died ``executor.attempts`` times, timed out after ``time_limit(cell)``
     seconds, or ran out of memory). Every result depends only on its cell: serial, pool and
     Dask runs are bit-identical. ``lockstep``: the cells with small asks run in groups
-    (:mod:`.lockstep`), with the same results."""
+    (:mod:`.lockstep`), with the same results, the jobs longest first by ``seconds(cell)``
+    (summed over a group's cells) when given."""
     executor = executor if executor is not None else Executor()
     if lockstep:
         from .lockstep import run_cells as in_groups
 
-        yield from in_groups(cells, executor, time_limit)
+        yield from in_groups(cells, executor, time_limit, seconds)
         return
     yield from executor.map_unordered(run_cell, cells, key=_cell_key, time_limit=time_limit,
                                       on_fault=failed_cell)

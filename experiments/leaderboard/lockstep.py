@@ -201,9 +201,10 @@ def run_job(job) -> list[dict] | dict:
 _GIVEN_UP = object()
 
 
-def run_cells(cells, executor, time_limit=None):
+def run_cells(cells, executor, time_limit=None, seconds=None):
     """Yield ``(cell, result)`` as :func:`.engine.run_cells` does, the grouped cells stepped
-    in lockstep (:func:`jobs`). A group given up on is rerun cell by cell."""
+    in lockstep (:func:`jobs`; longest first by ``seconds(cell)``, summed over a group, when
+    given). A group given up on is rerun cell by cell."""
     limit = E._as_limit(time_limit)
 
     def job_limit(job):
@@ -219,8 +220,11 @@ def run_cells(cells, executor, time_limit=None):
             return _GIVEN_UP
         return E.failed_cell(job, fault)
 
+    todo = jobs(cells)
+    if seconds is not None:
+        todo.sort(key=lambda j: -sum(map(seconds, j.cells if isinstance(j, Group) else [j])))
     rerun = []
-    for job, res in executor.map_unordered(run_job, jobs(cells), key=_job_key,
+    for job, res in executor.map_unordered(run_job, todo, key=_job_key,
                                            time_limit=job_limit, on_fault=on_fault):
         if res is _GIVEN_UP:
             rerun += job.cells

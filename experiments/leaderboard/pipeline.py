@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .engine import Executor, run_cells
 from .plan import Cell, Plan, estimate_wall, pending
@@ -144,7 +144,8 @@ def cell_time_limit(model, cell_timeout="auto"):
 
 
 def run(plan: Plan, store, executor: Executor | None = None, progress=None,
-        retry_failed: bool = False, log=None, cell_timeout="auto", lockstep: bool = True) -> Results:
+        retry_failed: bool = False, log=None, cell_timeout="auto",
+        lockstep: bool = True) -> Results:
     """Run the plan's cells the store does not hold (failed ones too with ``retry_failed``),
     storing each as it finishes, and return :func:`collect`'s results with this call's counts.
 
@@ -159,7 +160,7 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     t0 = time.perf_counter()
     with using(store) as st, st.claim(log):
         ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
-        model = plan.time_model(log)
+        model = replace(plan.time_model(log), lockstep=lockstep)
         limit = cell_time_limit(model, cell_timeout)
         skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
         todo = pending(plan.cells, skip, model.cell_s)
@@ -168,7 +169,8 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         prov = provenance()
         stored: set[str] = set()
         told = len(executor.events) if executor is not None else 0
-        for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep):
+        for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep,
+                                      seconds=model.cell_s):
             if cell.id in stored:       # an executor never yields a cell twice; kept so
                 continue
             st.put_result(cell, result, prov)
@@ -182,7 +184,7 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         res = collect(plan, st)
     workers = executor.workers if executor is not None else 1
     res.ran, res.wall_s = len(stored), time.perf_counter() - t0
-    res.estimate_s = estimate_wall([model.cell_s(c) for c in todo], workers) if todo else None
+    res.estimate_s = estimate_wall(model.jobs_s(todo), workers) if todo else None
     return res
 
 

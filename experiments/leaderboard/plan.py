@@ -8,9 +8,11 @@ seed and the project version. A rerun builds the same plan and drops the cells t
 already holds (:func:`pending`).
 
 Time. :func:`time_model` measures, once per process, what a cell costs on this machine in CPU
-seconds: a short batch of episodes of each task (one numba thread, the kernel already loaded)
-and the ask + tell overhead of each optimizer on a trivial objective. :attr:`Plan.estimate_s`
-schedules the cells on the plan's workers with it (idle cores assumed); the estimate is printed
+seconds: a short batch of episodes of each task in the kernel's lanes and a few episodes one at
+a time (one numba thread, the kernel already loaded), and the ask + tell overhead of each
+optimizer on a trivial objective. :attr:`Plan.estimate_s` schedules the jobs (cells, and the
+lockstep groups of :mod:`.lockstep` as the sum of their cells, whose episodes run in lanes) on
+the plan's workers with it (idle cores assumed); the estimate is printed
 (with a warning when it exceeds the plan's target) and, at the end of a run, beside the measured
 wall time. No measured constant lives in the code.
 """
@@ -30,6 +32,7 @@ from . import tasks as T
 HELDOUT_SCORES = 9  # ~8 anytime points + the final score (fewer when the incumbent is unchanged)
 PROBE_EPISODES = 16      # episodes per timed kernel batch
 PROBE_REPEATS = 3        # timed batches per task (the median counts)
+PROBE_SINGLE = 4         # one-episode calls per timed batch of the one-at-a-time probe
 PROBE_EVALS = 64         # evaluations of an optimizer's timed probe run
 PROBE_WARMUP = 8         # evaluations of its uncounted warm-up run
 PROBE_CAP_S = 1.0        # CPU seconds after which an optimizer's probe run stops asking
@@ -142,8 +145,7 @@ class Plan:
     @property
     def estimate_s(self) -> float:
         """Seconds on ``workers`` idle cores, from this machine's :func:`time_model`."""
-        model = self.time_model()
-        return estimate_wall([model.cell_s(c) for c in self.cells], self.workers)
+        return estimate_wall(self.time_model().jobs_s(self.cells), self.workers)
 
     def over_target(self) -> bool:
         return self.time_target_s is not None and self.estimate_s > self.time_target_s
@@ -204,22 +206,48 @@ def optimizer_params(name: str) -> str:
 # ------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TimeModel:
-    """Seconds of one episode per task (by spec hash) and of one evaluation's ask + tell per
-    optimizer, measured on this machine by :func:`time_model`."""
+    """Seconds of one episode per task (by spec hash) in the kernel's lanes (``episode_s``)
+    and one at a time (``single_s``; default: as in lanes), and of one evaluation's ask + tell
+    per optimizer, measured on this machine by :func:`time_model`.
+
+    A cell's episodes cost ``single_s`` when its asks hold fewer than the kernel's LANES_MIN
+    episodes and it is not grouped (:mod:`.lockstep`, on unless ``lockstep`` is False; a
+    group's cells share their rounds' kernel calls), else ``episode_s``; held-out scoring
+    (32 or more episodes a call) runs in lanes."""
 
     episode_s: dict[str, float]
     overhead_s: dict[str, float]
+    single_s: dict[str, float] | None = None
+    lockstep: bool = True
 
-    def run_s(self, task: T.TaskSpec, optimizer: str, budget: int) -> float:
+    def run_s(self, task: T.TaskSpec, optimizer: str, budget: int, lanes: bool = True) -> float:
         ep = self.episode_s[task.hash]
+        train = ep if lanes or self.single_s is None else self.single_s[task.hash]
         heldout = HELDOUT_SCORES * task.heldout_gusts * max(1, task.heldout_inertia)
-        return budget * (task.episodes_per_eval * ep + self.overhead_s[optimizer]) + heldout * ep
+        return budget * (task.episodes_per_eval * train + self.overhead_s[optimizer]) \
+            + heldout * ep
 
     def cell_s(self, cell: Cell) -> float:
-        return self.run_s(cell.task, cell.optimizer, cell.budget)
+        from quad_att_env.kernel import LANES_MIN
+
+        from . import lockstep as L
+
+        lanes = (L.ask_episodes(cell.optimizer, cell.task) >= LANES_MIN
+                 or (self.lockstep and L.grouped(cell)))
+        return self.run_s(cell.task, cell.optimizer, cell.budget, lanes)
+
+    def jobs_s(self, cells) -> list[float]:
+        """Seconds of each Executor job the cells run as (a lockstep group: its cells' sum)."""
+        from . import lockstep as L
+
+        if not self.lockstep:
+            return [self.cell_s(c) for c in cells]
+        return [sum(map(self.cell_s, j.cells)) if isinstance(j, L.Group) else self.cell_s(j)
+                for j in L.jobs(cells)]
 
 
 _EPISODE_S: dict[str, float] = {}
+_SINGLE_S: dict[str, float] = {}
 _OVERHEAD_S: dict[str, float] = {}
 
 
@@ -239,7 +267,8 @@ def time_model(tasks, optimizers, log=None) -> TimeModel:
         if name not in _OVERHEAD_S:
             _OVERHEAD_S[name] = probe_overhead(name)
     return TimeModel({s.hash: _EPISODE_S[s.hash] for s in tasks},
-                     {o: _OVERHEAD_S[o] for o in optimizers})
+                     {o: _OVERHEAD_S[o] for o in optimizers},
+                     {s.hash: _SINGLE_S[s.hash] for s in tasks})
 
 
 def _probe_kernel(specs, log) -> None:
@@ -267,9 +296,22 @@ def _probe_kernel(specs, log) -> None:
             task.evaluate(g, parallel=False)
             times.append(time.process_time() - t1)
         _EPISODE_S[spec.hash] = statistics.median(times) / PROBE_EPISODES
+        _SINGLE_S[spec.hash] = _probe_single(task, g)
         log(f"time model: {spec.name} ({spec.horizon:g} s horizon): "
-            f"{_EPISODE_S[spec.hash] * 1e3:.2f} ms of CPU per episode (load average "
+            f"{_EPISODE_S[spec.hash] * 1e3:.2f} ms of CPU per episode in lanes, "
+            f"{_SINGLE_S[spec.hash] * 1e3:.2f} ms one at a time (load average "
             f"{os.getloadavg()[0]:.1f} now; the estimate assumes idle cores)")
+
+
+def _probe_single(task, g) -> float:
+    """Seconds of one episode run alone (one point, one seed per call): the median of
+    :data:`PROBE_REPEATS` x :data:`PROBE_SINGLE` calls, in process CPU time."""
+    times = []
+    for _ in range(PROBE_REPEATS * PROBE_SINGLE):
+        t1 = time.process_time()
+        task.evaluate(g, seeds=task.seeds[:1], parallel=False)
+        times.append(time.process_time() - t1)
+    return statistics.median(times)
 
 
 def probe_overhead(name: str, dim: int = 12) -> float:
