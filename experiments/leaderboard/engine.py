@@ -705,8 +705,8 @@ def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep
 
 
 def failed_cell(cell: Cell, fault: Fault) -> dict:
-    """The ``failed`` result of a cell the executor gave up on (it has no result of its own).
-    A job of several cells would return one of these per unfinished cell."""
+    """The ``failed`` result of a cell the executor gave up on (it has no result of its own;
+    a lockstep group given up on is rerun cell by cell, :mod:`.lockstep`)."""
     return {"cell_id": cell.id, "started": None, "host": None, "platform": None,
             "status": "failed", "error": fault.reason("cell"), "ended": _now(),
             "wall_s": fault.wall_s}

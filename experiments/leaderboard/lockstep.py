@@ -14,15 +14,17 @@ per-cell code (:class:`.engine.CellRun`); a run whose optimizer raises is a ``fa
 with its traceback and the others go on.
 
 The rule (docs/leaderboard.md, "Time"), fixed and free of timings: a cell is grouped when its
-task has no inertia variants (one core configuration: its episodes can share a kernel call)
-and its optimizer's natural batch (``batch_size`` at the cell's dimension and budget) times the
-task's episodes per evaluation is below :data:`SMALL_ASK` episodes. The cells of one task and
+task has no inertia variants (one core configuration: its episodes can share a kernel call),
+its optimizer's natural batch (``batch_size`` at the cell's dimension) times the task's
+episodes per evaluation is below :data:`SMALL_ASK` episodes, and its optimizer is not a
+plug-in (code we do not ship may hang or kill its worker: it runs alone). The cells of one task and
 optimizer go in groups of at most :data:`GROUP_MAX`, in the order given.
 
 A group is one Executor job: it is timed, rerun after a worker death and given up as one. Its
 time limit is the sum of its cells' limits. A group the executor gives up on (its worker died
 ``attempts`` times, it timed out or ran out of memory) is rerun cell by cell, so a run that
-kills or hangs its worker fails alone, with its own reason, as it would ungrouped.
+kills or hangs its worker fails alone, with its own reason, as it would ungrouped. A group's
+rows are stored when its job returns, one transaction per cell.
 """
 from __future__ import annotations
 
@@ -84,9 +86,22 @@ def _dim(task) -> int:
     return Objective(task, heldout_scenarios(task, 0)).space.dim
 
 
+@lru_cache(maxsize=None)
+def plugin(optimizer: str) -> bool:
+    """A plug-in (``module:attr`` or an entry point): code we do not ship, which may hang or
+    kill its worker, so it runs alone (one cell per job) and fails alone."""
+    import optimizers
+
+    try:
+        return optimizers.spec(optimizer).plugin is not None
+    except Exception:  # unknown here: its own cell reports it
+        return True
+
+
 def grouped(cell: Cell) -> bool:
-    """The rule: no inertia variants and fewer than SMALL_ASK episodes per ask."""
-    return cell.train.inertia is None and 0 < ask_episodes(cell.optimizer, cell.task) < SMALL_ASK
+    """The rule: no inertia variants, fewer than SMALL_ASK episodes per ask, not a plug-in."""
+    return (cell.train.inertia is None and 0 < ask_episodes(cell.optimizer, cell.task) < SMALL_ASK
+            and not plugin(cell.optimizer))
 
 
 def jobs(cells) -> list:

@@ -143,10 +143,17 @@ def test_grouping_on_dask_equals_the_per_cell_rows(per_cell, tmp_path):
     assert (res.done, res.failed) == (9, 0) and F.rows_of(db) == rows
 
 
+def test_plug_ins_run_alone():
+    plan = _plan([RAISES, "nelder-mead"], runs=2, budget=20)
+    assert LS.ask_episodes(RAISES, plan.tasks[0]) == 1 and LS.plugin(RAISES)
+    assert [type(j).__name__ for j in LS.jobs(plan.cells)] == ["Cell", "Cell", "Group"]
+
+
 def test_a_raising_run_fails_its_cell_and_the_others_of_its_group_go_on(monkeypatch, tmp_path):
     plan = _plan([RAISES], runs=3, budget=30)
     bad = plan.cells[1]
     monkeypatch.setenv(RAISE_SEED, str(bad.optimizer_seed))
+    monkeypatch.setattr(LS, "plugin", lambda name: False)     # grouped as a built-in would be
     (group,) = LS.jobs(plan.cells)
     assert isinstance(group, LS.Group) and len(group.cells) == 3
     dbs = {}
