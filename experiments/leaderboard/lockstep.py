@@ -160,7 +160,7 @@ def _round(runs: dict, outs: list, spent: list) -> None:
             U = r.ask()
             if U is None:
                 _end(outs[i], {**r.result(), "status": "done", "error": None}, spent[i])
-                runs.pop(i).close()
+                _close(runs, outs, i, spent)
             else:
                 asked[i] = (U, r.train.from_unit(U))
         except Exception as exc:
@@ -196,7 +196,16 @@ def _alone(runs, outs, i, gains, spent) -> np.ndarray | None:
 
 def _fail(runs, outs, i, exc, spent) -> None:
     _end(outs[i], E.failure(exc), spent[i])
-    runs.pop(i).close()
+    _close(runs, outs, i, spent)
+
+
+def _close(runs, outs, i, spent) -> None:
+    try:
+        runs.pop(i).close()
+    except Exception as exc:  # as in run_cell: an optimizer whose close raises fails its run
+        header = {k: outs[i][k] for k in ("cell_id", "started", "host", "platform")}
+        outs[i].clear()
+        _end(outs[i], {**header, **E.failure(exc)}, spent[i])
 
 
 def _end(out: dict, fields: dict, spent: float) -> None:
