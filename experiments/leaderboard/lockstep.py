@@ -79,11 +79,11 @@ def ask_episodes(optimizer: str, task) -> int:
     return k * task.episodes_per_eval
 
 
-@lru_cache(maxsize=None)
 def _dim(task) -> int:
-    from .tasks import heldout_scenarios
+    """The gain dimension of the leaderboard's controller (``Objective.controller``)."""
+    from quad_att_env.params import gain_layout
 
-    return Objective(task, heldout_scenarios(task, 0)).space.dim
+    return len(gain_layout(Objective.controller).names)
 
 
 @lru_cache(maxsize=None)

@@ -97,7 +97,8 @@ class Results:
                 + (f" x {s.heldout_inertia} inertia errors" if s.heldout_inertia else "")
                 for s in plan.tasks),
             "robust: one Task.evaluate call per inertia variant and asked batch; other tasks: "
-            "one call per asked batch",
+            "one call per asked batch (runs of one-point asks: one kernel call per round of "
+            "their lockstep group, the same costs)",
             "runs recorded with: " + ("; ".join(" ".join(x) for x in stored) or "none")]
 
     def report(self, out_dir: str, with_figures: bool = True) -> dict:
