@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .engine import Executor, run_cells
 from .plan import Cell, Plan, estimate_wall, pending
@@ -97,7 +97,8 @@ class Results:
                 + (f" x {s.heldout_inertia} inertia errors" if s.heldout_inertia else "")
                 for s in plan.tasks),
             "robust: one Task.evaluate call per inertia variant and asked batch; other tasks: "
-            "one call per asked batch",
+            "one call per asked batch (runs of one-point asks: one kernel call per round of "
+            "their lockstep group, the same costs)",
             "runs recorded with: " + ("; ".join(" ".join(x) for x in stored) or "none")]
 
     def report(self, out_dir: str, with_figures: bool = True) -> dict:
@@ -144,7 +145,8 @@ def cell_time_limit(model, cell_timeout="auto"):
 
 
 def run(plan: Plan, store, executor: Executor | None = None, progress=None,
-        retry_failed: bool = False, log=None, cell_timeout="auto") -> Results:
+        retry_failed: bool = False, log=None, cell_timeout="auto",
+        lockstep: bool = True) -> Results:
     """Run the plan's cells the store does not hold (failed ones too with ``retry_failed``),
     storing each as it finishes, and return :func:`collect`'s results with this call's counts.
 
@@ -153,11 +155,13 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     ``cell_timeout``: see :func:`cell_time_limit` (a cell past it is stored failed, "timed
     out after N s"); ``progress(n_finished, n_todo, cell, result)`` is called after each
     stored cell; ``log(line)`` receives the coordinator's messages (default: the time
-    model's on stderr, nothing else)."""
+    model's on stderr, nothing else); ``lockstep``: the cells of sequential optimizers run in
+    groups, several runs' asks in one kernel call (:mod:`.lockstep`; the same stored numbers,
+    a group timed as the sum of its cells' limits)."""
     t0 = time.perf_counter()
     with using(store) as st, st.claim(log):
         ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
-        model = plan.time_model(log)
+        model = replace(plan.time_model(log), lockstep=lockstep)
         limit = cell_time_limit(model, cell_timeout)
         skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
         todo = pending(plan.cells, skip, model.cell_s)
@@ -166,7 +170,8 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         prov = provenance()
         stored: set[str] = set()
         told = len(executor.events) if executor is not None else 0
-        for cell, result in run_cells(todo, executor, time_limit=limit):
+        for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep,
+                                      seconds=model.cell_s):
             if cell.id in stored:       # an executor never yields a cell twice; kept so
                 continue
             st.put_result(cell, result, prov)
@@ -180,7 +185,7 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         res = collect(plan, st)
     workers = executor.workers if executor is not None else 1
     res.ran, res.wall_s = len(stored), time.perf_counter() - t0
-    res.estimate_s = estimate_wall([model.cell_s(c) for c in todo], workers) if todo else None
+    res.estimate_s = estimate_wall(model.jobs_s(todo), workers) if todo else None
     return res
 
 
