@@ -31,7 +31,7 @@ def _save(fig, out_dir, name, dpi: int = DPI) -> list[str]:
     return [name]
 
 
-def fig3(case1: Case1, cfg, out_dir) -> list[str]:
+def fig3_figure(case1: Case1, cfg):
     """Fig. 3 rerun on the cost the summary compares (the channel mean, the task cost / 3):
     median best-so-far training cost per optimizer, IQR band, the paper's values marked."""
     plt = _plt()
@@ -59,7 +59,12 @@ def fig3(case1: Case1, cfg, out_dir) -> list[str]:
                  "our readings; dashed: the paper's minima", fontsize=8)
     ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.subplots_adjust(left=0.1, right=0.76, bottom=0.12, top=0.92)
-    return _save(fig, out_dir, "fig3_iteration.png")
+    return fig
+
+
+def fig3(case1: Case1, cfg, out_dir) -> list[str]:
+    """Fig. 3 rerun (:func:`fig3_figure`) as fig3_iteration.png."""
+    return _save(fig3_figure(case1, cfg), out_dir, "fig3_iteration.png")
 
 
 def episode_panels(res, title: str):
@@ -186,12 +191,12 @@ def _sweep(ax, an, keys, limits, title) -> None:
     ax.legend(fontsize=6, loc="lower left")
 
 
-def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
+def limits_figure(an: PaperAnalysis):
     """Case 3 roll RMSE per controller vs the torque limit: the uniform sweep (all channels)
-    and the roll/pitch-only sweep (yaw free), failed settings marked (two limits or more)."""
+    and the roll/pitch-only sweep (yaw free), failed settings marked; None below two limits."""
     limits = limit_sweep(an)
     if len(limits) < 2:
-        return []
+        return None
     rp = [u for u in limits if f"rp-uniform-{u:g}" in an.case3]
     plt = _plt()
     fig, axes = plt.subplots(1, 2 if len(rp) >= 2 else 1, figsize=(10, 3.8), squeeze=False,
@@ -205,7 +210,13 @@ def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
     fig.suptitle("Case 3 roll RMSE vs torque limit (median, IQR); dotted: Table 3; x: every "
                  "seed failed", fontsize=8)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.14, top=0.86, wspace=0.08)
-    return _save(fig, out_dir, "sens_case3_limit.png")
+    return fig
+
+
+def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
+    """The limit sweeps (:func:`limits_figure`) as sens_case3_limit.png, if there are two."""
+    fig = limits_figure(an)
+    return [] if fig is None else _save(fig, out_dir, "sens_case3_limit.png")
 
 
 def write_figures(an: PaperAnalysis, out_dir) -> list[str]:
