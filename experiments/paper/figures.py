@@ -168,7 +168,8 @@ def limit_sweep(an: PaperAnalysis) -> list[float]:
 
 def _sweep(ax, an, keys, limits, title) -> None:
     """RMSE medians and IQR per controller over one limit sweep; a setting where a controller
-    failed on every seed is an x near the top of the panel (one row per controller)."""
+    failed on every seed is an x near the top of the panel (one row per controller), one where
+    some seeds failed says how many beside its median (of the seeds that finished)."""
     from matplotlib.ticker import NullFormatter
 
     for i, c in enumerate(C.CONTROLLERS):
@@ -176,6 +177,10 @@ def _sweep(ax, an, keys, limits, title) -> None:
         (line,) = ax.plot(limits, [x.median for x in s], "o-", ms=3, label=c)
         ax.fill_between(limits, [x.q25 for x in s], [x.q75 for x in s], alpha=0.2,
                         color=line.get_color())
+        for u, x in zip(limits, s, strict=True):
+            if x.n and x.n_div:
+                ax.annotate(f"{x.n_div}/{x.n + x.n_div} failed", (u, x.median), fontsize=6,
+                            color=line.get_color(), xytext=(3, 3), textcoords="offset points")
         dead = [u for u, x in zip(limits, s, strict=True) if x.n == 0]
         if dead:
             ax.plot(dead, [0.94 - 0.06 * i] * len(dead), "x", color=line.get_color(), ms=7,
@@ -207,8 +212,9 @@ def limits_figure(an: PaperAnalysis):
         _sweep(axes[0, 1], an, [f"rp-uniform-{u:g}" for u in rp], rp,
                "limit on roll and pitch only, yaw free")
     axes[0, 0].set_ylabel("Case 3 roll RMSE [rad]")
-    fig.suptitle("Case 3 roll RMSE vs torque limit (median, IQR); dotted: Table 3; x: every "
-                 "seed failed", fontsize=8)
+    fig.suptitle("Case 3 roll RMSE vs torque limit (median, IQR of the seeds that finished); "
+                 "dotted: Table 3; x: every seed failed; k/n failed: k of n seeds lost control",
+                 fontsize=8)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.14, top=0.86, wspace=0.08)
     return fig
 

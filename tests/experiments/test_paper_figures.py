@@ -84,9 +84,13 @@ def _failed(payload, controller):
 def test_limit_sweep_has_the_roll_pitch_panel_and_marks_all_failed_settings():
     s = C.settings(CFG)[0]
     limits = (1.0, 5.0)
-    # uniform 1 N m: SMC-LESO fails on every seed; the roll/pitch-only sweep tracks
+    # uniform 1 N m: SMC-LESO fails on every seed; at 5 N m LADRC on one seed of 10; the
+    # roll/pitch-only sweep tracks
+    part = case3_payload()
+    part["controllers"]["ladrc"][0] = {**part["controllers"]["ladrc"][0], "diverged": True,
+                                       "channel": "yaw", "t_div": 0.4}
     case3 = {"uniform-1": A.analyse_case3(_failed(case3_payload(), "smc-leso"), s),
-             "uniform-5": A.analyse_case3(case3_payload(), s),
+             "uniform-5": A.analyse_case3(part, s),
              "rp-uniform-1": A.analyse_case3(case3_payload(rmse=(0.004, 0.008, 0.006)), s),
              "rp-uniform-5": A.analyse_case3(case3_payload(), s)}
     an = SimpleNamespace(cfg=SimpleNamespace(uniform_limits=limits), case3=case3)
@@ -102,6 +106,11 @@ def test_limit_sweep_has_the_roll_pitch_panel_and_marks_all_failed_settings():
     med = {c: case3["uniform-5"].numbers[("rmse", c)].ours.median for c in C.CONTROLLERS}
     for c in C.CONTROLLERS:
         assert by[c].get_ydata()[1] == pytest.approx(med[c])
+    # the partial failure is said beside LADRC's median of the 9 seeds that finished
+    (note,) = uni.texts
+    assert note.get_text() == "1/10 failed" and note.xy == (5.0, pytest.approx(med["ladrc"]))
+    assert case3["uniform-5"].numbers[("rmse", "ladrc")].ours.n == 9
+    assert not rp.texts
     rp_by = {ln.get_label(): ln for ln in rp.get_lines()}
     assert not any(lab.endswith("all failed") for lab in rp_by)
     assert rp_by["nftsmc-leso"].get_ydata()[0] == pytest.approx(
