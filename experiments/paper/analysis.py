@@ -349,12 +349,24 @@ def _trend_claim(trends, fail) -> Claim:
                  f"LESO: {tl.text()}; ESO: {te.text()}", word, shown, note)
 
 
+def _span(med, amps) -> str:
+    """min-max of the median robustness over some amplitudes; those where every seed failed
+    (no median) are named, not turned into NaN bounds."""
+    ok = np.isfinite(med)
+    if not ok.any():
+        return "all failed"
+    out = f"{med[ok].min():.2f}-{med[ok].max():.2f}"
+    if not ok.all():
+        out += " (all failed at " + ", ".join(f"{x:.3g}" for x in amps[~ok]) + ")"
+    return out
+
+
 def _case2_claims(amps, per, ml, me, cross, trends, fail) -> tuple[Claim, ...]:
     a = np.array(amps)
     lo_m, hi_m = (a >= 0.01 - 1e-12) & (a <= 1 + 1e-9), (a >= 10 - 1e-9) & (a <= 100 + 1e-9)
 
     def rng(m):
-        return f"LESO {ml[m].min():.2f}-{ml[m].max():.2f}, ESO {me[m].min():.2f}-{me[m].max():.2f}"
+        return f"LESO {_span(ml[m], a[m])}, ESO {_span(me[m], a[m])}"
 
     cr = ", ".join(f"{c:.3g}" for c in cross) or "none on the grid"
     return (

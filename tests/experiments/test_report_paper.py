@@ -124,6 +124,13 @@ def test_case2_claims_orders_crossing_and_trend():
     bad = A.analyse_case2(case2_payload(diverged={("eso", 100.0, 3), ("leso", 10.0, 0)}), s)
     assert (bad.n_failed, bad.first_failed) == (2, 10.0)
     assert bad.eso[-1].n_div == 1 and bad.eso[-1].n == 9
+    # every ESO seed lost control at 100: that amplitude is named, the range is the rest's
+    # (per sample LESO 90 - 5 log10(a) + 0.1 s - 0.5: medians 84.95 at 10, 79.95 at 100; ESO
+    # 1.045 below at 10)
+    dead = A.analyse_case2(case2_payload(diverged={("eso", 100.0, k) for k in range(10)}), s)
+    high = {c.id: c for c in dead.claims}["fig8-leso-high"]
+    assert high.ours.startswith("median LESO 79.95-84.95, ESO 83.91-83.91 (all failed at 100) %")
+    assert high.verdict == V.HOLDS       # a lost run is the worst: LESO is above it at 100
 
 
 def test_a_flat_tail_is_said_so():
