@@ -186,6 +186,30 @@ def test_a_plan_that_cannot_reject_says_so(spec):
         [A.task_stats(spec, _strict_rows(spec, 7), None)], ["h"], [], [])
 
 
+def test_post_hoc_tables_say_when_the_omnibus_test_did_not_reject(spec):
+    # 8 blocks: o0 below o1 in every block; o2 first in the even blocks, last in the odd ones.
+    # Mean ranks 1.5, 2.5, 2: Friedman chi^2 = 12 n / (k (k + 1)) sum (R_j - 2)^2 = 4,
+    # p = exp(-2) = 0.135; Iman-Davenport F = 7 x 4 / (16 - 4) = 2.33 on (2, 14): no rejection.
+    # o0 vs o1 is one sign on 8 blocks (p = 2 / 256): Holm over 2 gives 0.0156 < 0.05 anyway.
+    held = {"o0": [1.0 + 0.01 * r for r in range(8)], "o1": [2.0 + 0.01 * r for r in range(8)],
+            "o2": [0.5 if r % 2 == 0 else 3.0 for r in range(8)]}
+    rows = [_row(o, r, h, spec) for o, hs in held.items() for r, h in enumerate(hs)]
+    st = A.task_stats(spec, rows, None)
+    om = st.omnibus
+    assert (om.chi2, om.p) == (pytest.approx(4.0), pytest.approx(np.exp(-2.0)))
+    assert om.F == pytest.approx(7 * 4 / 12) and om.p_F == pytest.approx(
+        ss.f.sf(7 * 4 / 12, 2, 14)) and not om.rejects
+    best = st.families[0]
+    assert best.control == "o0"
+    assert {w.b: w.p_holm for w in best.tests}["o1"] == pytest.approx(2 * 2 / 256)
+    md = R.markdown([st], ["h"], [], [])
+    note = "The omnibus test did not reject: these post-hoc tests are shown, not read."
+    assert md.count(note) == len(st.families) == 2          # best-control and all-pairs tables
+    assert "does not reject at 0.05" in md
+    rejecting = R.markdown([A.task_stats(spec, _strict_rows(spec, 8), None)], ["h"], [], [])
+    assert note not in rejecting and "rejects at 0.05" in rejecting
+
+
 def test_tasks_together_rank_over_task_run_blocks(spec):
     other = TASKS["paper-cosine"].with_horizon(0.2)
     a = A.task_stats(spec, _strict_rows(spec, 4), 2.0)

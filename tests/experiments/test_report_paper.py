@@ -103,6 +103,32 @@ def test_case1_claims_and_normalisations_by_hand():
     assert {c.id: c.readings for c in sums.claims}["fig3-foa"] == ("#18", "#23", "#26")
 
 
+def test_the_scale_free_afoa_is_judged_beside_the_printed_one():
+    # afoa-scaled: FOA's cost x (1 +- 0.001), the sign alternating over the 8 runs (no
+    # direction: undecided, though 8 runs could decide: Holm floor 2 x 2 / 256); above IGA in
+    # every run (does not hold). "superior to both" then does not hold.
+    rows = case1_rows(TASKS["paper-step"])
+    scaled = [{**r, "optimizer": "afoa-scaled", "cell_id": "s" + r["cell_id"],
+               "final_cost": r["final_cost"] * (1 + 0.001 * (-1) ** r["run"])}
+              for r in rows if r["optimizer"] == "foa"]
+    train = {r: 0.006 for r in range(RUNS)}
+    cl = {c.id: c for c in A.analyse_case1(rows + scaled, train).claims}
+    sup = cl["fig3-superior-scaled"]
+    assert sup.claim.startswith("AFOA, scale-free reading (afoa-scaled, ours) is superior to "
+                                "FOA and IGA (paired Wilcoxon + Holm on 8 runs)")
+    assert sup.verdict == V.NOT_HOLDS
+    assert sup.ours.startswith("vs FOA: undecided (") and "; vs IGA: does not hold (" in sup.ours
+    assert "smallest reachable 0.016" in sup.ours
+    assert sup.readings == cl["fig3-superior"].readings == ("#18", "#23", "#24", "#26", "#27")
+    # the printed AFOA is judged on its own runs, as without the scale-free rows
+    alone = {c.id: c for c in A.analyse_case1(rows, train).claims}
+    assert cl["fig3-superior"] == alone["fig3-superior"] and cl["fig3-superior"].verdict == V.HOLDS
+    assert "fig3-superior-scaled" not in alone
+    # IGA is named as our reconstruction wherever a claim names it
+    assert cl["fig3-iga"].claim == "minimum cost of IGA (our reconstruction) (Fig. 3)"
+    assert "IGA: our reconstruction" in cl["fig3-ratio-iga"].claim
+
+
 def test_case2_claims_orders_crossing_and_trend():
     s = C.settings(CFG)[0]
     an = A.analyse_case2(case2_payload(), s)
