@@ -6,7 +6,7 @@
     python -m experiments.rl_demo --tune-base       # re-run the CMA-ES behind tuned.RESIDUAL_BASE
 
 Task ``paper-step-limited``: Case 1 (steps of [1, -1, 0.5] rad, zoh gust, cost = ITSE of the
-three channels) with the Table-1-derived torque limits (``torque_limit="paper"``,
+three channels) with the assumed torque limits (``torque_limit="paper"``,
 docs/model.md #7): 1.885 N m on roll and pitch, 0.302 N m on yaw. Every controller is scored
 the same way, by :func:`quad_att_env.env.score.score_policy` on the 20 ``HELD_OUT`` gust seeds
 (never used in training, tuning or the exploration below): per-seed cost = ITSE under the

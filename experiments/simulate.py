@@ -28,7 +28,7 @@ def gains_arg(text: str):
 
 
 def torque_limit_arg(text: str):
-    """``paper`` (Table-1-derived limits) or one number of N m for every channel."""
+    """``paper`` (assumed limits) or one number of N m for every channel."""
     if text == "paper":
         return text
     try:
@@ -56,7 +56,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--observer", choices=OBSERVERS, default="leso")
     p.add_argument("--control", choices=("continuous", "sampled"), default="continuous")
     p.add_argument("--torque-limit", default=None, type=torque_limit_arg,
-                   help="N m (one number for all channels) or 'paper' (Table-1-derived)")
+                   help="N m (one number for all channels) or 'paper' (assumed)")
     p.add_argument("--inertia-scale", type=float, default=1.0,
                    help="plant inertia = scale x Table 1 (controllers keep the nominal b)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

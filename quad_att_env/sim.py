@@ -56,7 +56,7 @@ class SimConfig:
     horizon, dt    [s]; dt must divide the horizon; RK4 (default) or Euler
     control        'continuous' (law evaluated at every stage, the Simulink reading) or
                    'sampled' (evaluated every ``control_period`` s and held)
-    torque_limit   None (as printed), 'paper' (Table-1-derived, docs/model.md #7) or N m (1 or 3)
+    torque_limit   None (as printed), 'paper' (assumed, docs/model.md #7) or N m (1 or 3)
     inertia_scale  plant inertia = scale x Table 1; observers/laws keep the nominal b = 1/I
     sig            'tanh' (eq. 25) or 'sign' (docs/model.md #11 option); gamma, p: Remark 8
     failure        'bounded' (default) or 'rank': how a failed run is priced and whether the

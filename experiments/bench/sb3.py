@@ -3,7 +3,7 @@
 ``sb3_rows(repeats=5)`` returns one row: PPO's ``collect_rollouts`` (policy inference, env
 steps, autoresets, buffer writes: everything of a training iteration but the gradient epochs)
 in env steps per second, with ``num_envs`` = 64 envs of ``QuadAttitude-v0`` (residual mode on
-``paper-step`` with the Table-1-derived limits, the RL demo's setting) behind
+``paper-step`` with the assumed limits, the RL demo's setting) behind
 
 * ``VecMonitor(QuadAttitudeSB3VecEnv(64, ...))``: one kernel call per step for all envs;
 * baseline: ``make_vec_env("QuadAttitude-v0", n_envs=64)``, i.e. ``DummyVecEnv`` of 64

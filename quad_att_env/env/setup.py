@@ -270,7 +270,7 @@ def resolve_task(task, overrides: dict, action_mode: str, control_period: float)
     if action_mode != "gains":
         lim = task.config.torque_limits()
         if not np.all(np.isfinite(lim)):
-            # docs/model.md #7: unlimited tasks get the Table-1-derived limits in torque and
+            # docs/model.md #7: unlimited tasks get the assumed limits in torque and
             # residual mode (the residual is a fraction of the limits)
             paper = task.config.params.paper_torque_limit
             task = task.with_(torque_limit=tuple(np.where(np.isfinite(lim), lim, paper)))

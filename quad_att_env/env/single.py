@@ -67,13 +67,13 @@ class QuadAttitudeEnv(gym.Env):
 
     ``torque``: ``Box(-1, 1, (3,), float32)``; torque_c = a_c * limit_c, held for one control
     period. The limits are the task's; a task without limits (the default, as printed) gets the
-    Table-1-derived limits ``params.PAPER_PARAMS.paper_torque_limit`` (docs/model.md #7),
+    assumed limits ``params.PAPER_PARAMS.paper_torque_limit`` (docs/model.md #7),
     applied as the task's own actuator limits (also to the kernel's clipping).
 
     ``residual``: ``Box(-1, 1, (3,), float32)``; the held correction is
     ``a_c * residual_scale * limit_c`` (default scale 0.25), the applied torque
     ``clamp(u_law,c(t) + a_c * residual_scale * limit_c, +-limit_c)`` at every RK4 stage, the law
-    continuous as in ``task.evaluate``. Limits as in torque mode (Table-1-derived when the task
+    continuous as in ``task.evaluate``. Limits as in torque mode (assumed when the task
     has none).
 
     ## Observation Space
