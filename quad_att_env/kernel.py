@@ -1142,3 +1142,99 @@ def sample_gust(nodes, gi, kind, step, dt, n):
             for c in range(3):
                 out[k, pt, c] = row[c]
     return out
+
+
+# --- compiling: what a batch run needs, once, before any worker starts -------------------------
+# A batch run (Task.evaluate, Task.simulate, the leaderboard's cells) reaches only
+# :func:`advance_range`; numba compiles it with its non-inlined callees (_work, _lane_law,
+# _lane_deriv, _advance_one), each cached on its own. The single env's path
+# (:func:`advance_sequential`) is compiled only when an env steps.
+def _empty_batch() -> Batch:
+    """One finished episode in the layouts of the module docstring, with the dtypes, ranks and
+    contiguity every caller passes (nothing runs on it: its status is DONE)."""
+    return Batch(np.zeros((1, NX)), np.zeros((1, 3)), np.zeros((1, NACC)),
+                 np.zeros(1, dtype=np.int64), np.full(1, DONE, dtype=np.int64),
+                 np.zeros((1, 3, 4)), np.zeros(1, dtype=np.int64), np.zeros((1, 3, 3, 3)),
+                 np.zeros((1, 1, 3)), np.zeros(NCFG), np.zeros(NICFG, dtype=np.int64))
+
+
+def batch_path_cached() -> bool | None:
+    """Whether numba's cache holds :func:`advance_range` for the batch signature (then loading
+    it takes about a second); None if numba's cache cannot be read (its internals changed)."""
+    try:
+        return len(advance_range._cache._cache_file._load_index()) > 0
+    except Exception:
+        return None
+
+
+def cache_dir() -> str | None:
+    """The directory of this module's numba cache files (None if unknown)."""
+    try:
+        return str(advance_range._cache._cache_path)
+    except Exception:
+        return None
+
+
+def compile_batch_path(before_typing=None) -> None:
+    """Compile (or load from numba's cache) :func:`advance_range` and all it calls, by calling
+    it on a finished episode.
+
+    ``before_typing``: called once when numba has inlined advance_range's helpers (its longest
+    Python phase) and is about to type it, which compiles or loads its callees: e.g. waiting
+    for a process running :func:`compile_one_episode`, so that _advance_one is loaded from the
+    cache rather than compiled twice."""
+    from numba.core import event
+
+    class _Hook(event.Listener):
+        done = False
+
+        def on_start(self, ev):
+            d = ev.data
+            if (not self.done and d.get("qualname") == "advance_range"
+                    and d.get("module") == __name__
+                    and str(d.get("name", "")).startswith("nopython_type_inference")):
+                self.done = True
+                before_typing()
+
+        def on_end(self, ev):
+            pass
+
+    bt = _empty_batch()
+    hook = _Hook()
+    if before_typing is not None:
+        event.register("numba:run_pass", hook)
+    try:
+        advance_range(bt.x, bt.uh, bt.acc, bt.k, bt.status, bt.gains, 0, bt.ref, bt.gust,
+                      bt.gidx, bt.cfg, bt.icfg, 0, 1, _NO_REC)
+    finally:
+        if before_typing is not None:
+            event.unregister("numba:run_pass", hook)
+
+
+def compile_one_episode() -> None:
+    """Compile (or load) :func:`_advance_one` for the signature :func:`advance_range` calls it
+    with, into numba's cache: run in a second process while the first compiles the rest of
+    :func:`advance_range`, which then loads it instead of compiling it (2 cores, one compile
+    each)."""
+    from numba import typeof
+
+    batch = typeof(_empty_batch())
+    _advance_one.compile((batch, types.int64, types.int64, typeof(_NO_REC), types.boolean,
+                          typeof(np.zeros((NWK, NX + 3 * NQ)))))
+
+
+def compile_lane_helpers() -> None:
+    """Compile (or load) :func:`_lane_deriv` and the :func:`_lane_law` it calls, for the
+    signatures of :func:`advance_range`'s lanes: the other half of :func:`advance_range`'s
+    callees, for a third process (see :func:`compile_one_episode`)."""
+    from numba import typeof
+
+    P = types.UniTuple(types.float64, P_DELTA + 1)   # _consts
+    F = types.UniTuple(types.int64, F_OBS + 1)       # _flags
+    W, refp = typeof(np.empty(NW * LANES)), typeof(np.zeros((3, 3)))
+    _lane_deriv.compile((W, types.int64, types.float64, refp, P, F, types.int64, types.float64))
+    _lane_law.compile((W, types.int64, refp, P, F))
+
+
+#: What a helper process may compile while :func:`compile_batch_path` inlines (one per core).
+COMPILE_HELPERS = (compile_one_episode, compile_lane_helpers)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 
 from experiments import cliargs as A
@@ -79,6 +80,7 @@ def run_leaderboard_cli(args, out=None) -> int:
     """Validate everything, run the pending cells (each stored as it ends), write the report."""
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from .engine import import_modules
+    from .plan import _check_args as check_args
     from .plan import build_plan
     from .store import StoreError
 
@@ -93,17 +95,27 @@ def run_leaderboard_cli(args, out=None) -> int:
             A.writable_dir(args.export[1])
     except argparse.ArgumentTypeError as exc:
         return A.fail(PROG, f"--export {args.export[0]} DIR: {exc}")
+    kernel = None
     try:
         if args.check_store or args.merge or args.backup:
             return _store_op(args, say)
+        if not args.report_only:
+            check_args(args.plan, args.tasks, args.optimizers, args.runs, args.budget,
+                       args.workers)
+            say(f"{PROG}: plan {args.plan!r}: loading the kernel and the optimizers")
+            kernel = _KernelLoad(say).start()     # compiles beside the plan's set-up
         import_modules(args.preload)                 # plug-ins name optimizers of the plan
         plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
                           runs=args.runs, budget=args.budget, seed=args.seed,
                           workers=args.dask_local or args.workers or 2)
+        if kernel is not None:
+            kernel.wait()                            # before any worker starts
         if args.dry_run:
             return _dry_run(plan, say)
         res, files = _run(plan, args, say)
     except (ValueError, StoreError) as exc:   # StoreError: also a full disk mid-run
+        if kernel is not None:
+            kernel.abandon()
         return A.fail(PROG, str(exc))
     _summary(res, args.out, files, say)
     return 0
@@ -126,11 +138,11 @@ def _run(plan, args, say):
                 executor = (Executor.dask(args.dask, args.dask_local, **kw)
                             if args.dask or args.dask_local else
                             Executor(args.workers or 2, **kw))
-                bar = _Bar(quiet=args.quiet)
                 plan.time_model(log=say)
                 for line in plan.describe():
                     say(line)
                 say(f"running on {executor.describe()}")
+                bar = _Bar(quiet=args.quiet)
                 res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
                           log=say, cell_timeout=args.cell_timeout or None)
         files = res.report(args.out)
@@ -212,13 +224,152 @@ def _summary(res, out_dir, files, say) -> None:
             f"{res.estimate_s / 60:.1f} min)")
 
 
+class _KernelLoad:
+    """The kernel loaded (or, with no valid numba cache, compiled) before any worker starts,
+    so that workers load it from the cache and never compile the same code.
+
+    A compile runs on three processes: this one compiles :func:`kernel.advance_range` in a
+    thread while :data:`kernel.COMPILE_HELPERS` compile its two big callees in helper
+    processes (it loads them from the cache when it comes to them). The unit-cube map of
+    ``optimizers.box`` is compiled here too (both signatures the workers call it with).
+    Meanwhile a line every :data:`HEARTBEAT_S` says how far it is; the compile's wall time is
+    kept beside numba's cache files, so the next compile on this machine (a new version, a
+    new numba) announces how long it takes."""
+
+    HEARTBEAT_S = 10.0
+    RECORD = "quadatt-compile.json"
+
+    def __init__(self, say):
+        self.say, self.stage, self.helpers = say, "inlining", []
+        self.error = None
+        self.done = threading.Event()
+
+    def start(self) -> "_KernelLoad":
+        from quad_att_env import kernel as K
+
+        self.t0 = time.perf_counter()
+        self.compiling = K.batch_path_cached() is not True
+        if self.compiling:
+            last = self._last()
+            self.say("compiling the kernel: once per install (numba caches it for every later "
+                     "run and worker); " + (f"about {last:.0f} s (the last compile here)"
+                                            if last else "the first compile on this machine")
+                     + f"; a line every {self.HEARTBEAT_S:.0f} s until it is done")
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            self.helpers = [ctx.Process(target=f, daemon=True) for f in K.COMPILE_HELPERS]
+            for p in self.helpers:
+                p.start()
+            threading.Thread(target=self._beat, daemon=True).start()
+        threading.Thread(target=self._compile, daemon=True).start()
+        return self
+
+    def _compile(self) -> None:
+        from quad_att_env import kernel as K
+
+        try:
+            K.compile_batch_path(self._join_helpers if self.helpers else None)
+            self.stage = "the unit-cube map"
+            _compile_box()
+        except BaseException as exc:  # re-raised by wait()
+            self.error = exc
+        finally:
+            self.done.set()
+
+    def _join_helpers(self) -> None:
+        self.stage = "waiting for the helper processes"
+        for p in self.helpers:
+            p.join()
+        self.stage = "typing and linking"
+
+    def _beat(self) -> None:
+        while not self.done.wait(self.HEARTBEAT_S):
+            left = sum(p.is_alive() for p in self.helpers)
+            self.say(f"compiling the kernel: {time.perf_counter() - self.t0:.0f} s so far "
+                     f"({self.stage}; {len(self.helpers) - left} of {len(self.helpers)} "
+                     f"helper processes done)")
+
+    def wait(self) -> None:
+        self.done.wait()
+        if self.error is not None:
+            raise self.error
+        if self.compiling:
+            wall = time.perf_counter() - self.t0
+            self._record(wall)
+            self.say(f"kernel compiled in {wall:.1f} s; later runs load it from the numba "
+                     f"cache")
+
+    def abandon(self) -> None:
+        for p in self.helpers:
+            if p.is_alive():
+                p.terminate()
+
+    def _path(self):
+        import os
+
+        from quad_att_env import kernel as K
+
+        d = K.cache_dir()
+        return None if d is None else os.path.join(d, self.RECORD)
+
+    def _last(self) -> float | None:
+        import json
+
+        try:
+            with open(self._path()) as fh:
+                return float(json.load(fh)["seconds"])
+        except (OSError, TypeError, ValueError, KeyError):
+            return None
+
+    def _record(self, seconds: float) -> None:
+        import json
+
+        from quad_att_env import __version__
+
+        try:
+            with open(self._path(), "w") as fh:
+                json.dump({"seconds": round(seconds, 1), "version": __version__,
+                           "helpers": len(self.helpers)}, fh)
+        except (OSError, TypeError):
+            pass  # no record: the next compile says it is the first
+
+
+def _compile_box() -> None:
+    """``optimizers.box``'s unit-cube map, for the writable and the read-only points the
+    workers pass it (an optimizer's asked array may be read-only)."""
+    import numpy as np
+
+    from optimizers.box import units_to_values
+
+    lo, hi, log = np.ones(2), np.full(2, 2.0), np.zeros(2, dtype=bool)
+    u = np.full((1, 2), 0.5)
+    units_to_values(u, lo, hi, log)
+    u.setflags(write=False)
+    units_to_values(u, lo, hi, log)
+
+
 class _Bar:
-    """The tqdm progress bar of a run (created at the first finished cell)."""
+    """The tqdm progress bar of a run (created at the first finished cell; until then a line
+    every :data:`TICK_S`, and after it a redraw as often, so a run is never silent)."""
+
+    TICK_S = 10.0
 
     def __init__(self, quiet: bool):
         self.quiet, self.bar = quiet, None
         self.done = self.failed = self.episodes = 0
         self.t0 = time.perf_counter()
+        self.stop = threading.Event()
+        if not quiet:
+            threading.Thread(target=self._tick, daemon=True).start()
+
+    def _tick(self) -> None:
+        while not self.stop.wait(self.TICK_S):
+            if self.bar is None:
+                print(f"leaderboard: {time.perf_counter() - self.t0:.0f} s, waiting for the "
+                      f"first cell to finish", file=sys.stderr, flush=True)
+            else:
+                self.bar.refresh()
 
     def __call__(self, n, total, cell, result) -> None:
         if self.quiet:
@@ -237,6 +388,7 @@ class _Bar:
                              eps_per_s=f"{self.episodes / (time.perf_counter() - self.t0):.0f}")
 
     def close(self) -> None:
+        self.stop.set()
         if self.bar is not None:
             self.bar.close()
 
