@@ -5,16 +5,14 @@ Sections (:data:`SECTIONS`, each a function ``(quick) -> list of cases``): ``ker
 episode, batches, lanes against one at a time and against the scalar C loop, the plain-Python
 reference, scipy's solve_ivp, the C -O3 loop), ``env`` (single env vs CartPole-v1, vector env
 vs the batch kernel, vector env memory and make time), ``optimizers`` (ask + tell overhead per
-evaluation vs one simulated episode). All cases of one command run in one interleaved timer
+evaluation vs one simulated episode), ``rl`` (SB3 PPO rollout collection through the native
+vector env adapter vs ``DummyVecEnv``, :mod:`.sb3`), ``plan`` (``quadatt leaderboard --plan
+quick`` in fresh processes, cold on an empty numba cache and warm: wall time, first output,
+longest silence, :mod:`.plan`). All timed cases of one command run in one interleaved timer
 (:func:`experiments.bench.timer.measure`).
 
 Adding a row is adding a :class:`~experiments.bench.timer.Case` to a section's list; adding a
-section is one entry in :data:`SECTIONS`. Rows planned next take that shape: an ``rl`` section
-with "SB3 PPO collection steps/s, native-vector-env adapter vs DummyVecEnv (64 envs)" (a
-``speedup`` case whose subject and baseline each collect a fixed number of steps, ``per`` =
-steps, unit ``steps/s``), and a ``plan`` section with "quick plan cold and warm" (subject: a
-``quadatt leaderboard --plan quick`` subprocess, its ``before`` hook giving a cold run an empty
-``NUMBA_CACHE_DIR`` and a fresh store; baseline: the warm run).
+section is one entry in :data:`SECTIONS`.
 """
 from __future__ import annotations
 
@@ -43,7 +41,20 @@ def _optimizers(quick: bool) -> list:
     return optimizer_cases(KernelBench(quick).episode())
 
 
-SECTIONS = {"kernel": _kernel, "env": _env, "optimizers": _optimizers}
+def _rl(quick: bool) -> list:
+    from .sb3 import sb3_cases
+
+    return sb3_cases(quick)
+
+
+def _plan(quick: bool) -> list:
+    from .plan import plan_cases
+
+    return plan_cases(quick)
+
+
+SECTIONS = {"kernel": _kernel, "env": _env, "optimizers": _optimizers, "rl": _rl,
+            "plan": _plan}
 
 
 def run_bench(sections=tuple(SECTIONS), repeats: int = 5, quick: bool = False,

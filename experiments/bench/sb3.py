@@ -1,31 +1,34 @@
-"""SB3 PPO rollout collection through the native-vector-env adapter against ``DummyVecEnv``.
+"""The ``rl`` rows of ``quadatt bench``: SB3 PPO rollout collection through the native vector
+env adapter against ``DummyVecEnv``.
 
-``sb3_rows(repeats=5)`` returns one row: PPO's ``collect_rollouts`` (policy inference, env
-steps, autoresets, buffer writes: everything of a training iteration but the gradient epochs)
-in env steps per second, with ``num_envs`` = 64 envs of ``QuadAttitude-v0`` (residual mode on
-``paper-step`` with the Table-1-derived limits, the RL demo's setting) behind
+:func:`sb3_cases` returns two :class:`~experiments.bench.timer.Case` rows: PPO's
+``collect_rollouts`` (policy inference, env steps, autoresets, buffer writes: everything of a
+training iteration but the gradient epochs) in env steps per second, with ``num_envs`` = 64
+envs of ``QuadAttitude-v0`` (residual mode on ``paper-step`` with the Table-1-derived limits,
+the RL demo's setting) behind
 
-* ``VecMonitor(QuadAttitudeSB3VecEnv(64, ...))``: one kernel call per step for all envs;
+* ``VecMonitor(QuadAttitudeSB3VecEnv(64, ...))``: one kernel call per step for all envs, the
+  kernel on the calling thread (``parallel=False``, the adapter's default) in one row and over
+  the numba threads (``parallel=None``) in the other;
 * baseline: ``make_vec_env("QuadAttitude-v0", n_envs=64)``, i.e. ``DummyVecEnv`` of 64
   ``gym.make`` envs each in a ``Monitor``: what SB3 users write.
 
-Both models are the same PPO (same seed, ``n_steps`` per env per rollout); each repeat collects
-one rollout with each, back to back, so that load from other processes hits both; ``ratio`` is
-the median of the paired ratios adapter / DummyVecEnv, ``value`` and ``baseline`` the medians
-of each series. Two rows: the adapter's default (the kernel on the calling thread,
-``parallel=False``) and the kernel over the numba threads (``parallel=None``). Target: ratio
->= 2. Torch runs on one thread during the measurement. Both sides spend most of a step in the
-same compiled kernel (the single env's step is ~8 us on a quiet core), so the adapter saves
-the per-env Python of DummyVecEnv, Monitor and the Gymnasium wrappers, not the physics.
+All three are the same PPO (same seed, ``n_steps`` per env per rollout, ``--quick``: fewer);
+the timer interleaves each row's rollouts with the baseline's and warms every model first
+(compile, first resets). Target: ratio >= 2. Torch is set to one thread by the set-up (for the
+rest of the bench process). Both sides spend most of a step in the same compiled kernel (the
+single env's step is ~8 us on a quiet core), so the adapter saves the per-env Python of
+DummyVecEnv, Monitor and the Gymnasium wrappers, not the physics.
 """
 from __future__ import annotations
 
-import time
-
-import numpy as np
+from .timer import Case, Skip, Timed
 
 ENV_KW = dict(action_mode="residual", torque_limit="paper")
 TARGET = 2.0  # set before the first measurement
+NUM_ENVS = 64
+N_STEPS = 128           # per env per rollout
+N_STEPS_QUICK = 32
 
 
 def _ppo(venv, n_steps: int, seed: int):
@@ -37,54 +40,52 @@ def _ppo(venv, n_steps: int, seed: int):
     return model, callback
 
 
-def _collect(model, callback) -> float:
-    """Env steps per second of one rollout."""
-    model.rollout_buffer.reset()
-    t0 = time.perf_counter()
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
-    return model.n_steps * model.env.num_envs / (time.perf_counter() - t0)
+def _rollout(model, callback):
+    """One timed call: a full rollout of ``n_steps`` per env."""
+    def fn():
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+    return Timed(fn, per=model.n_steps * model.env.num_envs, before=model.rollout_buffer.reset)
 
 
-def sb3_rows(repeats: int = 5, *, num_envs: int = 64, n_steps: int = 128, seed: int = 0,
-             **env_kwargs) -> list[dict]:
-    """The adapter's PPO collection row (see the module docstring); ``env_kwargs`` replace
-    the env arguments (e.g. ``horizon=`` for a short run)."""
-    import torch
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecMonitor
+class _Models:
+    """The three PPO models, made once for both rows (the first row's set-up makes them)."""
 
-    import quad_att_env  # noqa: F401  (registration)
-    from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
+    def __init__(self, num_envs, n_steps, seed, env_kwargs):
+        self.args, self.got = (num_envs, n_steps, seed, env_kwargs), None
 
-    kw = {**ENV_KW, **env_kwargs}
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        models = {p: _ppo(VecMonitor(QuadAttitudeSB3VecEnv(num_envs, parallel=p, **kw)),
-                          n_steps, seed) for p in (False, None)}
-        slow = _ppo(make_vec_env("QuadAttitude-v0", n_envs=num_envs, seed=seed, env_kwargs=kw),
-                    n_steps, seed)
-        for m in (*models.values(), slow):  # warm-up: compile, first resets
-            _collect(*m)
-        sps = {p: [] for p in models}
-        base = []
-        for _ in range(repeats):
-            base.append(_collect(*slow))
-            for p, m in models.items():
-                sps[p].append(_collect(*m))
-    finally:
-        torch.set_num_threads(threads)
-    rows = []
-    for p, label in ((False, "one kernel thread"), (None, "kernel over the numba threads")):
-        ratio = float(np.median(np.divide(sps[p], base)))
-        rows.append({"name": f"SB3 PPO rollout collection, {num_envs} envs: native vector env "
-                             f"adapter ({label}) vs DummyVecEnv (make_vec_env)",
-                     "value": float(np.median(sps[p])), "unit": "steps/s",
-                     "baseline": float(np.median(base)), "ratio": ratio, "target": TARGET,
-                     "ok": ratio >= TARGET})
-    return rows
+    def __call__(self):
+        if self.got is None:
+            try:
+                import torch
+                from stable_baselines3.common.env_util import make_vec_env
+                from stable_baselines3.common.vec_env import VecMonitor
+            except ImportError as exc:
+                raise Skip(f"needs the rl extra ({exc})") from None
+            import quad_att_env  # noqa: F401  (registration)
+            from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
+
+            num_envs, n_steps, seed, kw = self.args
+            torch.set_num_threads(1)
+            self.got = {p: _ppo(VecMonitor(QuadAttitudeSB3VecEnv(num_envs, parallel=p, **kw)),
+                                n_steps, seed) for p in (False, None)}
+            self.got["dummy"] = _ppo(make_vec_env("QuadAttitude-v0", n_envs=num_envs, seed=seed,
+                                                  env_kwargs=kw), n_steps, seed)
+        return self.got
 
 
-if __name__ == "__main__":  # pragma: no cover
-    for row in sb3_rows():
-        print(row)
+def sb3_cases(quick: bool = False, *, num_envs: int = NUM_ENVS, seed: int = 0,
+              **env_kwargs) -> list[Case]:
+    """The two PPO collection rows (see the module docstring); ``env_kwargs`` replace the env
+    arguments (e.g. ``horizon=`` for a short run)."""
+    models = _Models(num_envs, N_STEPS_QUICK if quick else N_STEPS, seed,
+                     {**ENV_KW, **env_kwargs})
+    cases = []
+    for p, key, label in ((False, "sb3_adapter", "one kernel thread"),
+                          (None, "sb3_adapter_threads", "kernel over the numba threads")):
+        def setup(p=p):
+            got = models()
+            return _rollout(*got[p]), _rollout(*got["dummy"])
+        cases.append(Case(key, f"SB3 PPO rollout collection, {num_envs} envs: native vector env "
+                               f"adapter ({label}) vs DummyVecEnv (make_vec_env)",
+                          "steps/s", setup, target=TARGET))
+    return cases
