@@ -16,6 +16,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -52,8 +53,8 @@ def _gaps(times: list[float], texts: list[str], wall: float) -> tuple[float, str
 
 def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
     """Run ``cmd`` (a list) and time its output lines; ``env`` entries are added to this
-    process's environment (None values remove a variable). Raises ``subprocess.TimeoutExpired``
-    after ``timeout`` seconds (the command is killed)."""
+    process's environment (None values remove a variable). After ``timeout`` seconds the
+    command is killed and ``subprocess.TimeoutExpired`` raised."""
     full = dict(os.environ)
     for k, v in (env or {}).items():
         if v is None:
@@ -66,10 +67,11 @@ def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
                             cwd=cwd, bufsize=0)
     lines: list[tuple[float, str]] = []
     pending = b""
+    killer = threading.Timer(timeout, proc.kill) if timeout is not None else None
+    if killer is not None:
+        killer.start()
     try:
         while True:
-            if timeout is not None and time.perf_counter() - t0 > timeout:
-                raise subprocess.TimeoutExpired(cmd, timeout)
             chunk = os.read(proc.stdout.fileno(), 65536)
             if not chunk:
                 break
@@ -78,11 +80,15 @@ def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
             pending = parts.pop()
             lines += [(now, p.decode(errors="replace")) for p in parts if p.strip()]
     finally:
-        if proc.poll() is None and timeout is not None:
+        if killer is not None:
+            killer.cancel()
+        if proc.poll() is None:
             proc.kill()
         rc = proc.wait()
         proc.stdout.close()
     wall = time.perf_counter() - t0
+    if timeout is not None and wall >= timeout:
+        raise subprocess.TimeoutExpired(cmd, timeout)
     if pending.strip():
         lines.append((wall, pending.decode(errors="replace")))
     times = [t for t, _ in lines]

@@ -84,8 +84,8 @@ def run_leaderboard_cli(args, out=None) -> int:
     from .plan import build_plan
     from .store import StoreError
 
-    def say(line):
-        print(line, file=out, flush=True)
+    beat = _Heartbeat(lambda line: print(line, file=out, flush=True))
+    say = beat.say
 
     if args.export and args.export[0] not in EXPORT_FORMATS:
         return A.fail(PROG, f"--export format {args.export[0]!r} is not known; allowed: "
@@ -103,25 +103,28 @@ def run_leaderboard_cli(args, out=None) -> int:
             check_args(args.plan, args.tasks, args.optimizers, args.runs, args.budget,
                        args.workers)
             say(f"{PROG}: plan {args.plan!r}: loading the kernel and the optimizers")
-            kernel = _KernelLoad(say).start()     # compiles beside the plan's set-up
+            kernel = _KernelLoad(say, beat).start()   # compiles beside the plan's set-up
         import_modules(args.preload)                 # plug-ins name optimizers of the plan
         plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
                           runs=args.runs, budget=args.budget, seed=args.seed,
                           workers=args.dask_local or args.workers or 2)
         if kernel is not None:
             kernel.wait()                            # before any worker starts
+        beat.stage = "measuring the time model"
         if args.dry_run:
             return _dry_run(plan, say)
-        res, files = _run(plan, args, say)
+        res, files = _run(plan, args, say, beat)
     except (ValueError, StoreError) as exc:   # StoreError: also a full disk mid-run
         if kernel is not None:
             kernel.abandon()
         return A.fail(PROG, str(exc))
+    finally:
+        beat.stop()
     _summary(res, args.out, files, say)
     return 0
 
 
-def _run(plan, args, say):
+def _run(plan, args, say, beat=None):
     """Open (and, to run cells, claim) the store, run or collect, write the report."""
     from .engine import Executor
     from .pipeline import collect, run
@@ -142,6 +145,8 @@ def _run(plan, args, say):
                 for line in plan.describe():
                     say(line)
                 say(f"running on {executor.describe()}")
+                if beat is not None and not args.quiet:
+                    beat.stop()                  # the bar's own ticker takes over
                 bar = _Bar(quiet=args.quiet)
                 res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
                           log=say, cell_timeout=args.cell_timeout or None)
@@ -224,6 +229,39 @@ def _summary(res, out_dir, files, say) -> None:
             f"{res.estimate_s / 60:.1f} min)")
 
 
+class _Heartbeat:
+    """``say`` that never leaves the user in silence: when nothing was said for
+    :data:`EVERY_S`, a line says what is going on (``stage``: a text or a callable giving one)
+    and for how long, until :meth:`stop`."""
+
+    EVERY_S = 10.0
+
+    def __init__(self, print_line):
+        self.print_line, self.stage = print_line, "setting up the plan's optimizers"
+        self.t0 = self.last = time.perf_counter()
+        self.lock = threading.Lock()
+        self.stopped = threading.Event()
+        threading.Thread(target=self._run, daemon=True).start()
+
+    def say(self, line) -> None:
+        with self.lock:
+            self.print_line(line)
+            self.last = time.perf_counter()
+
+    def _run(self) -> None:
+        while not self.stopped.wait(0.5):
+            now = time.perf_counter()
+            if now - self.last >= self.EVERY_S:
+                stage = self.stage() if callable(self.stage) else self.stage
+                with self.lock:
+                    if not self.stopped.is_set():
+                        self.print_line(f"{PROG}: {now - self.t0:.0f} s: {stage}")
+                    self.last = now
+
+    def stop(self) -> None:
+        self.stopped.set()
+
+
 class _KernelLoad:
     """The kernel loaded (or, with no valid numba cache, compiled) before any worker starts,
     so that workers load it from the cache and never compile the same code.
@@ -232,15 +270,14 @@ class _KernelLoad:
     thread while :data:`kernel.COMPILE_HELPERS` compile its two big callees in helper
     processes (it loads them from the cache when it comes to them). The unit-cube map of
     ``optimizers.box`` is compiled here too (both signatures the workers call it with).
-    Meanwhile a line every :data:`HEARTBEAT_S` says how far it is; the compile's wall time is
+    Meanwhile the :class:`_Heartbeat` says how far it is; the compile's wall time is
     kept beside numba's cache files, so the next compile on this machine (a new version, a
     new numba) announces how long it takes."""
 
-    HEARTBEAT_S = 10.0
     RECORD = "quadatt-compile.json"
 
-    def __init__(self, say):
-        self.say, self.stage, self.helpers = say, "inlining", []
+    def __init__(self, say, beat):
+        self.say, self.beat, self.stage, self.helpers = say, beat, "inlining", []
         self.error = None
         self.done = threading.Event()
 
@@ -254,14 +291,14 @@ class _KernelLoad:
             self.say("compiling the kernel: once per install (numba caches it for every later "
                      "run and worker); " + (f"about {last:.0f} s (the last compile here)"
                                             if last else "the first compile on this machine")
-                     + f"; a line every {self.HEARTBEAT_S:.0f} s until it is done")
+                     + f"; a line every {_Heartbeat.EVERY_S:.0f} s until it is done")
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")
             self.helpers = [ctx.Process(target=f, daemon=True) for f in K.COMPILE_HELPERS]
             for p in self.helpers:
                 p.start()
-            threading.Thread(target=self._beat, daemon=True).start()
+            self.beat.stage = self._progress
         threading.Thread(target=self._compile, daemon=True).start()
         return self
 
@@ -283,12 +320,12 @@ class _KernelLoad:
             p.join()
         self.stage = "typing and linking"
 
-    def _beat(self) -> None:
-        while not self.done.wait(self.HEARTBEAT_S):
-            left = sum(p.is_alive() for p in self.helpers)
-            self.say(f"compiling the kernel: {time.perf_counter() - self.t0:.0f} s so far "
-                     f"({self.stage}; {len(self.helpers) - left} of {len(self.helpers)} "
-                     f"helper processes done)")
+    def _progress(self) -> str:
+        if self.done.is_set():
+            return "setting up the plan's optimizers"
+        left = sum(p.is_alive() for p in self.helpers)
+        return (f"compiling the kernel ({self.stage}; {len(self.helpers) - left} of "
+                f"{len(self.helpers)} helper processes done)")
 
     def wait(self) -> None:
         self.done.wait()

@@ -7,12 +7,19 @@ figures, the rl rows on their structure after one short measurement.
 from __future__ import annotations
 
 import math
+import statistics
+import subprocess
 import sys
 
 import pytest
 
-from experiments.bench.plan import (COLD_LIMIT_S, FIRST_OUTPUT_LIMIT_S, SILENCE_LIMIT_S,
-                                    plan_cases, quick_plan_run)
+from experiments.bench.plan import (
+    COLD_LIMIT_S,
+    FIRST_OUTPUT_LIMIT_S,
+    SILENCE_LIMIT_S,
+    plan_cases,
+    quick_plan_run,
+)
 from experiments.bench.timer import measure
 from experiments.bench.watch import Watched, watch
 
@@ -38,7 +45,8 @@ def test_watch_times_lines_carriage_returns_and_the_longest_gap():
 
 def test_watch_env_entries_are_added_and_removed(monkeypatch):
     monkeypatch.setenv("QUADATT_WATCH_GONE", "x")
-    code = "import os; print(os.environ.get('QUADATT_WATCH_NEW'), 'QUADATT_WATCH_GONE' in os.environ)"
+    code = ("import os; print(os.environ.get('QUADATT_WATCH_NEW'), "
+            "'QUADATT_WATCH_GONE' in os.environ)")
     w = watch([sys.executable, "-c", code],
               env={"QUADATT_WATCH_NEW": "here", "QUADATT_WATCH_GONE": None})
     assert [s for _, s in w.lines] == ["here False"]
@@ -68,17 +76,11 @@ def test_plan_rows_alternate_cold_and_warm_on_one_cache_per_pair():
     assert [w.rsplit("/", 1)[1] for _, w in calls] == ["cold", "warm"] * 3
     wall, first, cold_silence, warm_silence = rows
     assert (wall["value"], wall["baseline"]) == (55.0, 22.0)
-    assert wall["ratio"] == pytest.approx(statistics_median([50 / 20, 70 / 25, 55 / 22]))
+    assert wall["ratio"] == pytest.approx(statistics.median([50 / 20, 70 / 25, 55 / 22]))
     assert wall["target"] == COLD_LIMIT_S and wall["ok"] is True
     assert (first["value"], first["target"], first["ok"]) == (1.5, FIRST_OUTPUT_LIMIT_S, True)
     assert (cold_silence["value"], cold_silence["target"]) == (11.0, SILENCE_LIMIT_S)
     assert warm_silence["value"] == 4.0 and warm_silence["ok"] is True
-
-
-def statistics_median(v):
-    import statistics
-
-    return statistics.median(v)
 
 
 def test_plan_rows_quick_is_one_pair_and_a_slow_cold_run_is_not_ok():
@@ -108,3 +110,31 @@ def test_rl_rows_measure_the_adapter_and_dummyvecenv():
         assert r["value"] > 0 and r["baseline"] > 0 and math.isfinite(r["ratio"])
         assert r["ok"] == (r["ratio"] >= TARGET)
         assert "4 envs" in r["name"] and "DummyVecEnv" in r["name"]
+
+
+def test_watch_kills_a_command_past_its_timeout():
+    with pytest.raises(subprocess.TimeoutExpired):
+        watch([sys.executable, "-c", "import time; time.sleep(30)"], timeout=1.0)
+
+
+def test_the_leaderboard_heartbeat_speaks_only_into_silence(monkeypatch):
+    import time
+
+    from experiments.leaderboard import cli
+
+    monkeypatch.setattr(cli._Heartbeat, "EVERY_S", 0.6)
+    got = []
+    beat = cli._Heartbeat(got.append)
+    beat.stage = lambda: "compiling the kernel (inlining)"
+    for _ in range(6):                      # talking every 0.2 s: no heartbeat
+        beat.say("work")
+        time.sleep(0.2)
+    assert got == ["work"] * 6
+    time.sleep(1.6)                         # silent: at least one heartbeat, naming the stage
+    beat.stop()
+    beats = got[6:]
+    assert beats and all(b.startswith(cli.PROG) and "compiling the kernel (inlining)" in b
+                         for b in beats)
+    n = len(got)
+    time.sleep(1.2)
+    assert len(got) == n                    # stopped
