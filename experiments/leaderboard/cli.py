@@ -145,8 +145,10 @@ def _run(plan, args, say, beat=None):
                 for line in plan.describe():
                     say(line)
                 say(f"running on {executor.describe()}")
-                if beat is not None and not args.quiet:
-                    beat.stop()                  # the bar's own ticker takes over
+                if beat is not None:             # quiet: the heartbeat goes on, no bar
+                    beat.stage = "running the cells (--quiet: no progress bar)"
+                    if not args.quiet:
+                        beat.stop()              # the bar's own ticker takes over
                 bar = _Bar(quiet=args.quiet)
                 res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
                           log=say, cell_timeout=args.cell_timeout or None)
