@@ -11,7 +11,9 @@ processes):
 * wall time of the cold run (limit 60 s on 2 cores); baseline: the warm run's; ratio cold/warm;
 * seconds to the cold run's first output (limit 2 s);
 * the cold run's longest silence, the start and the end counted as output (limit 15 s);
-* the warm run's longest silence (limit 15 s).
+* the warm run's longest silence (limit 15 s);
+* CPU seconds of the cold run's processes (no limit: a figure other load does not inflate);
+  baseline: the warm run's; ratio cold/warm.
 
 A run that fails (non-zero exit) makes the set-up raise: the rows are not made of it.
 """
@@ -74,6 +76,11 @@ def plan_cases(quick: bool = False, run=quick_plan_run) -> list[Case]:
         ratio = statistics.median(c.wall_s / w.wall_s for c, w in zip(m.cold, m.warm))
         return Static(cold, warm, ratio)
 
+    def cpu():
+        m()
+        ratio = statistics.median(c.cpu_s / w.cpu_s for c, w in zip(m.cold, m.warm))
+        return Static(m.median("cold", "cpu_s"), m.median("warm", "cpu_s"), ratio)
+
     def figure(side, attr):
         return lambda: Static(m().median(side, attr))
 
@@ -86,4 +93,6 @@ def plan_cases(quick: bool = False, run=quick_plan_run) -> list[Case]:
              figure("cold", "silence_s"), kind="static", limit=SILENCE_LIMIT_S),
         Case("plan_quick_warm_silence", "quick plan, warm: longest silence", "s",
              figure("warm", "silence_s"), kind="static", limit=SILENCE_LIMIT_S),
+        Case("plan_quick_cold_cpu", "quick plan, cold: CPU time of its processes; baseline: "
+             "warm", "s", cpu, kind="static"),
     ]

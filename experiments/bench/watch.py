@@ -3,7 +3,9 @@
 :func:`watch` runs a command with stdout and stderr on one pipe and timestamps every line as
 it arrives (a line ends at ``\\n`` or ``\\r``, so each redraw of a tqdm bar counts as output).
 :class:`Watched` holds the wall time, the time to the first output, the longest gap between
-two outputs (the start and the end of the command count as outputs) and the lines. Used by
+two outputs (the start and the end of the command count as outputs), the lines, and the CPU
+seconds of the command's processes (those it waited for: a pool's workers, helpers), which
+other load on a shared machine does not inflate. Used by
 the ``plan`` rows of ``quadatt bench`` and, from a shell, by
 ``python -m experiments.bench.watch -- CMD ...`` (prints one JSON line; ``--cold`` gives the
 command an empty ``NUMBA_CACHE_DIR``).
@@ -11,8 +13,10 @@ command an empty ``NUMBA_CACHE_DIR``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -33,12 +37,14 @@ class Watched:
     silence_s: float                   # longest gap between outputs, start and end included
     silence_after: str                 # the line before that gap ('' : the start)
     lines: list[tuple[float, str]] = field(default_factory=list)
+    cpu_s: float = math.nan            # CPU seconds of the command and the children it waited for
 
     def summary(self) -> dict:
         return {"returncode": self.returncode, "wall_s": round(self.wall_s, 2),
                 "first_output_s": round(self.first_s, 2),
                 "longest_silence_s": round(self.silence_s, 2),
-                "silence_after": self.silence_after, "lines": len(self.lines)}
+                "silence_after": self.silence_after, "lines": len(self.lines),
+                "cpu_s": round(self.cpu_s, 2)}
 
 
 def _gaps(times: list[float], texts: list[str], wall: float) -> tuple[float, str]:
@@ -62,6 +68,7 @@ def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
         else:
             full[k] = v
     full["PYTHONUNBUFFERED"] = "1"
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=full,
                             cwd=cwd, bufsize=0)
@@ -91,9 +98,11 @@ def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
         raise subprocess.TimeoutExpired(cmd, timeout)
     if pending.strip():
         lines.append((wall, pending.decode(errors="replace")))
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     times = [t for t, _ in lines]
     gap, after = _gaps(times, [s for _, s in lines], wall)
-    return Watched(rc, wall, times[0] if times else wall, gap, after, lines)
+    return Watched(rc, wall, times[0] if times else wall, gap, after, lines, cpu)
 
 
 def main(argv=None) -> int:

@@ -41,6 +41,7 @@ def test_watch_times_lines_carriage_returns_and_the_longest_gap():
     assert w.silence_s >= 0.4 and w.wall_s >= times[-1]
     assert w.silence_after in ("", "a")  # the interpreter's start-up may be the longer gap
     assert w.summary()["lines"] == 4
+    assert w.cpu_s > 0  # the interpreter's start-up at least
 
 
 def test_watch_env_entries_are_added_and_removed(monkeypatch):
@@ -59,7 +60,7 @@ def _fake(figures):
     def run(cache_dir, work_dir):
         calls.append((cache_dir, work_dir))
         wall, first, silence = figures[len(calls) - 1]
-        return Watched(0, wall, first, silence, "", [(first, "x")])
+        return Watched(0, wall, first, silence, "", [(first, "x")], cpu_s=2 * wall)
     return run, calls
 
 
@@ -74,18 +75,19 @@ def test_plan_rows_alternate_cold_and_warm_on_one_cache_per_pair():
     caches = [c for c, _ in calls]
     assert caches[0] == caches[1] and caches[2] == caches[3] and caches[0] != caches[2]
     assert [w.rsplit("/", 1)[1] for _, w in calls] == ["cold", "warm"] * 3
-    wall, first, cold_silence, warm_silence = rows
+    wall, first, cold_silence, warm_silence, cpu = rows
     assert (wall["value"], wall["baseline"]) == (55.0, 22.0)
     assert wall["ratio"] == pytest.approx(statistics.median([50 / 20, 70 / 25, 55 / 22]))
     assert wall["target"] == COLD_LIMIT_S and wall["ok"] is True
     assert (first["value"], first["target"], first["ok"]) == (1.5, FIRST_OUTPUT_LIMIT_S, True)
     assert (cold_silence["value"], cold_silence["target"]) == (11.0, SILENCE_LIMIT_S)
     assert warm_silence["value"] == 4.0 and warm_silence["ok"] is True
+    assert (cpu["value"], cpu["baseline"], cpu["ok"]) == (110.0, 44.0, None)
 
 
 def test_plan_rows_quick_is_one_pair_and_a_slow_cold_run_is_not_ok():
     run, calls = _fake([(80.0, 2.5, 30.0), (20.0, 0.5, 4.0)])
-    wall, first, silence, _ = measure(plan_cases(quick=True, run=run), repeats=1, quick=True,
+    wall, first, silence, _, _ = measure(plan_cases(quick=True, run=run), repeats=1, quick=True,
                                       say=_quiet)
     assert len(calls) == 2
     assert wall["ratio"] == pytest.approx(4.0) and wall["ok"] is False
