@@ -280,7 +280,7 @@ def _probe_kernel(specs, log) -> None:
     first = not _EPISODE_S
     if first:
         log("time model: loading the kernel (from the numba cache; with no valid cache it "
-            "compiles first, 1-2 min), then timing a short batch of episodes per task")
+            "compiles first), then timing a short batch of episodes per task")
     t0 = time.perf_counter()
     for spec in specs:
         ov = dict(spec.overrides)
@@ -387,21 +387,22 @@ def _check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
 
 
 def _optimizers(cfg: PlanConfig, optimizers) -> tuple[list[str], list[str]]:
-    """(the plan's optimizers that can run here, ``name: reason`` of those that cannot)."""
+    """(the plan's optimizers that can run here, ``name: reason`` of those that cannot); only
+    the optimizers the plan names are built to find out (not every registered one)."""
     import optimizers as opt_pkg
 
-    installed, missing = installed_optimizers(optimizers)
     if optimizers:
+        installed, missing = installed_optimizers(optimizers)
         bad = [o for o in optimizers if o not in installed]
         if bad:
             raise ValueError(f"optimizer(s) {bad} cannot run here (missing dependency): "
-                             f"{missing}; allowed: {installed}")
+                             f"{missing}; registered: {opt_pkg.available()}")
         return list(dict.fromkeys(optimizers)), []
     wanted = cfg.optimizers or opt_pkg.available()
     unknown = [o for o in wanted if o not in opt_pkg.available()]
+    installed, missing = installed_optimizers([o for o in wanted if o not in unknown])
     return ([o for o in wanted if o in installed],
-            [m for m in missing if m.split(":")[0] in wanted]
-            + [f"{o}: not registered" for o in unknown])
+            missing + [f"{o}: not registered" for o in unknown])
 
 
 def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None, budget=None,
