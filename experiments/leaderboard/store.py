@@ -2,11 +2,13 @@
 
 Tables: ``schema`` (one row: the schema version; a store with another version is refused),
 ``runs`` (one row per cell, primary key the cell identity), ``refs`` (the paper gains' cost per
-task and scenario bank), ``policies`` (``evaluate-agent`` results), ``paper_evals`` (the blocks
-of episodes of ``quadatt paper``'s Cases 2 and 3, keyed by their content hash). The
-coordinator writes each run as soon as it ends, in ONE transaction (WAL journal), so a SIGKILL
-at any moment leaves either the whole row or nothing, and a rerun (which skips ``done`` cells)
-stores each cell exactly once. Lists (seeds, histories, gains, payloads) are stored as JSON text.
+task and scenario bank), ``policies`` (``evaluate-agent`` results; columns added since a store
+was written are added to it by its first writable open, a reader sees them as None),
+``paper_evals`` (the blocks of episodes of ``quadatt paper``'s Cases 2 and 3, keyed by their
+content hash). The coordinator writes each run as soon as it ends, in ONE transaction (WAL
+journal), so a SIGKILL at any moment leaves either the whole row or nothing, and a rerun (which
+skips ``done`` cells) stores each cell exactly once. Lists (seeds, histories, gains, payloads,
+a policy's peak torque) are stored as JSON text.
 
 Faults (docs/leaderboard.md, "Faults"): a file is inspected read-only (immutable: no journal
 files appear beside it) before anything is written - a store carries ``PRAGMA application_id``
@@ -59,7 +61,15 @@ POLICY_COLUMNS = [
     ("version", "TEXT"), ("git_commit", "TEXT"), ("git_dirty", "INTEGER"), ("sb3", "TEXT"),
     ("started", "TEXT"), ("ended", "TEXT"), ("wall_s", "REAL"), ("status", "TEXT"),
     ("error", "TEXT"),
+    # the held-out distribution (agents.episode_summary); residual mode: the paired test
+    # against the base gains on the same episodes. Added after schema 1's first stores: a
+    # store without them is upgraded in place (ALTER TABLE ADD COLUMN, see Store)
+    ("heldout_median", "REAL"), ("heldout_q25", "REAL"), ("heldout_q75", "REAL"),
+    ("lost_share", "REAL"), ("peak_torque", "TEXT"), ("base_heldout_cost", "REAL"),
+    ("base_heldout_median", "REAL"), ("base_lost_share", "REAL"), ("wilcoxon_p", "REAL"),
+    ("wins", "INTEGER"),
 ]
+POLICY_JSON = {"peak_torque"}
 
 
 TABLES = ("schema", "runs", "policies", "refs", "paper_evals")
@@ -131,7 +141,8 @@ def _damaged(path: str, what: str) -> StoreError:
 
 def inspect(path: str, check: bool = True) -> str:
     """``"new"`` (no file, or an empty one), ``"ours"`` (a store of this schema version) or
-    ``"upgrade"`` (one written before the marker or a table existed), read through a
+    ``"upgrade"`` (one written before the marker, a table or a policies column existed:
+    opening it for writing adds what is missing, in one transaction), read through a
     read-only connection; StoreError for anything else (a directory, a file
     that is not SQLite, a damaged file (``check``: SQLite's ``quick_check``), another
     program's database, another schema version). Nothing is written."""
@@ -187,7 +198,19 @@ def _inspect_db(path: str, con: sqlite3.Connection, check: bool) -> str:
                          f"writes only version {SCHEMA_VERSION}"
                          + ("; upgrade quad-att-env to use it" if newer else "")
                          + "; it was not changed (or use another --store)")
-    return "ours" if app == APPLICATION_ID and set(TABLES) <= tables else "upgrade"
+    if app != APPLICATION_ID or not set(TABLES) <= tables:
+        return "upgrade"
+    return "upgrade" if _missing_columns(con, "policies", POLICY_COLUMNS) else "ours"
+
+
+def _columns(con: sqlite3.Connection, table: str) -> list[str]:
+    return [c[1] for c in con.execute(f"PRAGMA table_info({table})")]
+
+
+def _missing_columns(con: sqlite3.Connection, table: str, cols) -> list[tuple[str, str]]:
+    """The columns of ``cols`` that ``table`` (written by an earlier version) lacks."""
+    have = set(_columns(con, table))
+    return [(c, t) for c, t in cols if c not in have]
 
 
 def _can_write(path: str) -> bool:
@@ -281,6 +304,8 @@ class Store:
                 self._db.execute("INSERT INTO schema VALUES (?)", (SCHEMA_VERSION,))
             self._db.execute(_ddl("runs", RUN_COLUMNS))
             self._db.execute(_ddl("policies", POLICY_COLUMNS))
+            for c, t in _missing_columns(self._db, "policies", POLICY_COLUMNS):
+                self._db.execute(f"ALTER TABLE policies ADD COLUMN {c} {t}")  # NULL in old rows
             self._db.execute(_ddl("refs", REF_COLUMNS, key=REF_KEY))
             self._db.execute(_ddl("paper_evals", BLOCK_COLUMNS))
 
@@ -398,7 +423,10 @@ class Store:
 
     def _merge_table(self, other, table, cols, nkey, conflicts) -> int:
         """Rows of ``other``'s ``table`` whose first ``nkey`` columns are new here; a key
-        held by both with other values is a conflict (``conflicts`` None: keep ours)."""
+        held by both with other values is a conflict (``conflicts`` None: keep ours). Columns
+        ``other`` was written without (an earlier version's store) are left NULL."""
+        theirs = set(_columns(other._db, table))
+        cols = [(c, t) for c, t in cols if c in theirs]
         names = [c for c, _ in cols]
         sql = f"SELECT {', '.join(names)} FROM {table}"
         here = {r[:nkey]: r for r in self._db.execute(sql)}
@@ -441,14 +469,25 @@ class Store:
 
     # ---- policies ------------------------------------------------------------------------
     def put_policy(self, row: dict) -> None:
+        """Insert (or replace) an ``evaluate-agent`` row in one transaction (``peak_torque``,
+        a list, as JSON)."""
+        vals = [None if row.get(c) is None else json.dumps(row[c]) if c in POLICY_JSON
+                else row.get(c) for c, _ in POLICY_COLUMNS]
         with self.transaction():
-            self._db.execute(_replace("policies", POLICY_COLUMNS),
-                             [row.get(c) for c, _ in POLICY_COLUMNS])
+            self._db.execute(_replace("policies", POLICY_COLUMNS), vals)
 
     def policies(self) -> list[dict]:
-        names = [c for c, _ in POLICY_COLUMNS]
-        return [dict(zip(names, r, strict=True)) for r in
-                self._db.execute(_select("policies", POLICY_COLUMNS, "task, heldout_cost"))]
+        """Every policy row (by task, held-out cost). A store opened read-only that was
+        written before a column existed gives None for it."""
+        have = set(_columns(self._db, "policies"))
+        cols = [(c, t) for c, t in POLICY_COLUMNS if c in have]
+        out = []
+        for r in self._db.execute(_select("policies", cols, "task, heldout_cost")):
+            d = dict.fromkeys(c for c, _ in POLICY_COLUMNS)
+            d.update((c, json.loads(v) if c in POLICY_JSON and v is not None else v)
+                     for (c, _), v in zip(cols, r, strict=True))
+            out.append(d)
+        return out
 
     # ---- blocks of episodes (quadatt paper, Cases 2 and 3) -------------------------------
     def put_block(self, key: str, case: str, setting: str, spec: dict, payload: dict,
