@@ -17,6 +17,7 @@ PROG = "quadatt leaderboard"
 
 
 def add_parser(sub):
+    from .agents import MODES
     from .plan import PLANS
     from .tasks import TASKS
 
@@ -60,8 +61,9 @@ def add_parser(sub):
     a.add_argument("--load", type=A.existing_file,
                    help="an SB3 model .zip to load instead of training")
     a.add_argument("--save", help="write the trained SB3 model to this .zip")
-    a.add_argument("--mode", default="gains", choices=("gains", "torque"),
-                   help="the env's action_mode")
+    a.add_argument("--mode", default="gains", choices=MODES,
+                   help="the env's action_mode (residual: a correction on the tuned base "
+                        "gains, tested against them episode by episode)")
     a.add_argument("--timesteps", type=A.positive_int, default=20000, help="env steps of training")
     a.add_argument("--task", default="paper-step", choices=list(TASKS), help="a leaderboard task")
     a.add_argument("--plan", default="default", choices=list(PLANS),
@@ -258,7 +260,16 @@ def run_agent_cli(args) -> int:
         print(f"{prog}: {args.agent} failed: {row['error']}", file=sys.stderr)
         return 1
     print(f"{args.agent} ({args.mode}) on {row['task']}: held-out cost "
-          f"{row['heldout_cost']:.6g} over {row['heldout_episodes']} episodes; trained "
-          f"{row['train_steps']} env steps, {row['train_episodes']} episodes; stored in "
-          f"{args.store} (policy {row['policy_id']})")
+          f"{row['heldout_cost']:.6g} over {row['heldout_episodes']} episodes (episode median "
+          f"{row['heldout_median']:.6g} [{row['heldout_q25']:.6g}, {row['heldout_q75']:.6g}], "
+          f"lost control {row['lost_share']:.0%}); trained {row['train_steps']} env steps, "
+          f"{row['train_episodes']} episodes; stored in {args.store} (policy "
+          f"{row['policy_id']})")
+    if args.mode == "residual":
+        p = row["wilcoxon_p"]
+        print(f"base gains on the same episodes: held-out cost {row['base_heldout_cost']:.6g} "
+              f"(episode median {row['base_heldout_median']:.6g}, lost control "
+              f"{row['base_lost_share']:.0%}); paired Wilcoxon p = "
+              + ("n/a (every episode ties)" if p is None else f"{p:.3g}")
+              + f"; the policy wins {row['wins']}/{row['heldout_episodes']} episodes")
     return 0

@@ -73,3 +73,50 @@ def test_unknown_mode_names_the_allowed_ones(tmp_path):
                                          r"\['gains', 'torque', 'residual'\].*'bogus'"):
         agents.evaluate_agent(str(tmp_path / "s.db"), ZERO, mode="bogus")
     assert not (tmp_path / "s.db").exists()  # refused before the store is opened
+
+
+def test_cli_residual_mode_prints_the_paired_test_and_stores_every_column(tmp_path, capsys):
+    """``quadatt evaluate-agent --mode residual`` (a constant roll push given as module:callable,
+    the quick plan's 2 s horizon, the 32-seed bank): the printed base cost, p and wins are
+    the stored row's, and the row reads back with every distribution column (peak torque a
+    list of 3)."""
+    from experiments.cli import main
+    from experiments.leaderboard.store import Store
+
+    db = str(tmp_path / "s.db")
+    assert main(["evaluate-agent", "--agent", f"{__name__}:roll_push", "--mode", "residual",
+                 "--task", "paper-step-limited", "--plan", "quick", "--store", db]) == 0
+    out = capsys.readouterr().out
+    with Store(db, readonly=True) as st:
+        (p,) = st.policies()
+    assert p["mode"] == "residual" and p["status"] == "done" and p["heldout_episodes"] == 32
+    assert f"held-out cost {p['base_heldout_cost']:.6g}" in out
+    assert f"paired Wilcoxon p = {p['wilcoxon_p']:.3g}" in out
+    assert f"wins {p['wins']}/32 episodes" in out
+    assert f"episode median {p['heldout_median']:.6g}" in out
+    assert isinstance(p["wins"], int) and 0 <= p["wins"] <= 32
+    assert len(p["peak_torque"]) == 3 and all(isinstance(u, float) for u in p["peak_torque"])
+    assert p["heldout_q25"] <= p["heldout_median"] <= p["heldout_q75"]
+    assert p["base_lost_share"] is not None and 0.0 < p["wilcoxon_p"] <= 1.0
+    # the gains of the base controller are not the policy: the two costs differ
+    assert p["base_heldout_cost"] != p["heldout_cost"]
+
+
+def test_cli_residual_zero_residual_ties_every_episode(tmp_path, capsys):
+    from experiments.cli import main
+
+    db = str(tmp_path / "s.db")
+    assert main(["evaluate-agent", "--agent", ZERO, "--mode", "residual", "--task",
+                 "paper-step-limited", "--plan", "quick", "--store", db]) == 0
+    assert "paired Wilcoxon p = n/a (every episode ties); the policy wins 0/32 episodes" in \
+        capsys.readouterr().out
+
+
+def test_cli_refuses_an_unknown_mode_with_exit_2(tmp_path, capsys):
+    from experiments.cli import main
+
+    db = str(tmp_path / "s.db")
+    assert main(["evaluate-agent", "--agent", ZERO, "--mode", "resid", "--store", db]) == 2
+    err = capsys.readouterr().err
+    assert "'resid'" in err and "'gains', 'torque', 'residual'" in err
+    assert not (tmp_path / "s.db").exists()
