@@ -18,6 +18,7 @@ its floor. The paper's gains (and, later, other fixed entries such as learned po
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -398,3 +399,90 @@ def overall_stats(stats: list[TaskStats]) -> Overall | None:
                 [st.M[:, st.names.index(o)] / st.paper for st in use], seed=0)
     return Overall(tuple(st.task for st in use), tuple(names), n, ranks, omnibus(M), cd,
                    tuple(tuple(g) for g in S.cd_groups(names, ranks, cd)), fam, agg)
+
+
+# ------------------------------------------------------------------------------------------------
+# tuned gains and learned policies in one table
+# ------------------------------------------------------------------------------------------------
+TUNED, REFERENCE_KIND, BASE, POLICY = "tuned gains", "reference", "base gains", "policy"
+BASE_ENTRY = "residual base gains (quad_att_env.tuned)"
+
+
+@dataclass(frozen=True)
+class BoardRow:
+    """One line of a task's table of tuned gains and policies. ``heldout``: the task objective
+    on the held-out bank (tuned gains: median [q25, q75] over their runs' final incumbents,
+    failed runs at +inf; a policy or a fixed gain set: its one cost, no spread). ``episode``:
+    (q25, median, q75) of the per-episode ITSE over the bank, where stored (policies; the base
+    gains' median only). ``rank``: 1 = lowest ``heldout`` among the rows scored on the task's
+    bank (None: failed, or another bank)."""
+
+    name: str
+    kind: str                                   # TUNED | REFERENCE_KIND | BASE | POLICY
+    heldout: float | None
+    heldout_iqr: tuple[float, float] | None = None
+    episode: tuple[float | None, float, float | None] | None = None
+    lost_share: float | None = None
+    peak_torque: tuple[float, ...] | None = None
+    wilcoxon_p: float | None = None             # residual policies: vs their base gains
+    wins: int | None = None
+    episodes: int | None = None
+    mode: str | None = None
+    rank: int | None = None
+    note: str = ""                              # why a row is not ranked (failed, other bank)
+
+
+def _policy_row(p: dict, bank: str | None) -> BoardRow:
+    if p["status"] != "done":
+        return BoardRow(p["agent"], POLICY, None, mode=p["mode"],
+                        note=f"failed: {(p.get('error') or '').splitlines()[0][:80]}"
+                        if p.get("error") else str(p["status"]))
+    other = bank is not None and p["heldout_hash"] != bank
+    episode = (None if p.get("heldout_median") is None else
+               (p["heldout_q25"], p["heldout_median"], p["heldout_q75"]))
+    return BoardRow(p["agent"], POLICY, p["heldout_cost"], episode=episode,
+                    lost_share=p.get("lost_share"),
+                    peak_torque=None if p.get("peak_torque") is None
+                    else tuple(p["peak_torque"]),
+                    wilcoxon_p=p.get("wilcoxon_p"), wins=p.get("wins"),
+                    episodes=p["heldout_episodes"], mode=p["mode"],
+                    note=f"held-out bank {p['heldout_hash']}, not the task's" if other else "")
+
+
+def _base_row(policies, bank) -> BoardRow | None:
+    """The residual policies' base gains, from the first done residual row on ``bank``."""
+    for p in policies:
+        if (p["mode"] == "residual" and p["status"] == "done"
+                and p.get("base_heldout_cost") is not None
+                and (bank is None or p["heldout_hash"] == bank)):
+            return BoardRow(BASE_ENTRY, BASE, p["base_heldout_cost"],
+                            episode=(None, p["base_heldout_median"], None),
+                            lost_share=p["base_lost_share"], episodes=p["heldout_episodes"],
+                            mode="gains")
+    return None
+
+
+def policy_board(optimizers, paper: float | None, policies,
+                 bank: str | None) -> tuple[BoardRow, ...]:
+    """The rows of one task's table, best first: its ``optimizers`` (``TaskStats.optimizers``:
+    their runs' final incumbents), the ``paper`` gains' held-out cost, the residual policies'
+    base gains and every row of ``policies`` (that task's ``evaluate-agent`` rows). ``bank``:
+    the held-out bank hash of the task's runs (None: unknown; the first done policy's bank is
+    then the one ranked). Failed rows and rows on another bank follow, unranked."""
+    if bank is None:
+        bank = next((p["heldout_hash"] for p in policies if p["status"] == "done"), None)
+    rows = []
+    for o in optimizers:
+        q25, q75 = S.quantiles(np.r_[o.heldout, [S.FAILED] * o.failed], [25, 75])
+        rows.append(BoardRow(o.optimizer, TUNED, o.median_heldout,
+                             heldout_iqr=(float(q25), float(q75)),
+                             note="" if o.runs else "every run failed"))
+    if paper is not None:
+        rows.append(BoardRow(PAPER_ENTRY, REFERENCE_KIND, paper))
+    base = _base_row(policies, bank)
+    rows += [base] if base is not None else []
+    rows += [_policy_row(p, bank) for p in policies]
+    ranked = sorted((r for r in rows if r.heldout is not None and not r.note),
+                    key=lambda r: (r.heldout, r.name))
+    out = [dataclasses.replace(r, rank=i + 1) for i, r in enumerate(ranked)]
+    return tuple(out + [r for r in rows if r.heldout is None or r.note])

@@ -22,6 +22,7 @@ from .analysis import (
     TaskStats,
     eval_grid,
     overall_stats,
+    policy_board,
     targets_for,
     task_stats,
 )
@@ -162,9 +163,10 @@ def power_lines(stats: list[TaskStats]) -> list[str]:
 
 
 def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None,
-             overall: Overall | None = None) -> str:
+             overall: Overall | None = None, banks=None) -> str:
     """leaderboard.md from the task statistics (``refs``: paper costs of the policies' tasks;
-    default: those of ``stats``)."""
+    default: those of ``stats``; ``banks``: task -> held-out bank hash of its runs, for the
+    policies' table)."""
     refs = {st.task: st.paper for st in stats} if refs is None else refs
     L = ["# quad-att-env leaderboard", ""]
     L += [f"- {h}" for h in header_lines] + [""]
@@ -177,7 +179,7 @@ def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None,
     if overall is not None:
         L += _overall_md(overall)
     if policies:
-        L += _policies_md(policies, refs)
+        L += _policies_md(policies, stats, refs, banks or {})
     if figures:
         L += ["## figures", ""] + [f"- `{f}`: {FIGURES[f]}" for f in figures] + [""]
     return "\n".join(L)
@@ -302,19 +304,70 @@ def _overall_md(ov: Overall) -> list[str]:
     return L + [""] + _family_md(ov.best_family, n, ov.omnibus)
 
 
-def _policies_md(policies, refs) -> list[str]:
-    L = ["## policies (evaluate-agent)", "",
-         "Deterministic policies scored on the same held-out scenarios as the leaderboard "
-         "task (same bank derivation). Budget in env steps and training episodes.", "",
-         "| task | agent | mode | requested steps | env steps | train episodes | held-out "
-         "cost | paper gains | status |", "|---|---|---|---|---|---|---|---|---|"]
-    L += [f"| {p['task']} | {p['agent']} | {p['mode']} | {p['timesteps']} | "
-          f"{p['train_steps']} | {p['train_episodes']} | {_g(p['heldout_cost'])} | "
-          f"{_g(refs.get(p['task']))} | {p['status']} |" for p in policies]
-    return L + [""]
+POLICY_CAPTION = (
+    "Tuned gains and learned policies on the task's held-out bank. Every ranked row is scored "
+    "on the same held-out episodes with the same cost (the task objective over the bank, the "
+    "leaderboard's *held-out* cost), so their ranks compare like with like; a row on another "
+    "bank, or failed, is listed without a rank. *held-out cost*: tuned gains, median [IQR] "
+    "over their runs' final incumbents (a failed run at +inf); a policy (one training seed) "
+    "or a fixed gain set, its one cost. *episode ITSE*: median [IQR] over the held-out "
+    "episodes; *lost control*: share of those episodes; *peak torque*: max |u| over them per "
+    "channel (roll / pitch / yaw, N m); n/a where the store holds no per-episode results (the "
+    "tuned runs store their bank cost only). Residual policies: a paired two-sided Wilcoxon "
+    "signed-rank test (scipy.stats.wilcoxon) of the policy against its own base gains over "
+    "the held-out episodes (n/a: every episode ties), and the episodes where the policy's "
+    "ITSE is lower (wins k/n).")
+
+
+def _episode_md(ep) -> str:
+    if ep is None:
+        return "n/a"
+    q25, q50, q75 = ep
+    return _g(q50) + ("" if q25 is None else f" [{_g(q25)}, {_g(q75)}]")
+
+
+def _board_line(r) -> str:
+    held = _g(r.heldout) + ("" if r.heldout_iqr is None
+                            else f" [{_g(r.heldout_iqr[0])}, {_g(r.heldout_iqr[1])}]")
+    lost = "n/a" if r.lost_share is None else (
+        f"{r.lost_share:.0%}" + ("" if r.episodes is None
+                                  else f" ({round(r.lost_share * r.episodes)}/{r.episodes})"))
+    peak = "n/a" if r.peak_torque is None else " / ".join(_g(u, ".3g") for u in r.peak_torque)
+    test = "-"
+    if r.wins is not None:
+        test = f"p = {_g(r.wilcoxon_p, '.3g')}, wins {r.wins}/{r.episodes}"
+    kind = r.kind + (f" ({r.mode})" if r.kind == "policy" else "")
+    return (f"| {r.rank if r.rank is not None else '-'} | {r.name} | {kind} | {held} | "
+            f"{_episode_md(r.episode)} | {lost} | {peak} | {test} |"
+            + (f" {r.note} |" if r.note else " |"))
+
+
+def _policies_md(policies, stats, refs, banks) -> list[str]:
+    """One table per task with policies: its tuned gains, the paper's and the residual base
+    gains, and its policies (:func:`.analysis.policy_board`)."""
+    by_task = {st.task: st for st in stats}
+    L = ["## policies beside tuned gains (evaluate-agent)", "", POLICY_CAPTION, ""]
+    for task in dict.fromkeys(p["task"] for p in policies):
+        st = by_task.get(task)
+        bank = banks.get(task)
+        board = policy_board(st.optimizers if st is not None else (), refs.get(task),
+                             [p for p in policies if p["task"] == task], bank)
+        L += [f"### {task}" + (f" (held-out bank {bank})" if bank else ""), "",
+              "| rank | entry | kind | held-out cost | episode ITSE | lost control | peak "
+              "torque | vs base gains | note |", "|" + "---|" * 9]
+        L += [_board_line(r) for r in board] + [""]
+    return L
 
 
 # ------------------------------------------------------------------------------------------------
+def heldout_banks(rows) -> dict[str, str]:
+    """task -> the held-out bank hash its runs were scored on (tasks with one bank only)."""
+    seen: dict[str, set] = {}
+    for r in rows:
+        seen.setdefault(r["task"], set()).add(r.get("heldout_hash"))
+    return {t: next(iter(h)) for t, h in seen.items() if len(h) == 1 and None not in h}
+
+
 def write_report(rows, refs, out_dir, header_lines, policies=(), plan_seed_of=None,
                  with_figures=True) -> dict:
     """Write runs.csv, summary.csv, leaderboard.md and the figures into ``out_dir``."""
@@ -326,7 +379,7 @@ def write_report(rows, refs, out_dir, header_lines, policies=(), plan_seed_of=No
     write_csv(os.path.join(out_dir, "summary.csv"), SUMMARY_FIELDS, summary)
     seeds = plan_seed_of or {r["task"]: r["plan_seed"] for r in rows}
     figs = write_figures(stats, out_dir, seeds) if with_figures else []
-    md = markdown(stats, header_lines, list(policies), figs, refs, overall)
+    md = markdown(stats, header_lines, list(policies), figs, refs, overall, heldout_banks(rows))
     with open(os.path.join(out_dir, "leaderboard.md"), "w") as fh:
         fh.write(md)
     return {"summary": summary, "figures": figs, "notes": [

@@ -301,3 +301,74 @@ def test_no_done_run_no_figures_and_no_tests(spec, tmp_path):
     assert res["summary"][0]["median_heldout"] == INF
     md = (tmp_path / "leaderboard.md").read_text()
     assert "### comparison" not in md and "## figures" not in md
+
+
+# ------------------------------------------------------------------------------------------------
+# policies beside tuned gains
+# ------------------------------------------------------------------------------------------------
+def _policy(pid, mode, cost, bank="B", status="done", task="paper-step", **kw):
+    row = {"policy_id": pid, "agent": f"pol:{pid}", "mode": mode, "task": task,
+           "heldout_hash": bank, "heldout_cost": cost, "heldout_episodes": 32, "status": status,
+           "timesteps": 0, "train_steps": 0, "train_episodes": 0}
+    if status == "done":
+        row |= {"heldout_median": 0.9 * cost, "heldout_q25": 0.8 * cost,
+                "heldout_q75": 1.2 * cost, "lost_share": 1 / 32,
+                "peak_torque": [1.5, 0.25, 0.125]}
+    return row | kw
+
+
+def _policy_store(tmp_path):
+    """A hand-built store's policies (through the store, as the pipeline reads them)."""
+    from experiments.leaderboard.store import Store
+
+    pols = [_policy("res", "residual", 1.1, base_heldout_cost=1.3, base_heldout_median=1.15,
+                    base_lost_share=2 / 32, wilcoxon_p=0.0031, wins=27),
+            _policy("gains", "gains", 5.0),
+            _policy("other", "torque", 0.5, bank="X"),               # another bank: unranked
+            _policy("bad", "gains", None, status="failed", error="RuntimeError: boom\n..."),
+            _policy("alone", "residual", 2.0, bank="R", task="robust", base_heldout_cost=1.0,
+                    base_heldout_median=0.9, base_lost_share=0.0, wilcoxon_p=None, wins=0)]
+    with Store(str(tmp_path / "s.db")) as st:
+        for p in pols:
+            st.put_policy(p)
+        return st.policies()
+
+
+def _table(md, task):
+    """{entry: cells} of the policies' table of ``task`` (and the entries in order)."""
+    lines = md.split(f"### {task}", 1)[1].split("\n\n", 2)[1].splitlines()[2:]
+    cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines]
+    return {c[1]: c for c in cells}, [c[1] for c in cells]
+
+
+def test_policies_and_tuned_gains_share_one_ranked_table_per_task(rows, spec, tmp_path):
+    """Ranks over every entry scored on the task's bank by held-out cost (tuned gains: the
+    median of their runs' incumbents, failed runs +inf): by hand, pol:res 1.1 < paper 1.2 <
+    a 1.25 < base gains 1.3 < b 2.25 < c 3.5 < pol:gains 5.0; d (every run failed), a policy
+    on another bank and a failed policy are listed without a rank."""
+    runs = [dict(r, heldout_hash="B") for r in rows]
+    R.write_report(runs, {spec.name: PAPER, "robust": 0.7}, str(tmp_path), ["h"],
+                   _policy_store(tmp_path), with_figures=False)
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert R.POLICY_CAPTION in md and "### paper-step (held-out bank B)" in md
+    t, order = _table(md, "paper-step")
+    base = A.BASE_ENTRY
+    assert order[:7] == ["pol:res", "paper gains", "a", base, "b", "c", "pol:gains"]
+    assert [t[n][0] for n in order] == ["1", "2", "3", "4", "5", "6", "7", "-", "-", "-"]
+    assert set(order[7:]) == {"d", "pol:other", "pol:bad"}
+    # tuned gains: median [q25, q75] over runs; no per-episode results stored for them
+    assert t["a"][2:] == ["tuned gains", "1.25 [1, 1.625]", "n/a", "n/a", "n/a", "-", ""]
+    assert t["b"][3] == "2.25 [1.75, 2.625]" and t["c"][3] == "3.5 [2.75, inf]"
+    assert t["d"][3:] == ["inf [inf, inf]", "n/a", "n/a", "n/a", "-", "every run failed"]
+    assert t["paper gains"][2:4] == ["reference", "1.2"]
+    # the residual policy: its episodes' distribution and its paired test vs its base gains
+    assert t["pol:res"][2:] == ["policy (residual)", "1.1", "0.99 [0.88, 1.32]", "3% (1/32)",
+                                "1.5 / 0.25 / 0.125", "p = 0.0031, wins 27/32", ""]
+    assert t[base][2:] == ["base gains", "1.3", "1.15", "6% (2/32)", "n/a", "-", ""]
+    assert t["pol:gains"][7] == "-"                      # no paired test outside residual mode
+    assert t["pol:other"][8] == "held-out bank X, not the task's"
+    assert t["pol:bad"][3] == "n/a" and t["pol:bad"][8] == "failed: RuntimeError: boom"
+    # a task with policies but no runs: its policies ranked on their own bank, with the paper
+    r, order = _table(md, "robust")
+    assert order == ["paper gains", base, "pol:alone"]          # 0.7 < 1.0 < 2.0
+    assert r["pol:alone"][0] == "3" and r["pol:alone"][7] == "p = n/a, wins 0/32"
