@@ -415,7 +415,7 @@ class BoardRow:
     failed runs at +inf; a policy or a fixed gain set: its one cost, no spread). ``episode``:
     (q25, median, q75) of the per-episode ITSE over the bank, where stored (policies; the base
     gains' median only). ``rank``: 1 = lowest ``heldout`` among the rows scored on the task's
-    bank (None: failed, or another bank)."""
+    bank, ties sharing the better rank (None: failed, or another bank)."""
 
     name: str
     kind: str                                   # TUNED | REFERENCE_KIND | BASE | POLICY
@@ -484,5 +484,7 @@ def policy_board(optimizers, paper: float | None, policies,
     rows += [_policy_row(p, bank) for p in policies]
     ranked = sorted((r for r in rows if r.heldout is not None and not r.note),
                     key=lambda r: (r.heldout, r.name))
-    out = [dataclasses.replace(r, rank=i + 1) for i, r in enumerate(ranked)]
+    # equal costs share the better rank (a zero residual is its base gains: 1, 1, 3)
+    out = [dataclasses.replace(r, rank=1 + sum(q.heldout < r.heldout for q in ranked))
+           for r in ranked]
     return tuple(out + [r for r in rows if r.heldout is None or r.note])

@@ -327,6 +327,8 @@ def _policy_store(tmp_path):
             _policy("other", "torque", 0.5, bank="X"),               # another bank: unranked
             _policy("bad", "gains", None, status="failed", error="RuntimeError: boom\n..."),
             _policy("alone", "residual", 2.0, bank="R", task="robust", base_heldout_cost=1.0,
+                    base_heldout_median=0.9, base_lost_share=0.0, wilcoxon_p=0.5, wins=3),
+            _policy("tie", "residual", 1.0, bank="R", task="robust", base_heldout_cost=1.0,
                     base_heldout_median=0.9, base_lost_share=0.0, wilcoxon_p=None, wins=0)]
     with Store(str(tmp_path / "s.db")) as st:
         for p in pols:
@@ -368,7 +370,9 @@ def test_policies_and_tuned_gains_share_one_ranked_table_per_task(rows, spec, tm
     assert t["pol:gains"][7] == "-"                      # no paired test outside residual mode
     assert t["pol:other"][8] == "held-out bank X, not the task's"
     assert t["pol:bad"][3] == "n/a" and t["pol:bad"][8] == "failed: RuntimeError: boom"
-    # a task with policies but no runs: its policies ranked on their own bank, with the paper
+    # a task with policies but no runs: its policies ranked on their own bank, with the paper;
+    # a zero-like residual that ties its base gains shares their rank
     r, order = _table(md, "robust")
-    assert order == ["paper gains", base, "pol:alone"]          # 0.7 < 1.0 < 2.0
-    assert r["pol:alone"][0] == "3" and r["pol:alone"][7] == "p = n/a, wins 0/32"
+    assert order == ["paper gains", "pol:tie", base, "pol:alone"]   # 0.7 < 1.0 = 1.0 < 2.0
+    assert [r[n][0] for n in order] == ["1", "2", "2", "4"]
+    assert r["pol:tie"][7] == "p = n/a, wins 0/32" and r["pol:alone"][7] == "p = 0.5, wins 3/32"
