@@ -13,8 +13,9 @@ Tests, in Demsar's (2006) order: the omnibus Friedman test with Iman-Davenport's
 Wilcoxon signed-rank families with Holm's correction against a control (the best by mean rank,
 ``random`` and the paper's gains, each its own family), and over all pairs only where that
 family's floor (the smallest Holm-adjusted p its size allows) is below 0.05. Each family states
-its floor. The paper's gains (and, later, other fixed entries such as learned policies) are
-:class:`Entry` values: one held-out cost per block, compared with every optimizer.
+its floor. The paper's gains are an :class:`Entry`: one held-out cost per block, compared with
+every optimizer. Learned policies (one held-out cost each) are ranked beside the tuned gains by
+:func:`policy_board`, not in the families.
 """
 from __future__ import annotations
 
