@@ -87,6 +87,7 @@ class Results:
         stored = sorted({(r["version"], r["git_commit"] or "n/a",
                           "dirty" if r["git_dirty"] else "clean") for r in self.rows})
         return plan.describe() + [
+            f"command: {plan.command()} (with your --store and --out)",
             f"quad-att-env {p['version']}, git {p['git_commit'] or 'n/a'}"
             + (" (dirty)" if p["git_dirty"] else ""),
             f"numpy {p['numpy']}, numba {p['numba']}, scipy {p['scipy']}, gymnasium "

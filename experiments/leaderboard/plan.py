@@ -139,6 +139,25 @@ class Plan:
     def heldout(self, task: T.TaskSpec) -> T.Scenarios:
         return T.heldout_scenarios(task, self.seed)
 
+    def command(self) -> str:
+        """The ``quadatt leaderboard`` options that rebuild these cells (store and report
+        paths are the user's): the plan's name and whatever differs from its definition."""
+        import optimizers as opt_pkg
+
+        cfg = PLANS[self.name]
+        skipped = {m.split(": ")[0] for m in self.skipped}
+        tasks = [t.name for t in self.tasks]
+        opts = [o for o in (cfg.optimizers or opt_pkg.available()) if o not in skipped]
+        parts = ["quadatt leaderboard", f"--plan {self.name}"]
+        if tasks != list(cfg.tasks or T.TASKS):
+            parts.append("--tasks " + ",".join(tasks))
+        if self.optimizers != opts:
+            parts.append("--optimizers " + ",".join(self.optimizers))
+        parts += [f"--{k} {v}" for k, v, d in (("runs", self.runs, cfg.runs),
+                                                ("budget", self.budget, cfg.budget),
+                                                ("seed", self.seed, 0)) if v != d]
+        return " ".join(parts)
+
     def time_model(self, log=None) -> TimeModel:
         return time_model(self.tasks, self.optimizers, log=log)
 

@@ -472,3 +472,21 @@ def test_sb3_ppo_agent_tiny_budget(tmp_path):
     loaded = table(db, "SELECT heldout_cost, timesteps, loaded_from FROM policies WHERE "
                        "loaded_from IS NOT NULL")
     assert loaded == [(cost, 0, model)]
+
+
+@pytest.mark.parametrize("kw", [dict(name="default"),
+                                dict(name="quick", optimizers=["random", "cmaes"], runs=1,
+                                     budget=30, seed=3),
+                                dict(name="quick", tasks=["paper-step"])])
+def test_the_report_header_command_rebuilds_the_same_cells(kw):
+    import shlex
+
+    from experiments.cli import build_parser
+
+    p = plan.build_plan(**kw)
+    argv = shlex.split(p.command())
+    assert argv[:2] == ["quadatt", "leaderboard"]
+    a = build_parser().parse_args(argv[1:] + ["--store", "x.db", "--out", "o"])
+    again = plan.build_plan(a.plan, tasks=a.tasks, optimizers=a.optimizers, runs=a.runs,
+                            budget=a.budget, seed=a.seed)
+    assert [c.id for c in again.cells] == [c.id for c in p.cells]
