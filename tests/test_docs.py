@@ -1,6 +1,6 @@
 """Docs stand on their own and print derived constants as the code computes them.
 
-Derived constants (the Table-1-derived torque limits, the hover induced velocity) are computed
+Derived constants (the assumed torque limits, the hover induced velocity) are computed
 in one place, ``quad_att_env.params.QuadParams``; wherever the README, docs/ or a docstring
 prints one of them, it must be that value at the printed precision. No file a user gets may
 point outside the repository.
@@ -18,6 +18,11 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 USER_FILES = sorted([ROOT / "README.md", *(ROOT / "docs").rglob("*.md"),
                      *(ROOT / "quad_att_env").rglob("*.py"), *(ROOT / "optimizers").rglob("*.py"),
                      *(ROOT / "experiments").rglob("*.py")])
+
+#: reports the commands generate (tables of measured values: a p-value of 0.303 is not a torque)
+GENERATED = ("docs/leaderboard-report/", "docs/paper-report/")
+PROSE_FILES = [p for p in USER_FILES
+               if not str(p.relative_to(ROOT)).startswith(GENERATED)]
 
 LIM = PAPER_PARAMS.paper_torque_limit
 # (pattern of a printed value, the value it must show, decimals)
@@ -37,7 +42,7 @@ def test_user_files_were_found():
 def test_derived_constants_are_printed_as_computed(pattern, value, decimals):
     want = f"{value:.{decimals}f}"
     seen = {}
-    for p in USER_FILES:
+    for p in PROSE_FILES:
         for m in re.finditer(pattern, p.read_text()):
             seen.setdefault(m.group(0), []).append(str(p.relative_to(ROOT)))
     assert seen, f"no printed value matches {pattern}: the test would not check anything"
