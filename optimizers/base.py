@@ -97,6 +97,10 @@ class Optimizer:
     #: optimizers, whose moves may step a rounding error outside); False: a point outside the
     #: cube is an error (set on every plug-in by :func:`optimizers.plugins.guard`).
     clip_asks: bool = True
+    #: True when the cost of an ask grows with the history (a sampler that refits on every
+    #: earlier trial, e.g. Optuna's TPE and GP samplers); a time model should then measure the
+    #: growth rather than one mean cost per evaluation.
+    ask_cost_grows: bool = False
 
     def __init__(self, dim, budget: int, seed=None):
         if isinstance(dim, Box):

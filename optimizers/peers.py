@@ -275,6 +275,7 @@ class OptunaOptimizer(_Peer):
         if sampler == "cmaes":
             _require("cmaes", "optuna:cmaes")
         self.sampler = sampler
+        self.ask_cost_grows = sampler in ("tpe", "gp")   # both refit on every earlier trial
         self._optuna = optuna
         with self._own_globals, _quiet_optuna(optuna):
             s = optuna.samplers

@@ -19,6 +19,7 @@ wall time. No measured constant lives in the code.
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import sys
@@ -34,8 +35,9 @@ PROBE_EPISODES = 16      # episodes per timed kernel batch
 PROBE_REPEATS = 3        # timed batches per task (the median counts)
 PROBE_SINGLE = 4         # one-episode calls per timed batch of the one-at-a-time probe
 PROBE_EVALS = 64         # evaluations of an optimizer's timed probe run
+PROBE_EVALS_GROWING = 256  # the same for an optimizer whose ask cost grows with its history
 PROBE_WARMUP = 8         # evaluations of its uncounted warm-up run
-PROBE_CAP_S = 1.0        # CPU seconds after which an optimizer's probe run stops asking
+PROBE_CAP_S = 2.0        # CPU seconds after which an optimizer's probe run stops asking
 
 
 @dataclass(frozen=True)
@@ -227,7 +229,8 @@ def optimizer_params(name: str) -> str:
 class TimeModel:
     """Seconds of one episode per task (by spec hash) in the kernel's lanes (``episode_s``)
     and one at a time (``single_s``; default: as in lanes), and of one evaluation's ask + tell
-    per optimizer, measured on this machine by :func:`time_model`.
+    per optimizer (``overhead_s``: seconds, or ``(k, p)`` for ``k n^p`` seconds after ``n``
+    evaluations when its ask cost grows), measured on this machine by :func:`time_model`.
 
     A cell's episodes cost ``single_s`` when its asks hold fewer than the kernel's LANES_MIN
     episodes and it is not grouped (:mod:`.lockstep`, on unless ``lockstep`` is False; a
@@ -235,7 +238,7 @@ class TimeModel:
     (32 or more episodes a call) runs in lanes."""
 
     episode_s: dict[str, float]
-    overhead_s: dict[str, float]
+    overhead_s: dict[str, float | tuple[float, float]]
     single_s: dict[str, float] | None = None
     lockstep: bool = True
 
@@ -243,7 +246,8 @@ class TimeModel:
         ep = self.episode_s[task.hash]
         train = ep if lanes or self.single_s is None else self.single_s[task.hash]
         heldout = HELDOUT_SCORES * task.heldout_gusts * max(1, task.heldout_inertia)
-        return budget * (task.episodes_per_eval * train + self.overhead_s[optimizer]) \
+        k, p = _pair(self.overhead_s[optimizer])
+        return budget * task.episodes_per_eval * train + k * budget ** (p + 1) / (p + 1) \
             + heldout * ep
 
     def cell_s(self, cell: Cell) -> float:
@@ -270,13 +274,18 @@ _SINGLE_S: dict[str, float] = {}
 _OVERHEAD_S: dict[str, float] = {}
 
 
+def _pair(overhead) -> tuple[float, float]:
+    """An optimizer's overhead as ``(k, p)`` (:func:`probe_overhead`); a number is ``(k, 0)``."""
+    return (float(overhead), 0.0) if np.isscalar(overhead) else tuple(overhead)
+
+
 def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
 def time_model(tasks, optimizers, log=None) -> TimeModel:
     """The :class:`TimeModel` of these tasks and optimizers; what is not measured yet in this
-    process is measured now (about a second per task and at most ~1 s per optimizer), and
+    process is measured now (about a second per task and at most ~2 s per optimizer), and
     ``log`` (default: stderr) says what it does."""
     log = _stderr if log is None else log
     todo = [s for s in tasks if s.hash not in _EPISODE_S]
@@ -333,31 +342,58 @@ def _probe_single(task, g) -> float:
     return statistics.median(times)
 
 
-def probe_overhead(name: str, dim: int = 12) -> float:
+def probe_overhead(name: str, dim: int = 12) -> float | tuple[float, float]:
     """Seconds per evaluation of the optimizer's own ask + tell, from a short run on a trivial
-    objective.
+    objective; for an optimizer whose ``ask_cost_grows``, ``(k, p)``: ``k n^p`` seconds for
+    the evaluation after ``n`` earlier ones (a run of budget B costs ``k B^(p+1) / (p + 1)``).
 
     A first, tiny run pays the one-off costs (lazy imports such as pycma's, first-call set-up)
-    and is not counted; the measured run is timed in process CPU time (every thread: SB3's
-    learner runs on one), so other load on a shared machine does not make a fast optimizer
-    look slow, and it stops asking after :data:`PROBE_CAP_S` CPU seconds."""
+    and is not counted; the measured run (:data:`PROBE_EVALS` evaluations, or
+    :data:`PROBE_EVALS_GROWING` for a growing one) is timed in process CPU time (every thread:
+    SB3's learner runs on one), so other load on a shared machine does not make a fast
+    optimizer look slow, and it stops asking after :data:`PROBE_CAP_S` CPU seconds. The growth
+    is the cost per evaluation in the run's last quarter against its second quarter (a power
+    law: TPE's cost per evaluation measured here grew as about n^0.7 from 500 to 1000)."""
     import optimizers
 
     try:
-        for budget in (PROBE_WARMUP, PROBE_EVALS):   # warm-up, then the measured run
+        for budget in (PROBE_WARMUP, None):   # warm-up, then the measured run
             rng = np.random.default_rng(0)
-            opt = optimizers.make(name, dim=dim, budget=budget, seed=0)
-            t0 = time.process_time()
+            opt = optimizers.make(name, dim=dim, budget=budget or PROBE_EVALS, seed=0)
+            grows = bool(getattr(opt, "ask_cost_grows", False))
+            if budget is None and grows:
+                opt.close()
+                opt = optimizers.make(name, dim=dim, budget=PROBE_EVALS_GROWING, seed=0)
+            marks = [(0, time.process_time())]
             try:
-                while not opt.stop() and time.process_time() - t0 < PROBE_CAP_S:
+                while not opt.stop() and time.process_time() - marks[0][1] < PROBE_CAP_S:
                     U = opt.ask()
                     opt.tell(U, rng.random(U.shape[0]))
-                n = opt.n_evals
+                    marks.append((opt.n_evals, time.process_time()))
             finally:
                 opt.close()
-        return (time.process_time() - t0) / max(1, n)
+        return _growth(marks) if grows else (marks[-1][1] - marks[0][1]) / max(1, marks[-1][0])
     except Exception:  # a broken optimizer fails in its runs, with its error stored
         return 0.0
+
+
+def _growth(marks) -> tuple[float, float]:
+    """``(k, p)`` of :func:`probe_overhead` from a run's (evaluations, CPU time) marks: the
+    cost per evaluation in the run's second and last quarters, fitted as ``k n^p``."""
+    n_end = marks[-1][0]
+    mean = (marks[-1][1] - marks[0][1]) / max(1, n_end)
+
+    def per_eval(lo, hi):      # seconds per evaluation between lo and hi evaluations
+        (n0, t0), (n1, t1) = (next(m for m in marks if m[0] >= x) for x in (lo, hi))
+        return (t1 - t0) / max(1, n1 - n0), (n0 + n1) / 2
+
+    if n_end < 16:
+        return (mean, 0.0)
+    (c1, x1), (c2, x2) = per_eval(n_end // 4, n_end // 2), per_eval(3 * n_end // 4, n_end)
+    if min(c1, c2) <= 0 or x2 <= x1:
+        return (mean, 0.0)
+    p = min(max(math.log(c2 / c1) / math.log(x2 / x1), 0.0), 2.0)
+    return (c2 / x2 ** p, p)
 
 
 def estimate_wall(seconds, workers: int) -> float:

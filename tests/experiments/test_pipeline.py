@@ -164,3 +164,24 @@ def test_paper_jobs_go_through_the_executor(tmp_path, monkeypatch):
     seen.clear()
     again = run_paper(cfg, db, engine.Executor())              # everything is stored
     assert seen == [("run_block", 0), ("run_cell", 0)] and again.refs == res.refs
+
+
+def test_an_ask_cost_that_grows_with_the_history_is_priced_by_its_growth():
+    import optimizers
+
+    # marks of a run whose n-th evaluation costs 1e-4 n^0.7 seconds
+    def t(n):
+        return sum(1e-4 * i ** 0.7 for i in range(1, n + 1))
+
+    k, p = plan._growth([(n, t(n)) for n in range(0, plan.PROBE_EVALS_GROWING + 1, 8)])
+    assert p == pytest.approx(0.7, abs=0.02) and k == pytest.approx(1e-4, rel=0.1)
+    assert plan._growth([(n, 1e-3 * n) for n in range(0, 257, 8)]) == pytest.approx((1e-3, 0))
+    spec = T.get_spec("paper-step")
+    m = plan.TimeModel({spec.hash: 0.0}, {"grows": (k, p), "flat": 1e-3})
+    assert m.run_s(spec, "grows", 2000) == pytest.approx(t(2000), rel=0.1)
+    assert m.run_s(spec, "flat", 2000) == pytest.approx(2.0 + plan.HELDOUT_SCORES * 0)
+    assert not optimizers.make("cmaes", dim=3, budget=10, seed=0).ask_cost_grows
+    if "optuna:tpe" in optimizers.available():
+        assert optimizers.make("optuna:tpe", dim=3, budget=10, seed=0).ask_cost_grows
+        k, p = plan.probe_overhead("optuna:tpe")
+        assert k > 0 and p > 0
