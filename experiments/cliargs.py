@@ -141,6 +141,18 @@ def memory_mb(text: str) -> int:
     return _int(text, 64)
 
 
+def sweep_parser(prog: str, doc: str, dim: int, budget: int) -> argparse.ArgumentParser:
+    """The parser of a sweep over optimizers (``python -m experiments.bench.bias`` and
+    ``.suite``): optimizer names (default: all registered), ``--dim``, ``--budget`` and
+    ``--seeds`` (seeds 0..S-1)."""
+    ap = argparse.ArgumentParser(prog=prog, description=doc.split("\n")[0])
+    ap.add_argument("names", nargs="*", help="optimizers (default: all registered)")
+    ap.add_argument("--dim", type=int, default=dim)
+    ap.add_argument("--budget", type=int, default=budget)
+    ap.add_argument("--seeds", type=int, default=10, help="seeds 0..S-1")
+    return ap
+
+
 def add_executor_args(p: argparse.ArgumentParser, cell_timeout: bool = False) -> None:
     """``--workers N | --dask ADDRESS | --dask-local N``, ``--preload MODULE`` and
     ``--cell-memory MB`` (the leaderboard and paper commands); ``--cell-timeout S`` where

@@ -12,13 +12,13 @@ for every registered optimizer (or the names given).
 
 from __future__ import annotations
 
-import argparse
 import time
 from typing import Iterable
 
 import numpy as np
 from scipy import stats
 
+from experiments.cliargs import sweep_parser
 from optimizers import available, make, minimize
 
 __all__ = ["structural_bias", "main"]
@@ -50,13 +50,8 @@ def structural_bias(name: str, dim: int = 12, budget: int = 1000,
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m experiments.bench.bias",
-                                 description=__doc__.split("\n")[0])
-    ap.add_argument("names", nargs="*", help="optimizers (default: all registered)")
-    ap.add_argument("--dim", type=int, default=12)
-    ap.add_argument("--budget", type=int, default=1000)
-    ap.add_argument("--seeds", type=int, default=10, help="seeds 0..S-1")
-    a = ap.parse_args(argv)
+    a = sweep_parser("python -m experiments.bench.bias", __doc__, dim=12,
+                     budget=1000).parse_args(argv)
     names = a.names or available()
     print(f"structural bias on pure noise: dim={a.dim}, budget={a.budget}, seeds=0..{a.seeds - 1}")
     print(f"{'name':16s} {'mean':>6s} {'KS':>6s} {'KS p':>9s} {'corner':>6s} {'time s':>7s}")

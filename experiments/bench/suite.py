@@ -17,7 +17,6 @@ optimizers can run in separate chunks), ``--table FILE...`` prints the table fro
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import time
@@ -25,6 +24,7 @@ from typing import Callable
 
 import numpy as np
 
+from experiments.cliargs import sweep_parser
 from optimizers import available, make, minimize
 
 __all__ = ["FUNCTIONS", "x_opt", "run_one", "table", "main"]
@@ -101,12 +101,7 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m experiments.bench.suite",
-                                 description=__doc__.split("\n")[0])
-    ap.add_argument("names", nargs="*", help="optimizers (default: all registered)")
-    ap.add_argument("--dim", type=int, default=10)
-    ap.add_argument("--budget", type=int, default=2000)
-    ap.add_argument("--seeds", type=int, default=10, help="seeds 0..S-1")
+    ap = sweep_parser("python -m experiments.bench.suite", __doc__, dim=10, budget=2000)
     ap.add_argument("--functions", default=",".join(FUNCTIONS))
     ap.add_argument("--exclude", default="", help="comma-separated names to skip")
     ap.add_argument("--jsonl", help="append one JSON line per run to this file")
