@@ -115,11 +115,16 @@ class Results:
 def collect(plan: Plan, store) -> Results:
     """The plan's stored rows and references, running no cell (``store``: a Store or path)."""
     with using(store) as st:
-        refs = ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
-        hashes = {s.hash for s in plan.tasks}
-        return Results(plan, st.runs({c.id for c in plan.cells}),
-                       {k: v["heldout"] for k, v in refs.items()},
-                       [p for p in st.policies() if p["task_hash"] in hashes], provenance())
+        return _results(plan, st, ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed),
+                        provenance())
+
+
+def _results(plan: Plan, st, refs: dict, prov: dict) -> Results:
+    """The plan's stored rows and policies with its references ``refs`` and provenance."""
+    hashes = {s.hash for s in plan.tasks}
+    return Results(plan, st.runs({c.id for c in plan.cells}),
+                   {k: v["heldout"] for k, v in refs.items()},
+                   [p for p in st.policies() if p["task_hash"] in hashes], prov)
 
 
 #: the default per-cell time limit: this many times the cell's estimate (CPU seconds, idle
@@ -161,7 +166,7 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     a group timed as the sum of its cells' limits)."""
     t0 = time.perf_counter()
     with using(store) as st, st.claim(log):
-        ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
+        refs = ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
         model = replace(plan.time_model(log), lockstep=lockstep)
         limit = cell_time_limit(model, cell_timeout)
         skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
@@ -169,23 +174,21 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         if log is not None:
             log(f"{len(plan.cells) - len(todo)} cells already stored, {len(todo)} to run")
         prov = provenance()
-        stored: set[str] = set()
+        n_stored = 0
         told = len(executor.events) if executor is not None else 0
         for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep,
                                       seconds=model.cell_s):
-            if cell.id in stored:       # an executor never yields a cell twice; kept so
-                continue
-            st.put_result(cell, result, prov)
-            stored.add(cell.id)
+            st.put_result(cell, result, prov)     # an executor yields each cell once
+            n_stored += 1
             if executor is not None and log is not None:
                 for e in executor.events[told:]:
                     log(f"executor: {e}")
                 told = len(executor.events)
             if progress is not None:
-                progress(len(stored), len(todo), cell, result)
-        res = collect(plan, st)
+                progress(n_stored, len(todo), cell, result)
+        res = _results(plan, st, refs, prov)
     workers = executor.workers if executor is not None else 1
-    res.ran, res.wall_s = len(stored), time.perf_counter() - t0
+    res.ran, res.wall_s = n_stored, time.perf_counter() - t0
     res.estimate_s = estimate_wall(model.jobs_s(todo), workers) if todo else None
     return res
 
