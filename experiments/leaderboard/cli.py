@@ -82,8 +82,7 @@ def run_leaderboard_cli(args, out=None) -> int:
     """Validate everything, run the pending cells (each stored as it ends), write the report."""
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from .engine import import_modules
-    from .plan import _check_args as check_args
-    from .plan import build_plan
+    from .plan import build_plan, check_args
     from .store import StoreError
 
     beat = _Heartbeat(lambda line: print(line, file=out, flush=True))
@@ -143,9 +142,7 @@ def _run(plan, args, say, beat=None):
                 executor = (Executor.dask(args.dask, args.dask_local, **kw)
                             if args.dask or args.dask_local else
                             Executor(args.workers or 2, **kw))
-                plan.time_model(log=say)
-                for line in plan.describe():
-                    say(line)
+                _say_plan(plan, say)
                 say(f"running on {executor.describe()}")
                 if beat is not None:             # quiet: the heartbeat goes on, no bar
                     beat.stage = "running the cells (--quiet: no progress bar)"
@@ -153,7 +150,7 @@ def _run(plan, args, say, beat=None):
                         beat.stop()              # the bar's own ticker takes over
                 bar = _Bar(quiet=args.quiet)
                 res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
-                          log=say, cell_timeout=args.cell_timeout or None)
+                          log=say, cell_timeout=args.cell_timeout)
         files = res.report(args.out)
         if args.export:
             _export(res, args.export, say)
@@ -213,10 +210,15 @@ def _export(res, export, say) -> None:
                          if done["skipped"] else ""))
 
 
-def _dry_run(plan, say) -> int:
+def _say_plan(plan, say) -> None:
+    """The time model's lines (it is measured here, once per process), then the plan's."""
     plan.time_model(log=say)
     for line in plan.describe():
         say(line)
+
+
+def _dry_run(plan, say) -> int:
+    _say_plan(plan, say)
     say("cells per task x optimizer (estimated seconds of one run on one core):")
     for task, opt, n, s in plan.counts():
         say(f"  {task:20s} {opt:20s} {n:4d} cells  ~{s:.1f} s per run")

@@ -36,7 +36,7 @@ import numpy as np
 
 from . import engine as E
 from .plan import Cell
-from .tasks import Objective, evaluate_together
+from .tasks import Objective, digest, evaluate_together
 
 #: a cell whose asks hold fewer episodes than this is grouped: the kernel's lanes need
 #: LANES_MIN (4) to run at all and are near their best per-episode cost from 8 on
@@ -54,8 +54,6 @@ class Group:
 
     @property
     def key(self) -> str:
-        from .tasks import digest
-
         return "group-" + digest([c.id for c in self.cells])
 
 
@@ -68,7 +66,7 @@ def ask_episodes(optimizer: str, task) -> int:
     import optimizers
 
     try:
-        dim = _dim(task)
+        dim = _dim()
         opt = optimizers.make(optimizer, dim=dim, budget=2000, seed=0)
         try:
             k = int(opt.batch_size)
@@ -79,7 +77,7 @@ def ask_episodes(optimizer: str, task) -> int:
     return k * task.episodes_per_eval
 
 
-def _dim(task) -> int:
+def _dim() -> int:
     """The gain dimension of the leaderboard's controller (``Objective.controller``)."""
     from quad_att_env.params import gain_layout
 

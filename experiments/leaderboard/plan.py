@@ -354,27 +354,30 @@ def probe_overhead(name: str, dim: int = 12) -> float | tuple[float, float]:
     optimizer look slow, and it stops asking after :data:`PROBE_CAP_S` CPU seconds. The growth
     is the cost per evaluation in the run's last quarter against its second quarter (a power
     law: TPE's cost per evaluation measured here grew as about n^0.7 from 500 to 1000)."""
-    import optimizers
-
     try:
-        for budget in (PROBE_WARMUP, None):   # warm-up, then the measured run
-            rng = np.random.default_rng(0)
-            opt = optimizers.make(name, dim=dim, budget=budget or PROBE_EVALS, seed=0)
-            grows = bool(getattr(opt, "ask_cost_grows", False))
-            if budget is None and grows:
-                opt.close()
-                opt = optimizers.make(name, dim=dim, budget=PROBE_EVALS_GROWING, seed=0)
-            marks = [(0, time.process_time())]
-            try:
-                while not opt.stop() and time.process_time() - marks[0][1] < PROBE_CAP_S:
-                    U = opt.ask()
-                    opt.tell(U, rng.random(U.shape[0]))
-                    marks.append((opt.n_evals, time.process_time()))
-            finally:
-                opt.close()
+        grows = _timed_run(name, dim, PROBE_WARMUP)[1]       # warm-up, not counted
+        marks = _timed_run(name, dim, PROBE_EVALS_GROWING if grows else PROBE_EVALS)[0]
         return _growth(marks) if grows else (marks[-1][1] - marks[0][1]) / max(1, marks[-1][0])
     except Exception:  # a broken optimizer fails in its runs, with its error stored
         return 0.0
+
+
+def _timed_run(name: str, dim: int, budget: int) -> tuple[list[tuple[int, float]], bool]:
+    """(evaluations, CPU time) after each tell of a run on uniform noise, and whether the
+    optimizer's ``ask_cost_grows``; the run stops after :data:`PROBE_CAP_S` CPU seconds."""
+    import optimizers
+
+    rng = np.random.default_rng(0)
+    opt = optimizers.make(name, dim=dim, budget=budget, seed=0)
+    marks = [(0, time.process_time())]
+    try:
+        while not opt.stop() and time.process_time() - marks[0][1] < PROBE_CAP_S:
+            U = opt.ask()
+            opt.tell(U, rng.random(U.shape[0]))
+            marks.append((opt.n_evals, time.process_time()))
+    finally:
+        opt.close()
+    return marks, bool(getattr(opt, "ask_cost_grows", False))
 
 
 def _growth(marks) -> tuple[float, float]:
@@ -422,7 +425,9 @@ def make_cells(tasks, opt_names, runs, budget, seed) -> list[Cell]:
     return cells
 
 
-def _check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
+def check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
+    """The definition of plan ``name``, or ValueError naming the bad argument and what is
+    allowed (cheap: the CLI calls it before the kernel loads)."""
     import optimizers as opt_pkg
 
     if name not in PLANS:
@@ -465,7 +470,7 @@ def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None,
     """The cells of plan ``name`` (a fixed definition: nothing here depends on the machine);
     explicit ``tasks``/``optimizers`` replace the plan's, ``runs``/``budget`` override its.
     ``workers`` only sets the cores the printed estimate assumes."""
-    cfg = _check_args(name, tasks, optimizers, runs, budget, workers)
+    cfg = check_args(name, tasks, optimizers, runs, budget, workers)
     runs = runs or cfg.runs
     budget = budget or cfg.budget
     opt_names, skipped = _optimizers(cfg, optimizers)
