@@ -183,5 +183,22 @@ def test_an_ask_cost_that_grows_with_the_history_is_priced_by_its_growth():
     assert not optimizers.make("cmaes", dim=3, budget=10, seed=0).ask_cost_grows
     if "optuna:tpe" in optimizers.available():
         assert optimizers.make("optuna:tpe", dim=3, budget=10, seed=0).ask_cost_grows
-        k, p = plan.probe_overhead("optuna:tpe")
-        assert k > 0 and p > 0
+
+
+def test_the_probe_fits_the_growth_only_of_an_optimizer_that_declares_it(monkeypatch):
+    # the probe's runs replaced by marks of a known clock (no timing in a test)
+    grown = [(n, sum(1e-4 * i ** 0.7 for i in range(1, n + 1))) for n in range(0, 257, 8)]
+    calls = []
+
+    def fake_run(name, dim, budget):
+        calls.append(budget)
+        return grown[: budget // 8 + 1], name == "grows"
+
+    monkeypatch.setattr(plan, "_timed_run", fake_run)
+    k, p = plan.probe_overhead("grows")
+    assert p == pytest.approx(0.7, abs=0.02) and calls == [plan.PROBE_WARMUP,
+                                                             plan.PROBE_EVALS_GROWING]
+    calls.clear()
+    flat = plan.probe_overhead("flat")
+    assert calls == [plan.PROBE_WARMUP, plan.PROBE_EVALS]
+    assert flat == pytest.approx(grown[8][1] / 64)    # the mean over its 64 evaluations
