@@ -22,6 +22,8 @@ import sys
 import time
 from contextlib import contextmanager
 
+from tests.experiments.lb_helpers import rows_of  # noqa: F401  (the tests use F.rows_of)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODULE = "tests.experiments.fault_plugins"      # what workers import (--preload)
 PLUGINS = ("fault-kill", "fault-hang", "fault-hang-here", "fault-alloc", "fault-slow")
@@ -51,18 +53,6 @@ def small_plan(*opts, runs: int = 2, budget: int = 30):
 
     return L.build_plan("quick", tasks=["paper-step"], optimizers=list(opts) or
                         ["random", "fault-slow"], runs=runs, budget=budget)
-
-
-def rows_of(db):
-    """A store's runs by cell id, without the columns that vary between identical reruns."""
-    from experiments.leaderboard import store
-
-    s = store.Store(db, readonly=True)
-    try:
-        return {r["cell_id"]: {k: v for k, v in r.items() if k not in store.VOLATILE}
-                for r in s.runs()}
-    finally:
-        s.close()
 
 
 # ------------------------------------------------------------------------------------------------

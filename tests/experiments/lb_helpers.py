@@ -30,6 +30,16 @@ class PaperPredictor:
         return PAPER_ACTION, None
 
 
+def rows_of(db):
+    """A store's runs by cell id, without the columns that vary between identical reruns
+    (``store.VOLATILE``: timing and provenance)."""
+    from experiments.leaderboard import store
+
+    with store.Store(db, readonly=True) as s:
+        return {r["cell_id"]: {k: v for k, v in r.items() if k not in store.VOLATILE}
+                for r in s.runs()}
+
+
 def table(db: str, sql: str) -> list[tuple]:
     con = sqlite3.connect(db)
     try:

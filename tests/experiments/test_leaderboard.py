@@ -16,10 +16,10 @@ import pytest
 from scipy import stats as ss
 
 from experiments.cli import main
-from experiments.leaderboard import engine, plan, store
+from experiments.leaderboard import engine, plan
 from experiments.leaderboard import stats as S
 from experiments.leaderboard import tasks as T
-from tests.experiments.lb_helpers import table
+from tests.experiments.lb_helpers import rows_of, table
 
 HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
 HELPERS = "tests.experiments.lb_helpers"  # agents by module:attr, as a user names theirs
@@ -35,17 +35,6 @@ SUBSET = ["--plan", "quick", "--tasks", "paper-step", "--optimizers", "random", 
 
 def lb(*args) -> int:
     return main(["leaderboard", *args])
-
-
-def rows_of(db, volatile=False):
-    """Store rows by cell id, without the timing/provenance columns unless ``volatile``."""
-    s = store.Store(db)
-    try:
-        rows = s.runs()
-    finally:
-        s.close()
-    return {r["cell_id"]: {k: v for k, v in r.items() if volatile or k not in store.VOLATILE}
-            for r in rows}
 
 
 def read_csv(path):
