@@ -144,10 +144,14 @@ def test_identity_names_module_attr_and_the_file_hash_so_an_edit_is_a_new_contes
 
 def test_builtin_identity_is_the_leaderboard_params_unchanged():
     from experiments.leaderboard.plan import optimizer_params
+    from optimizers import registry
 
-    for name in optimizers.available():
-        assert json.dumps(optimizers.identity(name), sort_keys=True, default=repr) \
-            == optimizer_params(name)
+    for name in optimizers.available():     # the formula before plug-ins, written out
+        s = registry.spec(name)
+        f = s.factory
+        before = json.dumps({"factory": f"{f.__module__}.{getattr(f, '__qualname__', repr(f))}",
+                             "defaults": s.defaults}, sort_keys=True, default=repr)
+        assert optimizer_params(name) == before, name
 
 
 # ---- adapters ----------------------------------------------------------------------------------
@@ -240,6 +244,7 @@ def test_an_ioh_algorithm_sees_ioh_shaped_problem_state():
             self.budget, self.rng = budget, np.random.default_rng(seed)
 
         def __call__(self, problem):
+            seen["problem"] = problem
             seen["n"] = problem.meta_data.n_variables
             seen["lb"], seen["ub"] = problem.bounds.lb.copy(), problem.bounds.ub.copy()
             while problem.state.evaluations < self.budget:
@@ -249,7 +254,9 @@ def test_an_ioh_algorithm_sees_ioh_shaped_problem_state():
     X, opt = _asks(optimizers.from_ioh(Probe), seed=2, budget=30, dim=5)
     assert seen["n"] == 5 and np.all(seen["lb"] == 0) and np.all(seen["ub"] == 1)
     # the worker is stopped inside the last call, so the state saw budget - 1 completed calls
-    assert seen.get("evals") in (None, 29) and opt.n_evals == 30
+    state = seen["problem"].state
+    assert state.evaluations == 29 and opt.n_evals == 30
+    assert state.current_best.y == pytest.approx(float(_sphere(X[:29]).min()))
 
 
 # ---- the engine: a misbehaving plug-in is a failed row, not a crash -------------------------
