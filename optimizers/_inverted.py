@@ -65,12 +65,7 @@ class InvertedLoop:
         self._next: Any = None
         self._stopping = False
         self.finished = False
-        self.result: Any = None
         self.error: BaseException | None = None
-
-    @property
-    def alive(self) -> bool:
-        return self._thread is not None
 
     # ---------------------------------------------------------------- worker side
     def _step(self, request):
@@ -84,7 +79,7 @@ class InvertedLoop:
 
     def _run(self):
         try:
-            self.result = self._target(self._step)
+            self._target(self._step)
         except StopWorker:
             pass
         except BaseException as e:  # noqa: BLE001 - reported to the caller through .error
