@@ -158,7 +158,7 @@ def sb3_policy(model, vecnorm):
 
 def summary(name: str, res, base=None) -> dict:
     """One table row; ``base``: the scores the Wilcoxon test pairs with (same seeds)."""
-    from scipy import stats
+    from experiments.leaderboard.stats import wilcoxon_test
 
     c = res.cost
     q25, q75 = np.percentile(c, [25, 75])
@@ -167,7 +167,7 @@ def summary(name: str, res, base=None) -> dict:
            "itse_max": float(np.max(c)), "wilcoxon_p": None, "better": None,
            "costs": c.tolist()}
     if base is not None and not np.array_equal(c, base.cost):
-        row["wilcoxon_p"] = float(stats.wilcoxon(c, base.cost).pvalue)
+        row["wilcoxon_p"] = wilcoxon_test(c, base.cost)["p"]
         row["better"] = int(np.sum(c < base.cost))
     return row
 

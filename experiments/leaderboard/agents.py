@@ -21,6 +21,7 @@ import numpy as np
 
 from optimizers import RNGSandbox
 
+from . import stats as S
 from . import tasks as T
 
 #: the env's action modes an agent may use (``residual``: on the tuned base gains of
@@ -173,9 +174,8 @@ def episode_summary(ep: dict, base: dict | None = None) -> dict:
     """Distribution columns of a policy row over its held-out episodes: median and IQR of the
     episode cost, the lost-control share, the peak torque per channel (max over episodes) and,
     given the base controller's episodes (``base``, same bank), the paired two-sided Wilcoxon
-    signed-rank test of the policy against it (``scipy.stats.wilcoxon``; None when every
+    signed-rank test of the policy against it (:func:`.stats.wilcoxon_test`; None when every
     episode ties) and the episodes the policy wins."""
-    from scipy import stats
 
     c = ep["cost"].ravel()
     q25, q50, q75 = np.percentile(c, [25, 50, 75])
@@ -187,7 +187,7 @@ def episode_summary(ep: dict, base: dict | None = None) -> dict:
         row |= {"base_heldout_cost": combined_cost(base),
                 "base_heldout_median": float(np.median(b)),
                 "base_lost_share": float(base["lost"].mean()),
-                "wilcoxon_p": None if np.array_equal(c, b) else float(stats.wilcoxon(c, b).pvalue),
+                "wilcoxon_p": None if np.array_equal(c, b) else S.wilcoxon_test(c, b)["p"],
                 "wins": int(np.sum(c < b))}
     return row
 
