@@ -162,13 +162,6 @@ def _tanh(x):
     return math.copysign(num / den, x)
 
 
-@njit(**_JIT)
-def tanh_array(v, out):
-    """:func:`_tanh` of every element of the 1-D ``v`` into ``out`` (tests and bench)."""
-    for i in range(v.size):
-        out[i] = _tanh(v[i])
-
-
 @njit(inline="always", **_JIT)
 def _gust_at(nodes, gi, kind, step, dt, k, pt, out, o):
     """Gust torque (3 channels) at point ``pt`` of step ``k`` into ``out[o:o + 3]``: the node
@@ -1088,9 +1081,9 @@ def _pool(nworkers: int) -> ThreadPoolExecutor:
 
 
 def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nchunks,
-            nthreads=None):
+            nthreads):
     """Advance a batch of episodes by nsteps steps each, in ``nchunks`` chunks over
-    ``nthreads`` threads (default ``numba.get_num_threads()``).
+    ``nthreads`` threads.
 
     Each chunk is one :func:`advance_range` call (compiled ``nogil``). The calling thread and
     ``nthreads - 1`` pool threads take the chunks one at a time from a shared counter, so a
@@ -1098,10 +1091,6 @@ def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nc
     on the schedule. (Python threads rather than ``numba.prange``: a parallel numba entry
     point would compile the whole kernel once more.)
     """
-    if nthreads is None:
-        import numba
-
-        nthreads = numba.get_num_threads()
     nb = x.shape[0]
     cuts = [(ch * nb) // nchunks for ch in range(nchunks + 1)]
     chunks = iter(range(nchunks))  # next() on it is atomic under the GIL

@@ -14,6 +14,7 @@ import math
 import mpmath
 import numpy as np
 import pytest
+from numba import njit
 
 from quad_att_env import kernel as K
 
@@ -21,10 +22,16 @@ ULP_BOUND = 3.0
 mpmath.mp.prec = 160
 
 
+@njit
+def _tanh_array(v, out):
+    for i in range(v.size):
+        out[i] = K._tanh(v[i])
+
+
 def _tanh(x: np.ndarray) -> np.ndarray:
     x = np.ascontiguousarray(x, dtype=float)
     out = np.empty_like(x)
-    K.tanh_array(x, out)
+    _tanh_array(x, out)
     return out
 
 
