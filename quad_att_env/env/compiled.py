@@ -34,7 +34,6 @@ from .layout import (
     PAR_INV_N,
     PAR_PENALTY,
     PAR_TAIL_W,
-    PAR_UBASE,
     PAR_W,
     R0_R,
     R0_RD,
@@ -175,7 +174,7 @@ def observe(x, acc, k, status, rows, r0, lohi, par, obs, out, gains, cfg, icfg):
                 cnow = tail_w * horizon * horizon
         out[b, O_REWARD] = exact_step_reward(out[b, O_COST], cnow)
         out[b, O_COST] = cnow
-    if par[PAR_UBASE] > 0.0:
+    if icfg[K.I_MODE] == K.MODE_RESIDUAL:
         observe_base_torque(x, k, rows, gains, r0, cfg, icfg, lohi, obs)
 
 

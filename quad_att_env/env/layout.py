@@ -29,13 +29,12 @@ OBS_UBASE = OBS_T + 1  # residual mode: channel c's u_law / limit at OBS_UBASE +
 AM_LOWER, AM_UPPER, AM_LOG, AM_TORQUE = range(4)
 NAMAP = 4
 # ``par``: 1/N, divergence penalty of the 'rank' rule, horizon T, channel weights (3), then
-# 1.0 for the 'bounded' failure rule (0.0: 'rank') and its tail weight sum_c w_c E_c^2 / 2,
-# then 1.0 when the observation carries the base law's torque (residual mode), else 0.0
+# 1.0 for the 'bounded' failure rule (0.0: 'rank') and its tail weight sum_c w_c E_c^2 / 2
+# (the observation carries the base law's torque when icfg's mode is the kernel's MODE_RESIDUAL)
 PAR_INV_N, PAR_PENALTY, PAR_HORIZON, PAR_W = range(4)
 PAR_BOUNDED = PAR_W + 3
 PAR_TAIL_W = PAR_BOUNDED + 1
-PAR_UBASE = PAR_TAIL_W + 1
-NPAR = PAR_UBASE + 1
+NPAR = PAR_TAIL_W + 1
 # ``out`` (B, NOUT): the step's reward, running weighted ITSE, ITSE (3), running max|e| (3)
 O_REWARD, O_COST, O_ITSE, O_ME = 0, 1, 2, 5
 NOUT = O_ME + 3

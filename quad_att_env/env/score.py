@@ -66,8 +66,8 @@ def score_policy(policy, seeds, **env_kwargs) -> PolicyScores:
     if not seeds:
         raise ValueError("score_policy needs at least one gust seed")
     n = len(seeds)
-    # the kernel on this thread between the policy's calls (a threaded kernel's idle OpenMP
-    # threads spin and slow a policy network down; see QuadAttitudeVectorEnv's ``parallel``)
+    # the kernel on this thread between the policy's calls (its pool threads would compete
+    # with a policy network's for the cores; see QuadAttitudeVectorEnv's ``parallel``)
     venv = QuadAttitudeVectorEnv(num_envs=n, **{"parallel": False, **env_kwargs})
     obs, _ = venv.reset(seed=0, options={"gust_seed": list(seeds)})
     done = np.zeros(n, dtype=bool)

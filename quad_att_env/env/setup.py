@@ -41,7 +41,6 @@ from .layout import (
     PAR_INV_N,
     PAR_PENALTY,
     PAR_TAIL_W,
-    PAR_UBASE,
     PAR_W,
     RESIDUAL_OBS_NAMES,
     RESIDUAL_SCALE,
@@ -117,7 +116,6 @@ class EnvSetup:
         self.error_bound = np.broadcast_to(np.asarray(cfg.error_bound, dtype=float), (3,))
         par[PAR_BOUNDED] = float(cfg.failure == "bounded")
         par[PAR_TAIL_W] = M.tail_weight(self.weights, self.error_bound)
-        par[PAR_UBASE] = float(self.residual)
         self.par = par
 
         # reference at every control instant: step start (right limit), t_N as the left limit

@@ -47,9 +47,9 @@ class QuadAttitudeVectorEnv(VectorEnv):
 
     ``parallel``: how the kernel steps the envs: None (default) over the numba threads when
     there are several envs and threads, False on the calling thread (better with a few dozen
-    envs, or beside a policy network in the same process on shared cores: numba's idle
-    OpenMP threads spin for a while after each step and slow the network down), True
-    always over the threads. Results never depend on it.
+    envs, or beside a policy network in the same process on shared cores: the kernel's pool
+    threads and torch's then compete for the same cores; ``quadatt bench --only rl`` measures
+    both), True always over the threads. Results never depend on it.
 
     Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
     2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.
