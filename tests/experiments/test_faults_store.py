@@ -237,8 +237,11 @@ def test_a_failed_commit_exits_2_keeps_what_was_stored_and_a_rerun_completes(bas
 # one coordinator per store
 # ------------------------------------------------------------------------------------------------
 def _coordinator(db, out, *extra):
+    """A coordinator in its own process, its plan long enough (300 tiny cells, tens of seconds)
+    to outlive what a test does beside it; the tests kill it at the end. (With 30 cells it
+    could finish and release its lock while a reader ran beside it.)"""
     return subprocess.Popen([sys.executable, "-m", "experiments.cli", "leaderboard", *ONE,
-                             "--runs", "30", "--store", db, "--out", out, *extra], cwd=ROOT,
+                             "--runs", "300", "--store", db, "--out", out, *extra], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
