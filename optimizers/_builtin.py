@@ -7,7 +7,7 @@ from .baselines import DifferentialEvolution, NelderMead, OnePlusOneES, RandomSe
 from .cmaes import CMAES
 from .foa import DirectFOA, SmellFOA
 from .ga import IGA
-from .peers import NevergradOptimizer, OptunaOptimizer, have
+from .peers import OPTUNA_SAMPLERS, NevergradOptimizer, OptunaOptimizer, have
 from .registry import Spec, register, register_prefix
 from .rl import SB3Bandit
 
@@ -56,7 +56,17 @@ def _ng_spec(rest: str) -> Spec:
     return Spec(f"ng:{rest}", NevergradOptimizer, {"optimizer": rest}, f"Nevergrad {rest}")
 
 
+def _optuna_spec(rest: str) -> Spec:
+    """``optuna:<sampler>`` not registered because its library is missing (``cmaes``, ``torch``,
+    or Optuna itself): building it raises the ImportError naming the extra."""
+    if rest not in OPTUNA_SAMPLERS:
+        raise ValueError(f"unknown Optuna sampler {rest!r} in 'optuna:{rest}'; allowed: "
+                         f"{[f'optuna:{s}' for s in OPTUNA_SAMPLERS]}")
+    return Spec(f"optuna:{rest}", OptunaOptimizer, {"sampler": rest}, f"Optuna {rest} sampler")
+
+
 register_prefix("ng:", _ng_spec)
+register_prefix("optuna:", _optuna_spec)
 if have("optuna"):
     register("optuna:tpe", OptunaOptimizer, sampler="tpe",
              description="Optuna multivariate TPE (constant liar within a batch)")

@@ -51,7 +51,8 @@ from .base import Optimizer, check_int
 __all__ = ["PeerParams", "NevergradOptimizer", "OptunaOptimizer", "nevergrad_names",
            "OPTUNA_SAMPLERS", "have"]
 
-_EXTRA_MSG = "{lib} is needed for the {what} optimizers: pip install 'quad-att-env[peers]'"
+_EXTRA_MSG = "{lib} is needed for the {what} optimizers: {pip}"
+_PEERS_PIP = "pip install 'quad-att-env[peers]'"
 OPTUNA_SAMPLERS = ("tpe", "cmaes", "gp")
 
 
@@ -60,9 +61,9 @@ def have(lib: str) -> bool:
     return importlib.util.find_spec(lib) is not None
 
 
-def _require(lib: str, what: str):
+def _require(lib: str, what: str, pip: str = _PEERS_PIP):
     if not have(lib):
-        raise ImportError(_EXTRA_MSG.format(lib=lib, what=what))
+        raise ImportError(_EXTRA_MSG.format(lib=lib, what=what, pip=pip))
     # the first import of nevergrad draws from numpy's global generator: keep the caller's
     with RNGSandbox():
         return importlib.import_module(lib)
@@ -271,9 +272,9 @@ class OptunaOptimizer(_Peer):
             raise ValueError(f"sampler must be one of {OPTUNA_SAMPLERS}, got {sampler!r}")
         optuna = _require("optuna", "optuna:<sampler>")
         if sampler == "gp":
-            _require("torch", "optuna:gp")
+            _require("torch", "optuna:gp", "pip install torch (its CPU wheel: see the README)")
         if sampler == "cmaes":
-            _require("cmaes", "optuna:cmaes")
+            _require("cmaes", "optuna:cmaes", "pip install cmaes (CyberAgent's, not in an extra)")
         self.sampler = sampler
         self.ask_cost_grows = sampler in ("tpe", "gp")   # both refit on every earlier trial
         self._optuna = optuna

@@ -7,7 +7,8 @@ Names resolve in this order:
 2. installed plug-ins: entry points of the group ``quad_att_env.optimizers``
    (:data:`ENTRY_POINT_GROUP`), loaded on first use; one that fails to load is left out of
    ``available()`` and listed by :func:`broken` with its error;
-3. registered prefixes (``ng:<Name>``);
+3. registered prefixes (``ng:<Name>``; ``optuna:<sampler>`` whose library is missing, which
+   raises the ImportError naming the extra when built);
 4. ``module:attr`` (e.g. ``mypkg.opt:factory``): any importable factory or ``Optimizer``
    subclass, no installation needed.
 

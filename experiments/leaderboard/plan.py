@@ -19,7 +19,6 @@ wall time. No measured constant lives in the code.
 from __future__ import annotations
 
 import json
-import math
 import os
 import statistics
 import sys
@@ -31,7 +30,7 @@ import numpy as np
 from . import tasks as T
 
 HELDOUT_SCORES = 9  # ~8 anytime points + the final score (fewer when the incumbent is unchanged)
-PROBE_EPISODES = 16      # episodes per timed kernel batch
+PROBE_SMALL = 8          # episodes of the small timed kernel batch (the large one: LANES)
 PROBE_REPEATS = 3        # timed batches per task (the median counts)
 PROBE_SINGLE = 4         # one-episode calls per timed batch of the one-at-a-time probe
 PROBE_EVALS = 64         # evaluations of an optimizer's timed probe run
@@ -54,10 +53,11 @@ class PlanConfig:
 
 
 #: The default plan's optimizers: one per family (the paper's three, the scale-free AFOA
-#: reading, the two non-adaptive baselines, four classic black-box methods, the Nevergrad and
-#: Optuna peers); every other registered one is in DEFAULT_EXCLUDED with its reason.
+#: reading, the two non-adaptive baselines, four classic black-box methods, the Nevergrad
+#: peer); every other registered one is in DEFAULT_EXCLUDED with its reason (the Optuna peer
+#: among them: its run alone costs what five others do, docs/leaderboard.md).
 DEFAULT_OPTIMIZERS = ("foa", "afoa", "afoa-scaled", "iga", "random", "sobol", "cmaes", "de",
-                      "one-plus-one-es", "nelder-mead", "ng:NGOpt", "optuna:tpe")
+                      "one-plus-one-es", "nelder-mead", "ng:NGOpt")
 DEFAULT_TASKS = ("paper-step", "paper-step-limited")
 _FULL = "in the full plan"
 _ABLATION = ("an FOA-grid ablation variant: it runs in the paper report's Case 1 and " + _FULL)
@@ -73,6 +73,9 @@ DEFAULT_EXCLUDED = (
     ("ng:TwoPointsDE", "Nevergrad's DE (de represents the family); " + _FULL),
     ("ng:PSO", "one Nevergrad peer (ng:NGOpt, its default) represents the library; " + _FULL),
     ("ppo", _SB3), ("sac", _SB3), ("td3", _SB3),
+    ("optuna:tpe", "refits its Parzen estimators on every earlier trial at each ask: its run "
+                   "costs several times the others' and with it the plan passes 30 min on "
+                   "2 cores (docs/leaderboard.md); " + _FULL),
     ("optuna:gp", "refits a Gaussian process at every ask: its run takes 1.5x the median run "
                   "or more; " + _FULL),
 )
@@ -227,37 +230,56 @@ def optimizer_params(name: str) -> str:
 # ------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TimeModel:
-    """Seconds of one episode per task (by spec hash) in the kernel's lanes (``episode_s``)
-    and one at a time (``single_s``; default: as in lanes), and of one evaluation's ask + tell
-    per optimizer (``overhead_s``: seconds, or ``(k, p)`` for ``k n^p`` seconds after ``n``
-    evaluations when its ask cost grows), measured on this machine by :func:`time_model`.
+    """Seconds of one episode per task (by spec hash) in the kernel's lanes (``episode_s``, plus
+    ``call_s / B`` in a call of B episodes: a call's fixed share, default 0) and one at a time
+    (``single_s``; default: as in lanes), and of one evaluation's ask + tell per optimizer
+    (``overhead_s``: seconds, or ``(a, b)`` for ``a + b n`` seconds after ``n`` evaluations
+    when its ask cost grows), measured on this machine by :func:`time_model`.
 
     A cell's episodes cost ``single_s`` when its asks hold fewer than the kernel's LANES_MIN
     episodes and it is not grouped (:mod:`.lockstep`, on unless ``lockstep`` is False; a
-    group's cells share their rounds' kernel calls), else ``episode_s``; held-out scoring
-    (32 or more episodes a call) runs in lanes."""
+    group's cells share their rounds' kernel calls, so a call holds the group's asks), else
+    the lanes' cost at its ask's size; held-out scoring (32 or more episodes a call) runs in
+    lanes."""
 
     episode_s: dict[str, float]
     overhead_s: dict[str, float | tuple[float, float]]
     single_s: dict[str, float] | None = None
     lockstep: bool = True
+    call_s: dict[str, float] | None = None
 
-    def run_s(self, task: T.TaskSpec, optimizer: str, budget: int, lanes: bool = True) -> float:
-        ep = self.episode_s[task.hash]
-        train = ep if lanes or self.single_s is None else self.single_s[task.hash]
-        heldout = HELDOUT_SCORES * task.heldout_gusts * max(1, task.heldout_inertia)
-        k, p = _pair(self.overhead_s[optimizer])
-        return budget * task.episodes_per_eval * train + k * budget ** (p + 1) / (p + 1) \
-            + heldout * ep
+    def lane_s(self, task: T.TaskSpec, episodes: int | None = None) -> float:
+        """Seconds per episode in a lanes call of ``episodes`` episodes (None: a large call),
+        which runs as groups of at most LANES."""
+        if self.call_s is None or episodes is None:
+            return self.episode_s[task.hash]
+        from quad_att_env.kernel import LANES
 
-    def cell_s(self, cell: Cell) -> float:
+        groups = -(-max(1, episodes) // LANES)
+        return self.episode_s[task.hash] + self.call_s[task.hash] * groups / max(1, episodes)
+
+    def run_s(self, task: T.TaskSpec, optimizer: str, budget: int, lanes: bool = True,
+              ask: int | None = None) -> float:
+        """One run's seconds; ``ask``: episodes per kernel call of its training (None:
+        large calls)."""
+        train = self.lane_s(task, ask) if lanes or self.single_s is None \
+            else self.single_s[task.hash]
+        per_call = task.heldout_gusts * max(1, task.heldout_inertia)
+        heldout = HELDOUT_SCORES * per_call * self.lane_s(task, per_call)
+        a, b = _pair(self.overhead_s[optimizer])
+        return budget * task.episodes_per_eval * train + a * budget + b * budget ** 2 / 2 \
+            + heldout
+
+    def cell_s(self, cell: Cell, together: int = 1) -> float:
+        """A cell's seconds; ``together``: cells of its lockstep group (their asks share a
+        call)."""
         from quad_att_env.kernel import LANES_MIN
 
         from . import lockstep as L
 
-        lanes = (L.ask_episodes(cell.optimizer, cell.task) >= LANES_MIN
-                 or (self.lockstep and L.grouped(cell)))
-        return self.run_s(cell.task, cell.optimizer, cell.budget, lanes)
+        ask = L.ask_episodes(cell.optimizer, cell.task)
+        lanes = ask >= LANES_MIN or (self.lockstep and L.grouped(cell))
+        return self.run_s(cell.task, cell.optimizer, cell.budget, lanes, ask * together)
 
     def jobs_s(self, cells) -> list[float]:
         """Seconds of each Executor job the cells run as (a lockstep group: its cells' sum)."""
@@ -265,17 +287,18 @@ class TimeModel:
 
         if not self.lockstep:
             return [self.cell_s(c) for c in cells]
-        return [sum(map(self.cell_s, j.cells)) if isinstance(j, L.Group) else self.cell_s(j)
-                for j in L.jobs(cells)]
+        return [sum(self.cell_s(c, len(j.cells)) for c in j.cells) if isinstance(j, L.Group)
+                else self.cell_s(j) for j in L.jobs(cells)]
 
 
 _EPISODE_S: dict[str, float] = {}
+_CALL_S: dict[str, float] = {}
 _SINGLE_S: dict[str, float] = {}
 _OVERHEAD_S: dict[str, float] = {}
 
 
 def _pair(overhead) -> tuple[float, float]:
-    """An optimizer's overhead as ``(k, p)`` (:func:`probe_overhead`); a number is ``(k, 0)``."""
+    """An optimizer's overhead as ``(a, b)`` (:func:`probe_overhead`); a number is ``(a, 0)``."""
     return (float(overhead), 0.0) if np.isscalar(overhead) else tuple(overhead)
 
 
@@ -296,14 +319,19 @@ def time_model(tasks, optimizers, log=None) -> TimeModel:
             _OVERHEAD_S[name] = probe_overhead(name)
     return TimeModel({s.hash: _EPISODE_S[s.hash] for s in tasks},
                      {o: _OVERHEAD_S[o] for o in optimizers},
-                     {s.hash: _SINGLE_S[s.hash] for s in tasks})
+                     {s.hash: _SINGLE_S[s.hash] for s in tasks},
+                     call_s={s.hash: _CALL_S[s.hash] for s in tasks})
 
 
 def _probe_kernel(specs, log) -> None:
-    """Seconds per episode of each spec: the median of :data:`PROBE_REPEATS` batches of
-    :data:`PROBE_EPISODES` episodes of the paper's gains on one numba thread, in process CPU
-    time (what a worker's core spends; other jobs on a shared machine do not inflate it)."""
+    """Seconds per episode of each spec in lanes, as ``c + K / B`` in a call of B episodes:
+    the medians of :data:`PROBE_REPEATS` batches of :data:`PROBE_SMALL` and of LANES episodes
+    of the paper's gains on one numba thread (a lane group's per-step work is partly shared by
+    its lanes: measured here, 3.2 ms an episode at 8 a call, 2.1 ms at 64), in the thread's
+    CPU time (what a worker's core spends; neither other jobs on a shared machine nor this
+    process's other threads count)."""
     import quad_att_env
+    from quad_att_env.kernel import LANES
 
     first = not _EPISODE_S
     if first:
@@ -312,48 +340,47 @@ def _probe_kernel(specs, log) -> None:
     t0 = time.perf_counter()
     for spec in specs:
         ov = dict(spec.overrides)
-        task = quad_att_env.make_task(spec.base, seeds=tuple(range(PROBE_EPISODES)), **ov)
+        task = quad_att_env.make_task(spec.base, seeds=tuple(range(LANES)), **ov)
         g = task.paper_gains()[None]
-        task.evaluate(g, parallel=False)          # load (or compile) before timing
+        task.evaluate(g, seeds=task.seeds[:PROBE_SMALL], parallel=False)  # load or compile
         if first:
             log(f"time model: kernel ready in {time.perf_counter() - t0:.1f} s")
             first = False
-        times = []
-        for _ in range(PROBE_REPEATS):
-            t1 = time.process_time()
-            task.evaluate(g, parallel=False)
-            times.append(time.process_time() - t1)
-        _EPISODE_S[spec.hash] = statistics.median(times) / PROBE_EPISODES
-        _SINGLE_S[spec.hash] = _probe_single(task, g)
+        small, full = (_median_cpu(task, g, task.seeds[:n], PROBE_REPEATS) / n
+                       for n in (PROBE_SMALL, LANES))
+        call = max(0.0, (small - full) / (1 / PROBE_SMALL - 1 / LANES))
+        _EPISODE_S[spec.hash], _CALL_S[spec.hash] = full - call / LANES, call
+        _SINGLE_S[spec.hash] = _median_cpu(task, g, task.seeds[:1], PROBE_REPEATS * PROBE_SINGLE)
         log(f"time model: {spec.name} ({spec.horizon:g} s horizon): "
-            f"{_EPISODE_S[spec.hash] * 1e3:.2f} ms of CPU per episode in lanes, "
-            f"{_SINGLE_S[spec.hash] * 1e3:.2f} ms one at a time (load average "
-            f"{os.getloadavg()[0]:.1f} now; the estimate assumes idle cores)")
+            f"{full * 1e3:.2f} ms of CPU per episode in lanes ({small * 1e3:.2f} at "
+            f"{PROBE_SMALL} a call), {_SINGLE_S[spec.hash] * 1e3:.2f} ms one at a time (load "
+            f"average {os.getloadavg()[0]:.1f} now; the estimate assumes idle cores)")
 
 
-def _probe_single(task, g) -> float:
-    """Seconds of one episode run alone (one point, one seed per call): the median of
-    :data:`PROBE_REPEATS` x :data:`PROBE_SINGLE` calls, in process CPU time."""
+def _median_cpu(task, g, seeds, repeats: int) -> float:
+    """Median thread CPU seconds of ``repeats`` calls evaluating ``g`` on ``seeds``."""
     times = []
-    for _ in range(PROBE_REPEATS * PROBE_SINGLE):
-        t1 = time.process_time()
-        task.evaluate(g, seeds=task.seeds[:1], parallel=False)
-        times.append(time.process_time() - t1)
+    for _ in range(repeats):
+        t1 = time.thread_time()
+        task.evaluate(g, seeds=seeds, parallel=False)
+        times.append(time.thread_time() - t1)
     return statistics.median(times)
 
 
 def probe_overhead(name: str, dim: int = 12) -> float | tuple[float, float]:
     """Seconds per evaluation of the optimizer's own ask + tell, from a short run on a trivial
-    objective; for an optimizer whose ``ask_cost_grows``, ``(k, p)``: ``k n^p`` seconds for
-    the evaluation after ``n`` earlier ones (a run of budget B costs ``k B^(p+1) / (p + 1)``).
+    objective; for an optimizer whose ``ask_cost_grows``, ``(a, b)``: ``a + b n`` seconds for
+    the evaluation after ``n`` earlier ones (a run of budget B costs ``a B + b B^2 / 2``).
 
     A first, tiny run pays the one-off costs (lazy imports such as pycma's, first-call set-up)
     and is not counted; the measured run (:data:`PROBE_EVALS` evaluations, or
     :data:`PROBE_EVALS_GROWING` for a growing one) is timed in process CPU time (every thread:
     SB3's learner runs on one), so other load on a shared machine does not make a fast
     optimizer look slow, and it stops asking after :data:`PROBE_CAP_S` CPU seconds. The growth
-    is the cost per evaluation in the run's last quarter against its second quarter (a power
-    law: TPE's cost per evaluation measured here grew as about n^0.7 from 500 to 1000)."""
+    is the line through the cost per evaluation in the run's second and last quarters: TPE
+    refits on every earlier trial, so its ask cost is affine in the history (measured here at
+    dim 12: the line from a 256-evaluation probe predicted 40.8 s for a 2000-evaluation run
+    that took 41.3 s; a power law through the same two points predicted 25.7 s)."""
     try:
         grows = _timed_run(name, dim, PROBE_WARMUP)[1]       # warm-up, not counted
         marks = _timed_run(name, dim, PROBE_EVALS_GROWING if grows else PROBE_EVALS)[0]
@@ -381,8 +408,9 @@ def _timed_run(name: str, dim: int, budget: int) -> tuple[list[tuple[int, float]
 
 
 def _growth(marks) -> tuple[float, float]:
-    """``(k, p)`` of :func:`probe_overhead` from a run's (evaluations, CPU time) marks: the
-    cost per evaluation in the run's second and last quarters, fitted as ``k n^p``."""
+    """``(a, b)`` of :func:`probe_overhead` from a run's (evaluations, CPU time) marks: the line
+    ``a + b n`` through the cost per evaluation in the run's second and last quarters (``b``
+    >= 0; ``a`` >= 0, else the line through the origin and the last quarter)."""
     n_end = marks[-1][0]
     mean = (marks[-1][1] - marks[0][1]) / max(1, n_end)
 
@@ -393,10 +421,11 @@ def _growth(marks) -> tuple[float, float]:
     if n_end < 16:
         return (mean, 0.0)
     (c1, x1), (c2, x2) = per_eval(n_end // 4, n_end // 2), per_eval(3 * n_end // 4, n_end)
-    if min(c1, c2) <= 0 or x2 <= x1:
+    if x2 <= x1 or c2 <= c1:
         return (mean, 0.0)
-    p = min(max(math.log(c2 / c1) / math.log(x2 / x1), 0.0), 2.0)
-    return (c2 / x2 ** p, p)
+    b = (c2 - c1) / (x2 - x1)
+    a = c1 - b * x1
+    return (a, b) if a >= 0 else (0.0, c2 / x2)
 
 
 def estimate_wall(seconds, workers: int) -> float:

@@ -151,7 +151,7 @@ def test_default_plan_is_a_fixed_definition_whatever_the_machine(monkeypatch):
     assert (here.runs, here.budget, here.time_target_s) == (15, 2000, 1800.0)
     assert plan.DEFAULT_OPTIMIZERS == ("foa", "afoa", "afoa-scaled", "iga", "random", "sobol",
                                        "cmaes", "de", "one-plus-one-es", "nelder-mead",
-                                       "ng:NGOpt", "optuna:tpe")
+                                       "ng:NGOpt")
     assert here.optimizers == [o for o in plan.DEFAULT_OPTIMIZERS if o in optimizers.available()]
     excluded = dict(e.split(": ", 1) for e in here.excluded)
     # every registered optimizer and task is either in the plan or excluded with its reason

@@ -9,6 +9,7 @@ import pytest
 
 from experiments.cli import main
 from experiments.leaderboard import engine, plan, store
+from experiments.leaderboard import lockstep as L
 from experiments.leaderboard import tasks as T
 from tests.experiments.lb_helpers import pid_and_square, table
 
@@ -114,8 +115,12 @@ def test_time_model_is_measured_once_and_says_what_it_does(monkeypatch):
     again = []
     assert plan.time_model([spec], ["random"], log=again.append) == m and again == []
     cell = plan.make_cells([spec], ["random"], 1, 50, 0)[0]
-    ep, over = m.episode_s[spec.hash], m.overhead_s["random"]
-    assert m.cell_s(cell) == pytest.approx(50 * (ep + over) + plan.HELDOUT_SCORES * 32 * ep)
+    over, call = m.overhead_s["random"], m.call_s[spec.hash]
+    assert call >= 0 and m.lane_s(spec, 8) == m.episode_s[spec.hash] + call / 8
+    assert m.lane_s(spec, 128) == pytest.approx(m.lane_s(spec, 64))   # two full lane groups
+    ask = L.ask_episodes("random", spec)
+    assert m.cell_s(cell) == pytest.approx(50 * (m.lane_s(spec, ask) + over)
+                                           + plan.HELDOUT_SCORES * 32 * m.lane_s(spec, 32))
 
 
 def test_dry_run_prints_the_plan_its_estimate_and_cells_and_runs_nothing(tmp_path, capsys):
@@ -169,16 +174,19 @@ def test_paper_jobs_go_through_the_executor(tmp_path, monkeypatch):
 def test_an_ask_cost_that_grows_with_the_history_is_priced_by_its_growth():
     import optimizers
 
-    # marks of a run whose n-th evaluation costs 1e-4 n^0.7 seconds
+    # marks of a run whose n-th evaluation costs 5e-3 + 1.5e-5 n seconds (TPE's shape at dim 12)
     def t(n):
-        return sum(1e-4 * i ** 0.7 for i in range(1, n + 1))
+        return sum(5e-3 + 1.5e-5 * i for i in range(1, n + 1))
 
-    k, p = plan._growth([(n, t(n)) for n in range(0, plan.PROBE_EVALS_GROWING + 1, 8)])
-    assert p == pytest.approx(0.7, abs=0.02) and k == pytest.approx(1e-4, rel=0.1)
+    a, b = plan._growth([(n, t(n)) for n in range(0, plan.PROBE_EVALS_GROWING + 1, 8)])
+    assert a == pytest.approx(5e-3, rel=0.02) and b == pytest.approx(1.5e-5, rel=0.02)
     assert plan._growth([(n, 1e-3 * n) for n in range(0, 257, 8)]) == pytest.approx((1e-3, 0))
+    # a cost growing faster than a line: never a negative intercept
+    a3, b3 = plan._growth([(n, 1e-6 * n ** 3) for n in range(0, 257, 8)])
+    assert a3 >= 0 and b3 > 0
     spec = T.get_spec("paper-step")
-    m = plan.TimeModel({spec.hash: 0.0}, {"grows": (k, p), "flat": 1e-3})
-    assert m.run_s(spec, "grows", 2000) == pytest.approx(t(2000), rel=0.1)
+    m = plan.TimeModel({spec.hash: 0.0}, {"grows": (a, b), "flat": 1e-3})
+    assert m.run_s(spec, "grows", 2000) == pytest.approx(t(2000), rel=0.02)
     assert m.run_s(spec, "flat", 2000) == pytest.approx(2.0 + plan.HELDOUT_SCORES * 0)
     assert not optimizers.make("cmaes", dim=3, budget=10, seed=0).ask_cost_grows
     if "optuna:tpe" in optimizers.available():
@@ -187,7 +195,7 @@ def test_an_ask_cost_that_grows_with_the_history_is_priced_by_its_growth():
 
 def test_the_probe_fits_the_growth_only_of_an_optimizer_that_declares_it(monkeypatch):
     # the probe's runs replaced by marks of a known clock (no timing in a test)
-    grown = [(n, sum(1e-4 * i ** 0.7 for i in range(1, n + 1))) for n in range(0, 257, 8)]
+    grown = [(n, sum(5e-3 + 1.5e-5 * i for i in range(1, n + 1))) for n in range(0, 257, 8)]
     calls = []
 
     def fake_run(name, dim, budget):
@@ -195,9 +203,9 @@ def test_the_probe_fits_the_growth_only_of_an_optimizer_that_declares_it(monkeyp
         return grown[: budget // 8 + 1], name == "grows"
 
     monkeypatch.setattr(plan, "_timed_run", fake_run)
-    k, p = plan.probe_overhead("grows")
-    assert p == pytest.approx(0.7, abs=0.02) and calls == [plan.PROBE_WARMUP,
-                                                             plan.PROBE_EVALS_GROWING]
+    a, b = plan.probe_overhead("grows")
+    assert b == pytest.approx(1.5e-5, rel=0.02) and calls == [plan.PROBE_WARMUP,
+                                                                plan.PROBE_EVALS_GROWING]
     calls.clear()
     flat = plan.probe_overhead("flat")
     assert calls == [plan.PROBE_WARMUP, plan.PROBE_EVALS]

@@ -89,6 +89,28 @@ def test_missing_library_names_the_extra(monkeypatch):
             cls(3, 10, 0, **kw)
 
 
+def test_an_optuna_sampler_whose_library_is_missing_names_it(monkeypatch):
+    """optuna:cmaes without CyberAgent's cmaes (and optuna:gp without torch) is not listed,
+    and building it says which library to install, not 'module optuna has no attribute'."""
+    pytest.importorskip("optuna")
+    import optimizers.peers as peers
+
+    real = peers.importlib.util.find_spec
+    monkeypatch.setattr(peers.importlib.util, "find_spec",
+                        lambda n, *a: None if n in ("cmaes", "torch") else real(n, *a))
+    monkeypatch.delitem(_REGISTRY, "optuna:cmaes", raising=False)
+    monkeypatch.delitem(_REGISTRY, "optuna:gp", raising=False)
+    assert "optuna:cmaes" not in optimizers.available()
+    with pytest.raises(ImportError, match=r"cmaes is needed for the optuna:cmaes .*pip install "
+                                          r"cmaes"):
+        optimizers.make("optuna:cmaes", dim=3, budget=10, seed=0)
+    with pytest.raises(ImportError, match=r"torch is needed for the optuna:gp .*pip install "
+                                          r"torch"):
+        optimizers.make("optuna:gp", dim=3, budget=10, seed=0)
+    with pytest.raises(ValueError, match=r"unknown Optuna sampler 'tpee'.*'optuna:tpe'"):
+        optimizers.make("optuna:tpee", dim=3, budget=10, seed=0)
+
+
 def test_a_crash_inside_nevergrad_leaves_no_thread():
     # nevergrad 1.0.12 + numpy 2.x: NGOpt's metamodel raises TypeError inside ask once it
     # fits (budget 500, 12-D); its inner optimizer's thread is then unreachable from NGOpt
