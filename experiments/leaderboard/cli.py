@@ -100,12 +100,12 @@ def run_leaderboard_cli(args, out=None) -> int:
     try:
         if args.check_store or args.merge or args.backup:
             return _store_op(args, say)
+        import_modules(args.preload)                 # plug-ins name optimizers of the plan
         if not args.report_only:
             check_args(args.plan, args.tasks, args.optimizers, args.runs, args.budget,
                        args.workers)
             say(f"{PROG}: plan {args.plan!r}: loading the kernel and the optimizers")
             kernel = _KernelLoad(say, beat).start()   # compiles beside the plan's set-up
-        import_modules(args.preload)                 # plug-ins name optimizers of the plan
         plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
                           runs=args.runs, budget=args.budget, seed=args.seed,
                           workers=args.dask_local or args.workers or 2)
@@ -125,7 +125,7 @@ def run_leaderboard_cli(args, out=None) -> int:
     return 0
 
 
-def _run(plan, args, say, beat=None):
+def _run(plan, args, say, beat):
     """Open (and, to run cells, claim) the store, run or collect, write the report."""
     from .engine import Executor
     from .pipeline import collect, run
@@ -144,10 +144,9 @@ def _run(plan, args, say, beat=None):
                             Executor(args.workers or 2, **kw))
                 _say_plan(plan, say)
                 say(f"running on {executor.describe()}")
-                if beat is not None:             # quiet: the heartbeat goes on, no bar
-                    beat.stage = "running the cells (--quiet: no progress bar)"
-                    if not args.quiet:
-                        beat.stop()              # the bar's own ticker takes over
+                beat.stage = "running the cells (--quiet: no progress bar)"   # quiet: no bar
+                if not args.quiet:
+                    beat.stop()                  # the bar's own ticker takes over
                 bar = _Bar(quiet=args.quiet)
                 res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
                           log=say, cell_timeout=args.cell_timeout)

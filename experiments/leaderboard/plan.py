@@ -469,9 +469,8 @@ def check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
     for o in optimizers or ():
         try:
             opt_pkg.spec(o)  # registered, an installed plug-in, ng:<Name> or module:attr
-        except ValueError as exc:
-            raise ValueError(f"unknown optimizer {o!r} ({exc}); allowed: "
-                             f"{opt_pkg.available()}, ng:<Nevergrad name> or module:attr") from None
+        except ValueError as exc:   # it names the value and the registered names
+            raise ValueError(f"{exc}; Nevergrad's optimizers as ng:<Name>") from None
     return PLANS[name]
 
 

@@ -363,3 +363,22 @@ def test_quick_leaderboard_with_a_plugin_and_random(tmp_path):
     assert f"| {name} |" in md and "| random *(reference)* |" in md
     folders = sorted(p.name for p in (tmp_path / "ioh").iterdir() if p.is_dir())
     assert folders == sorted([name.replace(":", "_"), "random"]), folders
+
+
+def test_a_name_registered_by_a_preload_module_is_known_to_the_cli(tmp_path):
+    """--preload is imported before the plan's names are checked: a fresh interpreter (where
+    nothing registered the name beforehand) accepts an optimizer only the preload registers."""
+    (tmp_path / "preload_only_reg.py").write_text(textwrap.dedent('''
+        import optimizers
+        from optimizers.baselines import RandomSearch
+        optimizers.register("preload-only-random", RandomSearch, description="test")
+    '''))
+    r = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", "leaderboard", "--plan", "quick",
+         "--optimizers", "preload-only-random", "--tasks", "paper-step", "--runs", "1",
+         "--budget", "10", "--preload", "preload_only_reg", "--dry-run",
+         "--store", str(tmp_path / "lb.db"), "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+        env={"PYTHONPATH": f"{ROOT}:{tmp_path}", "PATH": "/usr/bin:/bin"})
+    assert r.returncode == 0, r.stderr
+    assert "preload-only-random" in r.stdout and "dry run: nothing was run" in r.stdout
