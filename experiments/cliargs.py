@@ -147,9 +147,9 @@ def sweep_parser(prog: str, doc: str, dim: int, budget: int) -> argparse.Argumen
     ``--seeds`` (seeds 0..S-1)."""
     ap = argparse.ArgumentParser(prog=prog, description=doc.split("\n")[0])
     ap.add_argument("names", nargs="*", help="optimizers (default: all registered)")
-    ap.add_argument("--dim", type=int, default=dim)
-    ap.add_argument("--budget", type=int, default=budget)
-    ap.add_argument("--seeds", type=int, default=10, help="seeds 0..S-1")
+    ap.add_argument("--dim", type=positive_int, default=dim)
+    ap.add_argument("--budget", type=positive_int, default=budget)
+    ap.add_argument("--seeds", type=positive_int, default=10, help="seeds 0..S-1")
     return ap
 
 

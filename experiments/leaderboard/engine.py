@@ -111,7 +111,6 @@ class CellRun:
         self.history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
         self.curve: list[tuple[int, float]] = []     # (evaluation count, held-out incumbent)
         self.best_u, self.best, self.n = None, np.inf, 0
-        self.opt = None
         self.opt = optimizers.make(cell.optimizer, dim=self.train.space.dim, budget=cell.budget,
                                    seed=cell.optimizer_seed)
 
@@ -148,8 +147,7 @@ class CellRun:
         }
 
     def close(self) -> None:
-        if self.opt is not None:
-            self.opt.close()
+        self.opt.close()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -692,8 +690,8 @@ def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep
     whose worker died ``executor.attempts`` times, timed out after ``time_limit(cell)``
     seconds, or ran out of memory). Every result depends only on its cell: serial, pool and
     Dask runs are bit-identical. ``lockstep``: the cells with small asks run in groups
-    (:mod:`.lockstep`), with the same results, the jobs longest first by ``seconds(cell)``
-    (summed over a group's cells) when given."""
+    (:mod:`.lockstep`), with the same results, the jobs longest first by ``seconds(job)``
+    (a cell or a group) when given."""
     executor = executor if executor is not None else Executor()
     if lockstep:
         from .lockstep import run_cells as in_groups

@@ -57,12 +57,18 @@ class Group:
         return "group-" + digest([c.id for c in self.cells])
 
 
-@lru_cache(maxsize=None)
 def ask_episodes(optimizer: str, task) -> int:
     """Episodes in one natural ask of ``optimizer`` on ``task`` (a TaskSpec): its
     ``batch_size`` at the task's dimension (budget 2000, seed 0: the batch does not depend on
     them for any registered optimizer) times the task's episodes per evaluation; 0 when the
     optimizer cannot be built here (its cells run alone and fail with their error)."""
+    return _batch(optimizer) * task.episodes_per_eval
+
+
+@lru_cache(maxsize=None)
+def _batch(optimizer: str) -> int:
+    """The optimizer's ``batch_size`` at the tasks' dimension (built once per name); 0 when
+    it cannot be built."""
     import optimizers
 
     try:
@@ -74,7 +80,7 @@ def ask_episodes(optimizer: str, task) -> int:
             opt.close()
     except Exception:  # a broken optimizer is not grouped: its own cell reports the error
         return 0
-    return k * task.episodes_per_eval
+    return k
 
 
 def _dim() -> int:
@@ -137,7 +143,7 @@ def run_group(group: Group) -> list[dict]:
         try:
             runs[i] = E.CellRun(c)
         except Exception as exc:
-            _end(outs[i], E.failure(exc), spent[i])
+            _end(outs[i], E.failure(exc), time.perf_counter() - t0)
         spent[i] += time.perf_counter() - t0
     try:
         while runs:
@@ -157,12 +163,12 @@ def _round(runs: dict, outs: list, spent: list) -> None:
         try:
             U = r.ask()
             if U is None:
-                _end(outs[i], {**r.result(), "status": "done", "error": None}, spent[i])
-                _close(runs, outs, i, spent)
+                _finish(runs, outs, i, {**r.result(), "status": "done", "error": None},
+                        spent, t0)
             else:
                 asked[i] = (U, r.train.from_unit(U))
         except Exception as exc:
-            _fail(runs, outs, i, exc, spent)
+            _finish(runs, outs, i, E.failure(exc), spent, t0)
         spent[i] += time.perf_counter() - t0
     if not asked:
         return
@@ -180,30 +186,28 @@ def _round(runs: dict, outs: list, spent: list) -> None:
         try:
             runs[i].tell(U, c)
         except Exception as exc:
-            _fail(runs, outs, i, exc, spent)
+            _finish(runs, outs, i, E.failure(exc), spent, t1)
         spent[i] += time.perf_counter() - t1
 
 
 def _alone(runs, outs, i, gains, spent) -> np.ndarray | None:
+    t0 = time.perf_counter()
     try:
         return runs[i].train(gains)
     except Exception as exc:
-        _fail(runs, outs, i, exc, spent)
+        _finish(runs, outs, i, E.failure(exc), spent, t0)
         return None
 
 
-def _fail(runs, outs, i, exc, spent) -> None:
-    _end(outs[i], E.failure(exc), spent[i])
-    _close(runs, outs, i, spent)
-
-
-def _close(runs, outs, i, spent) -> None:
+def _finish(runs, outs, i, fields: dict, spent, t0: float) -> None:
+    """End run i with ``fields`` (its result, or the failure taken in the caller's handler);
+    an optimizer whose close raises fails its run instead, as in run_cell. ``wall_s``: the
+    run's time so far, up to now from ``t0``."""
     try:
         runs.pop(i).close()
-    except Exception as exc:  # as in run_cell: an optimizer whose close raises fails its run
-        header = {k: outs[i][k] for k in ("cell_id", "started", "host", "platform")}
-        outs[i].clear()
-        _end(outs[i], {**header, **E.failure(exc)}, spent[i])
+    except Exception as exc:
+        fields = E.failure(exc)
+    _end(outs[i], fields, spent[i] + time.perf_counter() - t0)
 
 
 def _end(out: dict, fields: dict, spent: float) -> None:
@@ -225,8 +229,8 @@ _GIVEN_UP = object()
 
 def run_cells(cells, executor, time_limit=None, seconds=None):
     """Yield ``(cell, result)`` as :func:`.engine.run_cells` does, the grouped cells stepped
-    in lockstep (:func:`jobs`; longest first by ``seconds(cell)``, summed over a group, when
-    given). A group given up on is rerun cell by cell."""
+    in lockstep (:func:`jobs`; longest first by ``seconds(job)``, a cell or a group, e.g.
+    :meth:`.plan.TimeModel.job_s`, when given). A group given up on is rerun cell by cell."""
     limit = E._as_limit(time_limit)
 
     def job_limit(job):
@@ -244,7 +248,7 @@ def run_cells(cells, executor, time_limit=None, seconds=None):
 
     todo = jobs(cells)
     if seconds is not None:
-        todo.sort(key=lambda j: -sum(map(seconds, j.cells if isinstance(j, Group) else [j])))
+        todo.sort(key=lambda j: -seconds(j))
     rerun = []
     for job, res in executor.map_unordered(run_job, todo, key=_job_key,
                                            time_limit=job_limit, on_fault=on_fault):

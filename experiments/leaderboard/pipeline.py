@@ -177,7 +177,7 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         n_stored = 0
         told = len(executor.events) if executor is not None else 0
         for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep,
-                                      seconds=model.cell_s):
+                                      seconds=model.job_s):
             st.put_result(cell, result, prov)     # an executor yields each cell once
             n_stored += 1
             if executor is not None and log is not None:

@@ -281,14 +281,20 @@ class TimeModel:
         lanes = ask >= LANES_MIN or (self.lockstep and L.grouped(cell))
         return self.run_s(cell.task, cell.optimizer, cell.budget, lanes, ask * together)
 
-    def jobs_s(self, cells) -> list[float]:
-        """Seconds of each Executor job the cells run as (a lockstep group: its cells' sum)."""
+    def job_s(self, job) -> float:
+        """Seconds of one Executor job: a cell, or a lockstep group (its cells' sum, each
+        priced with the group's asks sharing a call)."""
         from . import lockstep as L
 
-        if not self.lockstep:
-            return [self.cell_s(c) for c in cells]
-        return [sum(self.cell_s(c, len(j.cells)) for c in j.cells) if isinstance(j, L.Group)
-                else self.cell_s(j) for j in L.jobs(cells)]
+        if isinstance(job, L.Group):
+            return sum(self.cell_s(c, len(job.cells)) for c in job.cells)
+        return self.cell_s(job)
+
+    def jobs_s(self, cells) -> list[float]:
+        """Seconds of each Executor job the cells run as."""
+        from . import lockstep as L
+
+        return [self.job_s(j) for j in (L.jobs(cells) if self.lockstep else cells)]
 
 
 _EPISODE_S: dict[str, float] = {}

@@ -251,8 +251,7 @@ def evaluate_together(objectives: list[Objective], gains: list) -> list[np.ndarr
             raise ValueError(f"objective {obj.spec.name!r} ({len(obj.tasks)} variants) does not "
                              f"share the configuration of {first.spec.name!r}; only "
                              f"objectives of one spec with no inertia variants run together")
-    parts = [obj.tasks[0].episodes(np.atleast_2d(np.asarray(g, dtype=float)))
-             for obj, g in zip(objectives, gains, strict=True)]
+    parts = [obj.tasks[0].episodes(g) for obj, g in zip(objectives, gains, strict=True)]
     st = lead.simulator.run_batch(np.concatenate([p[0] for p in parts]),
                                   [s for p in parts for s in p[1]])
     out, i = [], 0
@@ -260,6 +259,6 @@ def evaluate_together(objectives: list[Objective], gains: list) -> list[np.ndarr
         n = len(seeds)
         c = obj.tasks[0].costs(st.acc[i:i + n], st.status[i:i + n])
         obj.episodes += n
-        out.append(combine(c[None], obj.penalty))
+        out.append(c)          # one core configuration: combine() of one variant is c
         i += n
     return out

@@ -175,11 +175,9 @@ def test_a_group_given_up_on_is_rerun_cell_by_cell(monkeypatch):
     plan = _plan(["nelder-mead"], runs=2, budget=20)
     calls, run_cell = [], engine.run_cell
 
-    def group_times_out(job):               # the group's job never returns in time
+    def group_times_out(job):               # the group's job (the only one) never returns
         calls.append(job)
-        if isinstance(job, LS.Group):
-            raise engine._Deadline()
-        return run_cell(job)
+        raise engine._Deadline()
 
     def counted(cell):
         calls.append(cell)

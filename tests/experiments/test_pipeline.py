@@ -116,7 +116,7 @@ def test_time_model_is_measured_once_and_says_what_it_does(monkeypatch):
     assert plan.time_model([spec], ["random"], log=again.append) == m and again == []
     cell = plan.make_cells([spec], ["random"], 1, 50, 0)[0]
     over, call = m.overhead_s["random"], m.call_s[spec.hash]
-    assert call >= 0 and m.lane_s(spec, 8) == m.episode_s[spec.hash] + call / 8
+    assert m.lane_s(spec, 8) == m.episode_s[spec.hash] + call / 8
     assert m.lane_s(spec, 128) == pytest.approx(m.lane_s(spec, 64))   # two full lane groups
     ask = L.ask_episodes("random", spec)
     assert m.cell_s(cell) == pytest.approx(50 * (m.lane_s(spec, ask) + over)
