@@ -76,8 +76,9 @@ class Task:
 
     def evaluate(self, gains, seeds=None, parallel: bool | None = None) -> np.ndarray:
         """Costs (B,) of gain vectors (B, d) (or one (d,)), averaged over the gust bank."""
-        seeds = self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
-        st = self.simulator.run_batch(*self.episodes(gains, seeds), parallel)
+        seeds = self._bank(seeds)
+        g = self.simulator.layout.validate(gains)
+        st = self.simulator.run_batch(*self._pairs(g, seeds), parallel)
         return self.costs(st.acc, st.status, len(seeds))
 
     def episodes(self, gains, seeds=None) -> tuple[np.ndarray, list[int]]:
@@ -86,20 +87,36 @@ class Task:
         episodes of this configuration may run them in one ``simulator.run_batch`` call (each
         episode's result depends only on its gains and seed); :meth:`costs` prices them."""
         g = self.simulator.layout.validate(gains)
-        seeds = self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
-        return np.repeat(g, len(seeds), axis=0), list(seeds) * g.shape[0]
+        return self._pairs(g, self._bank(seeds))
+
+    def _bank(self, seeds) -> tuple[int, ...]:
+        """The gust bank ``seeds`` (None: the task's), each seed checked."""
+        return self.seeds if seeds is None else tuple(check_seed(s) for s in seeds)
+
+    @staticmethod
+    def _pairs(g: np.ndarray, bank: tuple[int, ...]) -> tuple[np.ndarray, list[int]]:
+        """:meth:`episodes` of validated gains ``g`` (B, d) and a checked bank."""
+        return np.repeat(g, len(bank), axis=0), list(bank) * g.shape[0]
 
     def costs(self, acc, status, n_seeds: int | None = None) -> np.ndarray:
         """Costs (B,) from the accumulators and statuses of the B x ``n_seeds`` episodes of
         :meth:`episodes`, in its order (``n_seeds`` default: the task's bank)."""
         s = len(self.seeds) if n_seeds is None else int(n_seeds)
         c = self.simulator.cost(acc, status, self.weights).reshape(-1, s)
-        if self.config.failure == "bounded":
-            return c.mean(axis=1)
         div = (np.asarray(status) == K.DIVERGED).reshape(-1, s)
         t_end = np.atleast_2d(acc)[:, K.A_TDIV].reshape(-1, s)
-        pen = M.PENALTY * (2.0 - t_end.mean(axis=1) / self.horizon)
-        return np.where(div.any(axis=1), pen, c.mean(axis=1))
+        return self.bank_cost(c, div, t_end)
+
+    def bank_cost(self, cost, diverged, t_end) -> np.ndarray:
+        """A bank's cost from its episodes' ``cost``, ``diverged`` and ``t_end`` (..., S):
+        the mean of the episode costs (eq. 50, a diverged episode already priced at C_max,
+        ``failure="bounded"``), or under ``failure="rank"`` the penalty on the mean time to
+        divergence when any episode diverged."""
+        cost = np.asarray(cost, dtype=float)
+        if self.config.failure == "bounded":
+            return cost.mean(axis=-1)
+        pen = M.PENALTY * (2.0 - np.asarray(t_end).mean(axis=-1) / self.horizon)
+        return np.where(np.asarray(diverged).any(axis=-1), pen, cost.mean(axis=-1))
 
     def simulate(self, gains, seed: int | None = None) -> EpisodeResult:
         """One episode with traces (default: the first seed of the bank)."""

@@ -20,13 +20,14 @@ import importlib
 import numpy as np
 
 from optimizers import RNGSandbox
+from quad_att_env.env import ACTION_MODES
 
 from . import stats as S
 from . import tasks as T
 
 #: the env's action modes an agent may use (``residual``: on the tuned base gains of
 #: ``quad_att_env.tuned``, which the row's paired test compares the policy with)
-MODES = ("gains", "torque", "residual")
+MODES = ACTION_MODES
 
 
 def resolve_agent(spec: str):
@@ -144,19 +145,40 @@ def heldout_episodes(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> dict
             out["lost"][v, j], out["diverged"][v, j] = info["lost_control"], info["diverged"]
             out["peak_torque"][v, j] = [info["metrics"][c]["max_abs_u"] for c in CHANNELS]
         env.close()
-    out["horizon"] = obj.tasks[0].horizon
-    return out
+    return _with_bank(out, obj.tasks)
+
+
+def base_episodes(spec: T.TaskSpec, plan_seed: int) -> dict:
+    """:func:`heldout_episodes` of the residual mode's base controller (the zero residual,
+    :func:`zero_residual`): each inertia variant's bank in one
+    :func:`quad_att_env.env.score.score_policy` call (the vector env: same kernel, same
+    results bit for bit as the single env's episodes)."""
+    from quad_att_env.env.score import score_policy
+
+    held = T.heldout_scenarios(spec, plan_seed)
+    tasks = T.Objective(spec, held).tasks
+    runs = [score_policy(lambda o: np.zeros((len(o), 3)), held.gusts, task=t,
+                         action_mode="residual") for t in tasks]
+    out = {k: np.stack([getattr(r, k) for r in runs])
+           for k in ("cost", "t_end", "lost", "diverged", "peak_torque")}
+    return _with_bank(out, tasks)
+
+
+def _with_bank(ep: dict, tasks) -> dict:
+    """``ep`` with ``bank`` (K,): each variant's bank cost by its task's failure rule
+    (:meth:`quad_att_env.Task.bank_cost`, as :meth:`~quad_att_env.Task.evaluate` prices it)."""
+    ep["bank"] = np.array([t.bank_cost(c, d, e) for t, c, d, e in
+                           zip(tasks, ep["cost"], ep["diverged"], ep["t_end"], strict=True)])
+    return ep
 
 
 def combined_cost(ep: dict) -> float:
     """The held-out cost of :func:`heldout_episodes`' results, combined exactly as
-    :meth:`quad_att_env.Task.evaluate` (per variant: the bank mean, or the penalty on the mean
-    time to divergence) and :func:`.tasks.combine` (over variants) combine them."""
+    :meth:`quad_att_env.Task.evaluate` (per variant: :meth:`~quad_att_env.Task.bank_cost`)
+    and :func:`.tasks.combine` (over variants) combine them."""
     from quad_att_env.metrics import PENALTY
 
-    per_variant = [PENALTY * (2.0 - np.mean(t) / ep["horizon"]) if d.any() else float(np.mean(c))
-                   for c, t, d in zip(ep["cost"], ep["t_end"], ep["diverged"], strict=True)]
-    return float(T.combine(np.array(per_variant)[:, None], PENALTY)[0])
+    return float(T.combine(ep["bank"][:, None], PENALTY)[0])
 
 
 def heldout_cost(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> tuple[float, int]:
@@ -230,8 +252,7 @@ def evaluate_agent(store, agent: str, task: str = "paper-step", mode: str = "gai
             if save:
                 model.save(save)
             ep = heldout_episodes(model, spec, plan_seed, mode)
-            base = (heldout_episodes(zero_residual, spec, plan_seed, mode)
-                    if mode == "residual" else None)
+            base = base_episodes(spec, plan_seed) if mode == "residual" else None
             row.update(train_episodes=n_ep, train_steps=n_steps, heldout_cost=combined_cost(ep),
                        heldout_episodes=int(ep["cost"].size), status="done", error=None,
                        **episode_summary(ep, base))

@@ -438,7 +438,7 @@ def _policy_row(p: dict, bank: str | None) -> BoardRow:
         return BoardRow(p["agent"], POLICY, None, mode=p["mode"],
                         note=f"failed: {(p.get('error') or '').splitlines()[0][:80]}"
                         if p.get("error") else str(p["status"]))
-    other = bank is not None and p["heldout_hash"] != bank
+    other = p["heldout_hash"] != bank  # done: policy_board's bank is set (runs' or a done row's)
     episode = (None if p.get("heldout_median") is None else
                (p["heldout_q25"], p["heldout_median"], p["heldout_q75"]))
     return BoardRow(p["agent"], POLICY, p["heldout_cost"], episode=episode,
@@ -455,7 +455,7 @@ def _base_row(policies, bank) -> BoardRow | None:
     for p in policies:
         if (p["mode"] == "residual" and p["status"] == "done"
                 and p.get("base_heldout_cost") is not None
-                and (bank is None or p["heldout_hash"] == bank)):
+                and p["heldout_hash"] == bank):
             return BoardRow(BASE_ENTRY, BASE, p["base_heldout_cost"],
                             episode=(None, p["base_heldout_median"], None),
                             lost_share=p["base_lost_share"], episodes=p["heldout_episodes"],

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import stats as S
 from .analysis import (
+    POLICY,
     Family,
     OptimizerStats,
     Overall,
@@ -336,7 +337,7 @@ def _board_line(r) -> str:
     test = "-"
     if r.wins is not None:
         test = f"p = {_g(r.wilcoxon_p, '.3g')}, wins {r.wins}/{r.episodes}"
-    kind = r.kind + (f" ({r.mode})" if r.kind == "policy" else "")
+    kind = r.kind + (f" ({r.mode})" if r.kind == POLICY else "")
     return (f"| {r.rank if r.rank is not None else '-'} | {r.name} | {kind} | {held} | "
             f"{_episode_md(r.episode)} | {lost} | {peak} | {test} |"
             + (f" {r.note} |" if r.note else " |"))

@@ -120,3 +120,17 @@ def test_cli_refuses_an_unknown_mode_with_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "'resid'" in err and "'gains', 'torque', 'residual'" in err
     assert not (tmp_path / "s.db").exists()
+
+
+def test_a_policy_whose_episodes_diverge_scores_what_the_objective_says():
+    """Gains at the box's upper corner diverge numerically on every held-out episode of
+    `paper-step` (bounded failure rule: each episode priced at C_max by eq. 50's guard): the
+    policy's held-out cost is the leaderboard objective of those gains, not a rank penalty."""
+    spec = _quick("paper-step")
+    held = T.heldout_scenarios(spec, 0)
+    obj = T.Objective(spec, held)
+    top = np.ones(obj.space.dim, np.float32)           # gains mode: +1 = each gain's upper bound
+    ep = agents.heldout_episodes(lambda o: top, spec, 0, "gains")
+    assert ep["diverged"].all()
+    expected = float(obj(obj.space.from_unit(np.ones((1, obj.space.dim))))[0])
+    assert agents.combined_cost(ep) == pytest.approx(expected, rel=1e-12)
