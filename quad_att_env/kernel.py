@@ -44,6 +44,7 @@ through one entry point only.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import threading
@@ -1189,15 +1190,11 @@ def compile_batch_path(before_typing=None) -> None:
             pass
 
     bt = _empty_batch()
-    hook = _Hook()
-    if before_typing is not None:
-        event.register("numba:run_pass", hook)
-    try:
-        advance_range(bt.x, bt.uh, bt.acc, bt.k, bt.status, bt.gains, 0, bt.ref, bt.gust,
-                      bt.gidx, bt.cfg, bt.icfg, 0, 1, _NO_REC)
-    finally:
-        if before_typing is not None:
-            event.unregister("numba:run_pass", hook)
+    listening = (event.install_listener("numba:run_pass", _Hook())
+                 if before_typing is not None else contextlib.nullcontext())
+    with listening:
+        advance_serial(bt.x, bt.uh, bt.acc, bt.k, bt.status, bt.gains, 0, bt.ref, bt.gust,
+                       bt.gidx, bt.cfg, bt.icfg)
 
 
 def compile_one_episode() -> None:
@@ -1209,7 +1206,7 @@ def compile_one_episode() -> None:
 
     batch = typeof(_empty_batch())
     _advance_one.compile((batch, types.int64, types.int64, typeof(_NO_REC), types.boolean,
-                          typeof(np.zeros((NWK, NX + 3 * NQ)))))
+                          typeof(_work.py_func())))
 
 
 def compile_lane_helpers() -> None:
@@ -1218,9 +1215,9 @@ def compile_lane_helpers() -> None:
     callees, for a third process (see :func:`compile_one_episode`)."""
     from numba import typeof
 
-    P = types.UniTuple(types.float64, P_DELTA + 1)   # _consts
-    F = types.UniTuple(types.int64, F_OBS + 1)       # _flags
-    W, refp = typeof(np.empty(NW * LANES)), typeof(np.zeros((3, 3)))
+    bt = _empty_batch()
+    P, F = typeof(_consts.py_func(np.ones(NCFG))), typeof(_flags.py_func(bt.icfg))
+    W, refp = typeof(np.empty(NW * LANES)), typeof(bt.ref[0, 0])
     _lane_deriv.compile((W, types.int64, types.float64, refp, P, F, types.int64, types.float64))
     _lane_law.compile((W, types.int64, refp, P, F))
 

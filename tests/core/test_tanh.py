@@ -22,7 +22,9 @@ ULP_BOUND = 3.0
 mpmath.mp.prec = 160
 
 
-@njit
+# the kernel's compile options (K._tanh is inlined into its caller, compiled with the caller's
+# options), without its on-disk cache
+@njit(**{k: v for k, v in K._JIT.items() if k != "cache"})
 def _tanh_array(v, out):
     for i in range(v.size):
         out[i] = K._tanh(v[i])
