@@ -19,6 +19,7 @@ A run that fails (non-zero exit) makes the set-up raise: the rows are not made o
 """
 from __future__ import annotations
 
+import functools
 import statistics
 import sys
 import tempfile
@@ -34,10 +35,10 @@ PAIRS_QUICK = 1
 TIMEOUT_S = 900.0  # a hung run fails the set-up instead of the bench
 
 
-def quick_plan_run(cache_dir: str, work_dir: str, plan: str = "quick", extra=()):
-    """One ``quadatt leaderboard --plan PLAN`` in a fresh process on numba cache
-    ``cache_dir``, its store and report in ``work_dir`` (a :class:`~.watch.Watched`)."""
-    cmd = [sys.executable, "-m", "experiments.cli", "leaderboard", "--plan", plan,
+def quick_plan_run(cache_dir: str, work_dir: str, extra=()):
+    """One ``quadatt leaderboard --plan quick`` (then ``extra``) in a fresh process on numba
+    cache ``cache_dir``, its store and report in ``work_dir`` (a :class:`~.watch.Watched`)."""
+    cmd = [sys.executable, "-m", "experiments.cli", "leaderboard", "--plan", "quick",
            "--store", f"{work_dir}/lb.db", "--out", f"{work_dir}/report", *extra]
     got = watch(cmd, env={"NUMBA_CACHE_DIR": cache_dir}, timeout=TIMEOUT_S)
     if got.returncode != 0:
@@ -46,47 +47,40 @@ def quick_plan_run(cache_dir: str, work_dir: str, plan: str = "quick", extra=())
     return got
 
 
-class _Pairs:
-    """Cold and warm runs, alternating, measured once for every row (the first row's set-up
-    runs them)."""
-
-    def __init__(self, pairs: int, run=quick_plan_run):
-        self.pairs, self.run, self.cold, self.warm = pairs, run, [], []
-
-    def __call__(self) -> "_Pairs":
-        if not self.cold:
-            for _ in range(self.pairs):
-                with tempfile.TemporaryDirectory(prefix="quadatt-bench-") as tmp:
-                    self.cold.append(self.run(f"{tmp}/numba", f"{tmp}/cold"))
-                    self.warm.append(self.run(f"{tmp}/numba", f"{tmp}/warm"))
-        return self
-
-    def median(self, side: str, attr: str) -> float:
-        return statistics.median(getattr(w, attr) for w in getattr(self, side))
-
-
 def plan_cases(quick: bool = False, run=quick_plan_run) -> list[Case]:
     """The rows of the module docstring (``run(cache_dir, work_dir)``: one run, replaced by the
     tests)."""
-    m = _Pairs(PAIRS_QUICK if quick else PAIRS, run)
+    pairs = PAIRS_QUICK if quick else PAIRS
 
-    def wall():
-        m()
-        cold, warm = m.median("cold", "wall_s"), m.median("warm", "wall_s")
-        ratio = statistics.median(c.wall_s / w.wall_s for c, w in zip(m.cold, m.warm))
-        return Static(cold, warm, ratio)
+    @functools.cache
+    def runs() -> dict[str, list]:
+        """The cold and warm runs, alternating, measured once for every row (the first row's
+        set-up runs them)."""
+        got = {"cold": [], "warm": []}
+        for _ in range(pairs):
+            with tempfile.TemporaryDirectory(prefix="quadatt-bench-") as tmp:
+                for side in ("cold", "warm"):
+                    got[side].append(run(f"{tmp}/numba", f"{tmp}/{side}"))
+        return got
 
-    def cpu():
-        m()
-        ratio = statistics.median(c.cpu_s / w.cpu_s for c, w in zip(m.cold, m.warm))
-        return Static(m.median("cold", "cpu_s"), m.median("warm", "cpu_s"), ratio)
+    def median(side, attr):
+        return statistics.median(getattr(w, attr) for w in runs()[side])
+
+    def cold_vs_warm(attr):
+        """``attr`` of the cold runs; baseline: the warm runs'; ratio: the pairs' cold/warm."""
+        def setup():
+            got = runs()
+            ratio = statistics.median(getattr(c, attr) / getattr(w, attr)
+                                      for c, w in zip(got["cold"], got["warm"]))
+            return Static(median("cold", attr), median("warm", attr), ratio)
+        return setup
 
     def figure(side, attr):
-        return lambda: Static(m().median(side, attr))
+        return lambda: Static(median(side, attr))
 
     return [
         Case("plan_quick_cold", "quick plan, cold (empty numba cache), wall time; baseline: warm",
-             "s", wall, kind="static", limit=COLD_LIMIT_S),
+             "s", cold_vs_warm("wall_s"), kind="static", limit=COLD_LIMIT_S),
         Case("plan_quick_first_output", "quick plan, cold: first output after", "s",
              figure("cold", "first_s"), kind="static", limit=FIRST_OUTPUT_LIMIT_S),
         Case("plan_quick_cold_silence", "quick plan, cold: longest silence", "s",
@@ -94,5 +88,5 @@ def plan_cases(quick: bool = False, run=quick_plan_run) -> list[Case]:
         Case("plan_quick_warm_silence", "quick plan, warm: longest silence", "s",
              figure("warm", "silence_s"), kind="static", limit=SILENCE_LIMIT_S),
         Case("plan_quick_cold_cpu", "quick plan, cold: CPU time of its processes; baseline: "
-             "warm", "s", cpu, kind="static"),
+             "warm", "s", cold_vs_warm("cpu_s"), kind="static"),
     ]

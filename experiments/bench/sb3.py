@@ -22,6 +22,8 @@ DummyVecEnv, Monitor and the Gymnasium wrappers, not the physics.
 """
 from __future__ import annotations
 
+import functools
+
 from .timer import Case, Skip, Timed
 
 ENV_KW = dict(action_mode="residual", torque_limit="paper")
@@ -47,38 +49,34 @@ def _rollout(model, callback):
     return Timed(fn, per=model.n_steps * model.env.num_envs, before=model.rollout_buffer.reset)
 
 
-class _Models:
-    """The three PPO models, made once for both rows (the first row's set-up makes them)."""
+def _models(num_envs, n_steps, seed, env_kwargs) -> dict:
+    """The three PPO models (``_ppo``'s model and callback): the adapter with ``parallel``
+    False and None, and ``"dummy"``: DummyVecEnv. Skip without the rl extra."""
+    try:
+        import torch
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import VecMonitor
+    except ImportError as exc:
+        raise Skip(f"needs the rl extra ({exc})") from None
+    import quad_att_env  # noqa: F401  (registration)
+    from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
 
-    def __init__(self, num_envs, n_steps, seed, env_kwargs):
-        self.args, self.got = (num_envs, n_steps, seed, env_kwargs), None
-
-    def __call__(self):
-        if self.got is None:
-            try:
-                import torch
-                from stable_baselines3.common.env_util import make_vec_env
-                from stable_baselines3.common.vec_env import VecMonitor
-            except ImportError as exc:
-                raise Skip(f"needs the rl extra ({exc})") from None
-            import quad_att_env  # noqa: F401  (registration)
-            from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
-
-            num_envs, n_steps, seed, kw = self.args
-            torch.set_num_threads(1)
-            self.got = {p: _ppo(VecMonitor(QuadAttitudeSB3VecEnv(num_envs, parallel=p, **kw)),
-                                n_steps, seed) for p in (False, None)}
-            self.got["dummy"] = _ppo(make_vec_env("QuadAttitude-v0", n_envs=num_envs, seed=seed,
-                                                  env_kwargs=kw), n_steps, seed)
-        return self.got
+    torch.set_num_threads(1)
+    got = {p: _ppo(VecMonitor(QuadAttitudeSB3VecEnv(num_envs, parallel=p, **env_kwargs)),
+                   n_steps, seed) for p in (False, None)}
+    got["dummy"] = _ppo(make_vec_env("QuadAttitude-v0", n_envs=num_envs, seed=seed,
+                                     env_kwargs=env_kwargs), n_steps, seed)
+    return got
 
 
 def sb3_cases(quick: bool = False, *, num_envs: int = NUM_ENVS, seed: int = 0,
               **env_kwargs) -> list[Case]:
     """The two PPO collection rows (see the module docstring); ``env_kwargs`` replace the env
     arguments (e.g. ``horizon=`` for a short run)."""
-    models = _Models(num_envs, N_STEPS_QUICK if quick else N_STEPS, seed,
-                     {**ENV_KW, **env_kwargs})
+    kw = {**ENV_KW, **env_kwargs}
+    n_steps = N_STEPS_QUICK if quick else N_STEPS
+    # made once for both rows (the first row's set-up makes them; a Skip is not kept)
+    models = functools.cache(lambda: _models(num_envs, n_steps, seed, kw))
     cases = []
     for p, key, label in ((False, "sb3_adapter", "one kernel thread"),
                           (None, "sb3_adapter_threads", "kernel over the numba threads")):

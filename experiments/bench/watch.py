@@ -57,7 +57,7 @@ def _gaps(times: list[float], texts: list[str], wall: float) -> tuple[float, str
     return gap, after
 
 
-def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
+def watch(cmd, env=None, timeout: float | None = None) -> Watched:
     """Run ``cmd`` (a list) and time its output lines; ``env`` entries are added to this
     process's environment (None values remove a variable). After ``timeout`` seconds the
     command is killed and ``subprocess.TimeoutExpired`` raised."""
@@ -71,7 +71,7 @@ def watch(cmd, env=None, cwd=None, timeout: float | None = None) -> Watched:
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=full,
-                            cwd=cwd, bufsize=0)
+                            bufsize=0)
     lines: list[tuple[float, str]] = []
     pending = b""
     killer = threading.Timer(timeout, proc.kill) if timeout is not None else None

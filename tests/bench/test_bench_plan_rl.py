@@ -71,7 +71,7 @@ def test_plan_rows_alternate_cold_and_warm_on_one_cache_per_pair():
     run, calls = _fake(figs)
     cases = plan_cases(run=run)
     rows = measure(cases, repeats=1, say=_quiet)
-    assert len(calls) == 6  # measured once for all four rows
+    assert len(calls) == 6  # measured once for all five rows
     caches = [c for c, _ in calls]
     assert caches[0] == caches[1] and caches[2] == caches[3] and caches[0] != caches[2]
     assert [w.rsplit("/", 1)[1] for _, w in calls] == ["cold", "warm"] * 3
