@@ -32,6 +32,8 @@ from datetime import datetime, timezone
 
 import numpy as np
 
+from experiments.runtime.cluster import check_cluster, connect_dask  # noqa: F401 (re-exported)
+
 from .plan import Cell
 from .tasks import Objective
 
@@ -383,7 +385,10 @@ class Executor:
             raise ValueError(f"a per-job memory limit ({kw['memory_mb']} MiB) needs a local "
                              f"pool; on Dask set the workers' --memory-limit")
         import_modules(kw.get("preload", ()))
-        client = connect_dask(address, local, timeout)
+        # how to reach the scheduler (runtime.cluster.connect_dask's keywords): not the
+        # Executor's
+        reach = {k: kw.pop(k) for k in ("security", "insecure") if k in kw}
+        client = connect_dask(address, local, timeout, **reach)
         n = local if local is not None else max(1, len(client.scheduler_info()["workers"]))
         try:
             return cls(n, client, local_cluster=client.cluster if local is not None else None,
@@ -712,66 +717,3 @@ def failed_cell(cell: Cell, fault: Fault) -> dict:
 
 def _cell_key(cell: Cell) -> str:
     return f"cell-{cell.id}"  # a cell's result is a function of its id: one future per id
-
-
-# ------------------------------------------------------------------------------------------------
-# Dask
-# ------------------------------------------------------------------------------------------------
-#: what every node of a cluster must import (the jobs' functions live there)
-JOB_MODULES = ("experiments.leaderboard.engine", "experiments.leaderboard.lockstep",
-               "experiments.paper.cases")
-
-
-def connect_dask(address=None, local=None, timeout: float = 3.0):
-    """A dask.distributed Client (no cluster code of ours); ValueError if unreachable."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:
-        what = f"--dask {address!r}" if address else f"--dask-local {local!r}"
-        raise ValueError(f"{what} needs dask.distributed, which is not installed: pip install "
-                         "'quad-att-env[dist]'") from None
-    if local is not None:
-        cluster = LocalCluster(n_workers=local, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        return Client(cluster)
-    try:
-        client = Client(address, timeout=f"{timeout}s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ValueError(f"Dask scheduler {address!r} is unreachable within {timeout:g} s "
-                         f"({type(exc).__name__}: {exc}); give a reachable "
-                         f"tcp://host:port") from None
-    try:
-        check_cluster(client)
-    except ValueError as exc:
-        client.close()
-        raise ValueError(f"Dask cluster {address!r}: {exc}") from None
-    return client
-
-
-def check_cluster(client) -> None:
-    """The scheduler (which unpickles the task graph) and every worker must import the job
-    modules (:data:`JOB_MODULES`) and the same quad_att_env version; else ValueError."""
-    import quad_att_env
-
-    modules = JOB_MODULES
-
-    def probe():  # nested: cloudpickle ships it by value
-        import importlib
-
-        try:
-            for m in modules:
-                importlib.import_module(m)
-            import quad_att_env as q
-            return q.__version__
-        except Exception as exc:  # reported, not raised: the check names the failing node
-            return f"error: {type(exc).__name__}: {exc}"
-
-    try:
-        seen = {"scheduler": client.run_on_scheduler(probe), **client.run(probe)}
-    except Exception as exc:
-        raise ValueError(f"cannot probe the cluster ({type(exc).__name__}: {exc})") from None
-    bad = {k: v for k, v in seen.items() if v != quad_att_env.__version__}
-    if bad:
-        raise ValueError(f"nodes {bad} do not run quad_att_env {quad_att_env.__version__} with "
-                         f"{', '.join(modules)} importable; start the scheduler and workers "
-                         f"from this checkout (or install it there)")
