@@ -1,13 +1,16 @@
-"""The leaderboard pipeline (issue 12): plan -> engine -> store -> stats -> report.
+"""The leaderboard: plan -> cells run by the runtime's coordinator -> store -> stats -> report.
 
 ``tasks`` (task specs, scenario banks, objectives), ``plan`` (cells and the quick / default /
-full plans, the time model), ``engine`` (what a worker does; the :class:`Executor`: serial,
-process pool, Dask; workers return results), ``store`` (SQLite, the one writer and the only
-SQL), ``pipeline`` (:func:`run` and :func:`collect`, the coordinator as a library), ``stats``
-(scipy.stats, paired), ``report`` (CSV, markdown, figures), ``agents`` (``evaluate-agent``),
-``cli`` (the two subcommands, thin). A rerun is the same plan minus the cells the store holds.
+full plans: data), ``timemodel`` (what a cell costs here, measured), ``cell`` (what a worker
+does with one cell), ``lockstep`` (cells shaped into jobs: groups of one-point asks), ``pipeline``
+(:func:`run` and :func:`collect`: the plan as the coordinator's stages), ``stats``
+(scipy.stats, paired), ``analysis`` and ``report`` (computed once, written as CSV, markdown,
+figures), ``agents`` (``evaluate-agent``), ``cli`` (the two subcommands, thin). Where jobs run
+and how results are kept is :mod:`experiments.runtime` (executor, coordinator, store). A rerun
+is the same plan minus the cells the store holds.
 """
-from .engine import Executor
+from experiments.runtime.executor import Executor
+
 from .pipeline import Results, collect, ensure_refs, run
 from .plan import build_plan
 from .store import Store

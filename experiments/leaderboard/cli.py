@@ -1,18 +1,18 @@
 """`quadatt leaderboard` and `quadatt evaluate-agent`: parse, call the library, print.
 
-``leaderboard``: build the plan (:func:`.plan.build_plan`) -> open the store -> an executor
-(:class:`.engine.Executor`) -> :func:`.pipeline.run` (or :func:`.pipeline.collect` with
-``--report-only``) -> :meth:`.pipeline.Results.report` -> a summary line. ``evaluate-agent``:
+``leaderboard``: build the plan (:func:`.plan.build_plan`; ``--report-only``: the plan the
+store holds, :func:`.pipeline.plans_held`) -> open the store -> an executor
+(:class:`experiments.runtime.executor.Executor`) -> :func:`.pipeline.run` (or
+:func:`.pipeline.collect` with ``--report-only``) -> :meth:`.pipeline.Results.report` -> a
+summary line. ``evaluate-agent``:
 :func:`.agents.evaluate_agent`. Every bad input is refused with exit code 2 before any cell runs.
 """
 from __future__ import annotations
 
 import argparse
 import sys
-import threading
-import time
 
-from experiments import cliargs as A
+from experiments import cliargs
 
 PROG = "quadatt leaderboard"
 
@@ -23,15 +23,18 @@ def add_parser(sub):
     from .tasks import TASKS
 
     p = sub.add_parser("leaderboard", help="run (or resume) a leaderboard plan and report it")
-    p.add_argument("--plan", default="default", choices=list(PLANS))
-    p.add_argument("--tasks", action=A.Names, help="leaderboard tasks (space or comma separated)")
-    p.add_argument("--optimizers", action=A.Names,
+    p.add_argument("--plan", default=None, choices=list(PLANS),
+                   help="default: 'default'; with --report-only, the plan whose cells the "
+                        "store holds")
+    p.add_argument("--tasks", action=cliargs.Names,
+                   help="leaderboard tasks (space or comma separated)")
+    p.add_argument("--optimizers", action=cliargs.Names,
                    help="names from optimizers.available() (space or comma separated)")
-    p.add_argument("--runs", type=A.positive_int, help="paired runs per (task, optimizer)")
-    p.add_argument("--budget", type=A.positive_int, help="evaluations per run")
-    A.add_executor_args(p, cell_timeout=True)
+    p.add_argument("--runs", type=cliargs.positive_int, help="paired runs per (task, optimizer)")
+    p.add_argument("--budget", type=cliargs.positive_int, help="evaluations per run")
+    cliargs.add_executor_args(p, cell_timeout=True)
     p.add_argument("--store", default="leaderboard.db", help="SQLite store (created if missing)")
-    p.add_argument("--out", default="leaderboard", type=A.writable_dir,
+    p.add_argument("--out", default="leaderboard", type=cliargs.writable_dir,
                    help="directory for CSVs, markdown, figures")
     p.add_argument("--report-only", action="store_true",
                    help="rebuild the report from the store (read only), run nothing")
@@ -40,7 +43,7 @@ def add_parser(sub):
                     help="SQLite's integrity_check and the store's own checks (every done run "
                          "complete, every cell id matching its spec); exit 1 if anything is "
                          "wrong")
-    op.add_argument("--merge", metavar="OTHER.db", type=A.existing_file,
+    op.add_argument("--merge", metavar="OTHER.db", type=cliargs.existing_file,
                     help="copy the runs, references, policies and paper blocks of another "
                          "store into --store (one transaction); cells held by both with "
                          "other results are refused (exit 1)")
@@ -50,7 +53,7 @@ def add_parser(sub):
                    help="print the plan, its estimate and its cells; run and write nothing")
     p.add_argument("--retry-failed", action="store_true", help="rerun cells stored as failed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--seed", type=A.nonnegative_int, default=0,
+    p.add_argument("--seed", type=cliargs.nonnegative_int, default=0,
                    help="plan seed (scenarios, optimizer seeds)")
     p.add_argument("--export", nargs=2, metavar=("FORMAT", "DIR"),
                    help="also write the stored runs for other tools: 'ioh DIR' (IOHprofiler "
@@ -59,20 +62,21 @@ def add_parser(sub):
 
     a = sub.add_parser("evaluate-agent", help="score an external policy on the held-out bank")
     a.add_argument("--agent", required=True, help="sb3:PPO|sb3:SAC|sb3:TD3|module:callable")
-    a.add_argument("--load", type=A.existing_file,
+    a.add_argument("--load", type=cliargs.existing_file,
                    help="an SB3 model .zip to load instead of training")
     a.add_argument("--save", help="write the trained SB3 model to this .zip")
     a.add_argument("--mode", default="gains", choices=MODES,
                    help="the env's action_mode (residual: a correction on the tuned base "
                         "gains, tested against them episode by episode)")
-    a.add_argument("--timesteps", type=A.positive_int, default=20000, help="env steps of training")
+    a.add_argument("--timesteps", type=cliargs.positive_int, default=20000,
+                   help="env steps of training")
     a.add_argument("--task", default="paper-step", choices=list(TASKS), help="a leaderboard task")
     a.add_argument("--plan", default="default", choices=list(PLANS),
                    help="plan whose task spec (horizon) is used")
-    a.add_argument("--plan-seed", type=A.nonnegative_int, default=0,
+    a.add_argument("--plan-seed", type=cliargs.nonnegative_int, default=0,
                    help="the leaderboard's --seed")
     a.add_argument("--store", default="leaderboard.db", help="SQLite store")
-    a.add_argument("--seed", type=A.nonnegative_int, default=0, help="the agent's seed")
+    a.add_argument("--seed", type=cliargs.nonnegative_int, default=0, help="the agent's seed")
     a.set_defaults(func=run_agent_cli)
     return p
 
@@ -81,85 +85,114 @@ def add_parser(sub):
 def run_leaderboard_cli(args, out=None) -> int:
     """Validate everything, run the pending cells (each stored as it ends), write the report."""
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
-    from .engine import import_modules
-    from .plan import build_plan, check_args
+    from experiments.runtime.executor import import_modules
+    from experiments.runtime.progress import Progress
+    from experiments.runtime.warmup import KernelLoad
+
+    from .plan import check_args
     from .store import StoreError
 
-    beat = _Heartbeat(lambda line: print(line, file=out, flush=True))
-    say = beat.say
-
-    if args.export and args.export[0] not in EXPORT_FORMATS:
-        return A.fail(PROG, f"--export format {args.export[0]!r} is not known; allowed: "
-                            f"{list(EXPORT_FORMATS)}")
-    try:
-        if args.export:
-            A.writable_dir(args.export[1])
-    except argparse.ArgumentTypeError as exc:
-        return A.fail(PROG, f"--export {args.export[0]} DIR: {exc}")
+    voice = Progress(lambda line: print(line, file=out, flush=True), PROG,
+                     bar=not (args.quiet or args.report_only))
+    say = voice.say
     kernel = None
     try:
+        _check_export(args.export)
         if args.check_store or args.merge or args.backup:
             return _store_op(args, say)
         import_modules(args.preload)                 # plug-ins name optimizers of the plan
         if not args.report_only:
-            check_args(args.plan, args.tasks, args.optimizers, args.runs, args.budget,
-                       args.workers)
-            say(f"{PROG}: plan {args.plan!r}: loading the kernel and the optimizers")
-            kernel = _KernelLoad(say, beat).start()   # compiles beside the plan's set-up
-        plan = build_plan(args.plan, tasks=args.tasks, optimizers=args.optimizers,
-                          runs=args.runs, budget=args.budget, seed=args.seed,
-                          workers=args.dask_local or args.workers or 2)
+            check_args(args.plan or "default", args.tasks, args.optimizers, args.runs,
+                       args.budget, args.workers)
+            say(f"{PROG}: plan {args.plan or 'default'!r}: loading the kernel and the "
+                f"optimizers")
+            voice.stage = "setting up the plan's optimizers"
+            kernel = KernelLoad(voice).start()       # compiles beside the plan's set-up
+        plan = _plan(args, say)
         if kernel is not None:
             kernel.wait()                            # before any worker starts
-        beat.stage = "measuring the time model"
+        voice.stage = "measuring the time model"
         if args.dry_run:
             return _dry_run(plan, say)
-        res, files = _run(plan, args, say, beat)
+        res, files = _run(plan, args, voice)
     except (ValueError, StoreError) as exc:   # StoreError: also a full disk mid-run
         if kernel is not None:
             kernel.abandon()
-        return A.fail(PROG, str(exc))
+        return cliargs.fail(PROG, str(exc))
     finally:
-        beat.stop()
+        voice.close()
     _summary(res, args.out, files, say)
     return 0
 
 
-def _run(plan, args, say, beat):
+def _check_export(export) -> None:
+    if not export:
+        return
+    if export[0] not in EXPORT_FORMATS:
+        raise ValueError(f"--export format {export[0]!r} is not known; allowed: "
+                         f"{list(EXPORT_FORMATS)}")
+    try:
+        cliargs.writable_dir(export[1])
+    except argparse.ArgumentTypeError as exc:
+        raise ValueError(f"--export {export[0]} DIR: {exc}") from None
+
+
+def _plan(args, say):
+    """The plan to run (``--plan``, default ``default``) or, with ``--report-only``, the
+    plan the store holds cells of (:func:`.pipeline.plans_held`)."""
+    from .pipeline import plan_in_store
+    from .plan import build_plan
+
+    kw = {"tasks": args.tasks, "optimizers": args.optimizers, "runs": args.runs,
+          "budget": args.budget, "seed": args.seed,
+          "workers": args.dask_local or args.workers or 2}
+    if not args.report_only:
+        return build_plan(args.plan or "default", **kw)
+    plan, note = plan_in_store(args.store, args.plan, **kw)
+    if note:
+        say(note)
+    return plan
+
+
+def _run(plan, args, voice):
     """Open (and, to run cells, claim) the store, run or collect, write the report."""
-    from .engine import Executor
-    from .pipeline import collect, run
+    from experiments.runtime.executor import Executor
+
+    from .pipeline import JOB_MODULES, collect, run
     from .store import Store
 
+    say = voice.say
     store = Store(args.store, readonly=args.report_only)
-    executor = bar = None
+    executor = None
     try:
         if args.report_only:
-            res = collect(plan, store)
+            res = collect(plan, store, stored_estimate(store, plan))
         else:
             with store.claim(say):               # refused at once if another one writes
                 kw = {"memory_mb": args.cell_memory, "preload": args.preload}
-                executor = (Executor.dask(args.dask, args.dask_local, **kw)
+                executor = (Executor.dask(args.dask, args.dask_local, modules=JOB_MODULES,
+                                          **kw)
                             if args.dask or args.dask_local else
                             Executor(args.workers or 2, **kw))
-                _say_plan(plan, say)
+                model = _say_plan(plan, say)
                 say(f"running on {executor.describe()}")
-                beat.stage = "running the cells (--quiet: no progress bar)"   # quiet: no bar
-                if not args.quiet:
-                    beat.stop()                  # the bar's own ticker takes over
-                bar = _Bar(quiet=args.quiet)
-                res = run(plan, store, executor, progress=bar, retry_failed=args.retry_failed,
-                          log=say, cell_timeout=args.cell_timeout)
+                voice.stage = "running the cells"
+                res = run(plan, store, executor, progress=voice,
+                          retry_failed=args.retry_failed, log=say,
+                          cell_timeout=args.cell_timeout, model=model)
         files = res.report(args.out)
         if args.export:
             _export(res, args.export, say)
         return res, files
     finally:
-        if bar is not None:
-            bar.close()
         if executor is not None:
             executor.close()
         store.close()
+
+
+def stored_estimate(store, plan):
+    """The plan's estimate as recorded by the run that stored its cells (None: not kept)."""
+    return None
 
 
 def _store_op(args, say) -> int:
@@ -209,17 +242,23 @@ def _export(res, export, say) -> None:
                          if done["skipped"] else ""))
 
 
-def _say_plan(plan, say) -> None:
-    """The time model's lines (it is measured here, once per process), then the plan's."""
-    plan.time_model(log=say)
-    for line in plan.describe():
+def _say_plan(plan, say):
+    """The time model's lines (it is measured here, once per process), then the plan's;
+    returns the model."""
+    from . import timemodel
+
+    model = timemodel.plan_model(plan, log=say)
+    for line in plan.describe(timemodel.estimate(plan, model)):
         say(line)
+    return model
 
 
 def _dry_run(plan, say) -> int:
-    _say_plan(plan, say)
+    from . import timemodel
+
+    model = _say_plan(plan, say)
     say("cells per task x optimizer (estimated seconds of one run on one core):")
-    for task, opt, n, s in plan.counts():
+    for task, opt, n, s in timemodel.counts(plan, model):
         say(f"  {task:20s} {opt:20s} {n:4d} cells  ~{s:.1f} s per run")
     say("dry run: nothing was run or written")
     return 0
@@ -234,207 +273,6 @@ def _summary(res, out_dir, files, say) -> None:
             f"{res.estimate_s / 60:.1f} min)")
 
 
-class _Heartbeat:
-    """``say`` that never leaves the user in silence: when nothing was said for
-    :data:`EVERY_S`, a line says what is going on (``stage``: a text or a callable giving one)
-    and for how long, until :meth:`stop`."""
-
-    EVERY_S = 10.0
-
-    def __init__(self, print_line):
-        self.print_line, self.stage = print_line, "setting up the plan's optimizers"
-        self.t0 = self.last = time.perf_counter()
-        self.lock = threading.Lock()
-        self.stopped = threading.Event()
-        threading.Thread(target=self._run, daemon=True).start()
-
-    def say(self, line) -> None:
-        with self.lock:
-            self.print_line(line)
-            self.last = time.perf_counter()
-
-    def _run(self) -> None:
-        while not self.stopped.wait(0.5):
-            now = time.perf_counter()
-            if now - self.last >= self.EVERY_S:
-                stage = self.stage() if callable(self.stage) else self.stage
-                with self.lock:
-                    if not self.stopped.is_set():
-                        self.print_line(f"{PROG}: {now - self.t0:.0f} s: {stage}")
-                    self.last = now
-
-    def stop(self) -> None:
-        self.stopped.set()
-
-
-class _KernelLoad:
-    """The kernel loaded (or, with no valid numba cache, compiled) before any worker starts,
-    so that workers load it from the cache and never compile the same code.
-
-    A compile runs on three processes: this one compiles :func:`kernel.advance_range` in a
-    thread while :data:`kernel.COMPILE_HELPERS` compile its two big callees in helper
-    processes (it loads them from the cache when it comes to them). The unit-cube map of
-    ``optimizers.box`` is compiled here too (both signatures the workers call it with).
-    Meanwhile the :class:`_Heartbeat` says how far it is; the compile's wall time is
-    kept beside numba's cache files, so the next compile on this machine (a new version, a
-    new numba) announces how long it takes."""
-
-    RECORD = "quadatt-compile.json"
-
-    def __init__(self, say, beat):
-        self.say, self.beat, self.stage, self.helpers = say, beat, "inlining", []
-        self.error = None
-        self.done = threading.Event()
-
-    def start(self) -> "_KernelLoad":
-        from quad_att_env import kernel as K
-
-        self.t0 = time.perf_counter()
-        self.compiling = K.batch_path_cached() is not True
-        if self.compiling:
-            last = self._last()
-            self.say("compiling the kernel: once per install (numba caches it for every later "
-                     "run and worker); " + (f"about {last:.0f} s (the last compile here)"
-                                            if last else "the first compile on this machine")
-                     + f"; a line every {_Heartbeat.EVERY_S:.0f} s until it is done")
-            import multiprocessing as mp
-
-            ctx = mp.get_context("spawn")
-            self.helpers = [ctx.Process(target=f, daemon=True) for f in K.COMPILE_HELPERS]
-            for p in self.helpers:
-                p.start()
-            self.beat.stage = self._progress
-        threading.Thread(target=self._compile, daemon=True).start()
-        return self
-
-    def _compile(self) -> None:
-        from quad_att_env import kernel as K
-
-        try:
-            K.compile_batch_path(self._join_helpers if self.helpers else None)
-            self.stage = "the unit-cube map"
-            _compile_box()
-        except BaseException as exc:  # re-raised by wait()
-            self.error = exc
-        finally:
-            self.done.set()
-
-    def _join_helpers(self) -> None:
-        self.stage = "waiting for the helper processes"
-        for p in self.helpers:
-            p.join()
-        self.stage = "typing and linking"
-
-    def _progress(self) -> str:
-        if self.done.is_set():
-            return "setting up the plan's optimizers"
-        left = sum(p.is_alive() for p in self.helpers)
-        return (f"compiling the kernel ({self.stage}; {len(self.helpers) - left} of "
-                f"{len(self.helpers)} helper processes done)")
-
-    def wait(self) -> None:
-        self.done.wait()
-        if self.error is not None:
-            raise self.error
-        if self.compiling:
-            wall = time.perf_counter() - self.t0
-            self._record(wall)
-            self.say(f"kernel compiled in {wall:.1f} s; later runs load it from the numba "
-                     f"cache")
-
-    def abandon(self) -> None:
-        for p in self.helpers:
-            if p.is_alive():
-                p.terminate()
-
-    def _path(self):
-        import os
-
-        from quad_att_env import kernel as K
-
-        d = K.cache_dir()
-        return None if d is None else os.path.join(d, self.RECORD)
-
-    def _last(self) -> float | None:
-        import json
-
-        try:
-            with open(self._path()) as fh:
-                return float(json.load(fh)["seconds"])
-        except (OSError, TypeError, ValueError, KeyError):
-            return None
-
-    def _record(self, seconds: float) -> None:
-        import json
-
-        from quad_att_env import __version__
-
-        try:
-            with open(self._path(), "w") as fh:
-                json.dump({"seconds": round(seconds, 1), "version": __version__,
-                           "helpers": len(self.helpers)}, fh)
-        except (OSError, TypeError):
-            pass  # no record: the next compile says it is the first
-
-
-def _compile_box() -> None:
-    """``optimizers.box``'s unit-cube map, for the writable and the read-only points the
-    workers pass it (an optimizer's asked array may be read-only)."""
-    import numpy as np
-
-    from optimizers.box import units_to_values
-
-    lo, hi, log = np.ones(2), np.full(2, 2.0), np.zeros(2, dtype=bool)
-    u = np.full((1, 2), 0.5)
-    units_to_values(u, lo, hi, log)
-    u.setflags(write=False)
-    units_to_values(u, lo, hi, log)
-
-
-class _Bar:
-    """The tqdm progress bar of a run (created at the first finished cell; until then a line
-    every :data:`TICK_S`, and after it a redraw as often, so a run is never silent)."""
-
-    TICK_S = 10.0
-
-    def __init__(self, quiet: bool):
-        self.quiet, self.bar = quiet, None
-        self.done = self.failed = self.episodes = 0
-        self.t0 = time.perf_counter()
-        self.stop = threading.Event()
-        if not quiet:
-            threading.Thread(target=self._tick, daemon=True).start()
-
-    def _tick(self) -> None:
-        while not self.stop.wait(self.TICK_S):
-            if self.bar is None:
-                print(f"leaderboard: {time.perf_counter() - self.t0:.0f} s, waiting for the "
-                      f"first cell to finish", file=sys.stderr, flush=True)
-            else:
-                self.bar.refresh()
-
-    def __call__(self, n, total, cell, result) -> None:
-        if self.quiet:
-            return
-        if self.bar is None:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, unit="cell", file=sys.stderr, desc="leaderboard")
-        if result["status"] == "done":
-            self.done += 1
-            self.episodes += result["episodes_train"] + result["episodes_heldout"]
-        else:
-            self.failed += 1
-        self.bar.update(1)
-        self.bar.set_postfix(done=self.done, failed=self.failed, left=total - n,
-                             eps_per_s=f"{self.episodes / (time.perf_counter() - self.t0):.0f}")
-
-    def close(self) -> None:
-        self.stop.set()
-        if self.bar is not None:
-            self.bar.close()
-
-
 # ------------------------------------------------------------------------------------------------
 def run_agent_cli(args) -> int:
     """Train (or load) an agent, score it on the held-out bank, store it in ``policies``."""
@@ -447,7 +285,7 @@ def run_agent_cli(args) -> int:
                              timesteps=args.timesteps, seed=args.seed, plan=args.plan,
                              plan_seed=args.plan_seed, load=args.load, save=args.save)
     except (ValueError, StoreError) as exc:
-        return A.fail(prog, str(exc))
+        return cliargs.fail(prog, str(exc))
     if row["status"] != "done":
         print(f"{prog}: {args.agent} failed: {row['error']}", file=sys.stderr)
         return 1

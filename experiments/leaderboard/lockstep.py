@@ -6,11 +6,11 @@ episode. A sequential optimizer (Nelder-Mead, the (1+1)-ES: one point per ask) n
 lane group on its own, so its runs are grouped: :func:`jobs` turns the cells to run into jobs,
 a :class:`Group` for the cells the rule below picks and the plain :class:`.plan.Cell` for the
 others, and :func:`run_group` steps a group's runs together. Each round every unfinished run
-is asked (:meth:`.engine.CellRun.ask`), the union of the points goes to one kernel call
+is asked (:meth:`.cell.CellRun.ask`), the union of the points goes to one kernel call
 (:func:`.tasks.evaluate_together`: each episode with its own run's training seeds, so common
-random numbers and every stored number are those of :func:`.engine.run_cell`), and the costs
+random numbers and every stored number are those of :func:`.cell.run_cell`), and the costs
 are split back and told to each run. Held-out scoring, evaluation counts and history are the
-per-cell code (:class:`.engine.CellRun`); a run whose optimizer raises is a ``failed`` result
+per-cell code (:class:`.cell.CellRun`); a run whose optimizer raises is a ``failed`` result
 with its traceback and the others go on.
 
 The rule (docs/leaderboard.md, "Time"), fixed and free of timings: a cell is grouped when its
@@ -34,7 +34,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import engine as E
+from experiments.runtime.coordinator import Resubmit, Stage, results
+from experiments.runtime.executor import Executor, as_limit
+
+from . import cell as C
 from .plan import Cell
 from .tasks import Objective, digest, evaluate_together
 
@@ -135,15 +138,15 @@ def run_group(group: Group) -> list[dict]:
     ``started``: the group's start; ``ended``: when the cell's run ended; ``wall_s``: the
     cell's share of the group's time (its own asks, tells and held-out scoring, plus the
     kernel calls in proportion to its episodes)."""
-    outs = [E.cell_header(c) for c in group.cells]
-    runs: dict[int, E.CellRun] = {}
+    outs = [C.cell_header(c) for c in group.cells]
+    runs: dict[int, C.CellRun] = {}
     spent = [0.0] * len(group.cells)
     for i, c in enumerate(group.cells):
         t0 = time.perf_counter()
         try:
-            runs[i] = E.CellRun(c)
+            runs[i] = C.CellRun(c)
         except Exception as exc:
-            _end(outs[i], E.failure(exc), time.perf_counter() - t0)
+            _end(outs[i], C.failure(exc), time.perf_counter() - t0)
         spent[i] += time.perf_counter() - t0
     try:
         while runs:
@@ -168,7 +171,7 @@ def _round(runs: dict, outs: list, spent: list) -> None:
             else:
                 asked[i] = (U, r.train.from_unit(U))
         except Exception as exc:
-            _finish(runs, outs, i, E.failure(exc), spent, t0)
+            _finish(runs, outs, i, C.failure(exc), spent, t0)
         spent[i] += time.perf_counter() - t0
     if not asked:
         return
@@ -186,7 +189,7 @@ def _round(runs: dict, outs: list, spent: list) -> None:
         try:
             runs[i].tell(U, c)
         except Exception as exc:
-            _finish(runs, outs, i, E.failure(exc), spent, t1)
+            _finish(runs, outs, i, C.failure(exc), spent, t1)
         spent[i] += time.perf_counter() - t1
 
 
@@ -195,7 +198,7 @@ def _alone(runs, outs, i, gains, spent) -> np.ndarray | None:
     try:
         return runs[i].train(gains)
     except Exception as exc:
-        _finish(runs, outs, i, E.failure(exc), spent, t0)
+        _finish(runs, outs, i, C.failure(exc), spent, t0)
         return None
 
 
@@ -206,61 +209,93 @@ def _finish(runs, outs, i, fields: dict, spent, t0: float) -> None:
     try:
         runs.pop(i).close()
     except Exception as exc:
-        fields = E.failure(exc)
+        fields = C.failure(exc)
     _end(outs[i], fields, spent[i] + time.perf_counter() - t0)
 
 
 def _end(out: dict, fields: dict, spent: float) -> None:
     out.update(fields)
-    out["ended"] = E._now()
+    out["ended"] = C.now()
     out["wall_s"] = spent
 
 
 # ------------------------------------------------------------------------------------------------
-# through the Executor
+# cells as the coordinator's jobs
 # ------------------------------------------------------------------------------------------------
 def run_job(job) -> list[dict] | dict:
-    """A worker's job of :func:`jobs`: :func:`run_group` or :func:`.engine.run_cell`."""
-    return run_group(job) if isinstance(job, Group) else E.run_cell(job)
+    """A worker's job of :func:`jobs`: :func:`run_group` or :func:`.cell.run_cell`."""
+    return run_group(job) if isinstance(job, Group) else C.run_cell(job)
 
 
-_GIVEN_UP = object()
+def job_key(job) -> str:
+    return job.key if isinstance(job, Group) else C.cell_key(job)
 
 
-def run_cells(cells, executor, time_limit=None, seconds=None):
-    """Yield ``(cell, result)`` as :func:`.engine.run_cells` does, the grouped cells stepped
-    in lockstep (:func:`jobs`; longest first by ``seconds(job)``, a cell or a group, e.g.
-    :meth:`.plan.TimeModel.job_s`, when given). A group given up on is rerun cell by cell."""
-    limit = E._as_limit(time_limit)
+def cell_stage(pending, time_limit=None, lockstep: bool = True, seconds=None,
+               commit=None) -> Stage:
+    """The coordinator's stage for leaderboard cells: ``pending(store) -> cells`` (the cells
+    to run), shaped into jobs (:func:`jobs` when ``lockstep``, else one cell a job), longest
+    first by ``seconds(job)`` (a cell or a group, e.g.
+    :meth:`.timemodel.TimeModel.job_s`) when given; ``time_limit``: seconds, ``cell ->
+    seconds`` or None (a group's limit is the sum of its cells'); a cell the executor gives
+    up on is a :func:`.cell.failed_cell` result, a group given up on is rerun cell by cell.
+    ``commit(store, cell, result)``: default ``store.put_result`` with this process's
+    provenance."""
+    limit = as_limit(time_limit)
 
-    def job_limit(job):
-        if not isinstance(job, Group):
-            return limit(job)
-        each = [limit(c) for c in job.cells]
-        return None if any(s is None for s in each) else sum(each)
+    def shaped(store):
+        todo = jobs(pending(store)) if lockstep else list(pending(store))
+        if seconds is not None:
+            todo.sort(key=lambda j: -seconds(j))
+        return todo
 
-    def on_fault(job, fault):
-        if isinstance(job, Group):
-            executor.events.append(f"a group of {len(job.cells)} cells was given up "
+    return Stage("cells", run_job, shaped, commit or _put_result(), unpack=_unpack,
+                 key=job_key, limit=lambda job: _job_limit(limit, job),
+                 on_fault=_on_fault, size=lambda j: len(j.cells) if isinstance(j, Group) else 1)
+
+
+def _put_result():
+    """``store.put_result`` with this coordinator's provenance (read at the first commit)."""
+    prov = {}
+
+    def put(store, cell, result) -> None:
+        if not prov:
+            from experiments.runtime.provenance import provenance
+
+            prov.update(provenance())
+        store.put_result(cell, result, prov)
+
+    return put
+
+
+def _job_limit(limit, job):
+    if not isinstance(job, Group):
+        return limit(job)
+    each = [limit(c) for c in job.cells]
+    return None if any(s is None for s in each) else sum(each)
+
+
+def _on_fault(job, fault):
+    if isinstance(job, Group):
+        return Resubmit(job.cells, f"a group of {len(job.cells)} cells was given up "
                                    f"({fault.reason('group')}): its cells rerun one by one")
-            return _GIVEN_UP
-        return E.failed_cell(job, fault)
-
-    todo = jobs(cells)
-    if seconds is not None:
-        todo.sort(key=lambda j: -seconds(j))
-    rerun = []
-    for job, res in executor.map_unordered(run_job, todo, key=_job_key,
-                                           time_limit=job_limit, on_fault=on_fault):
-        if res is _GIVEN_UP:
-            rerun += job.cells
-        elif isinstance(job, Group):
-            yield from zip(job.cells, res, strict=True)
-        else:
-            yield job, res
-    if rerun:
-        yield from E.run_cells(rerun, executor, time_limit=limit, lockstep=False)
+    return C.failed_cell(job, fault)
 
 
-def _job_key(job) -> str:
-    return job.key if isinstance(job, Group) else E._cell_key(job)
+def _unpack(job, result):
+    if isinstance(job, Group):
+        return list(zip(job.cells, result, strict=True))
+    return [(job, result)]
+
+
+def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep: bool = True,
+              seconds=None):
+    """Yield ``(cell, result)`` as cells finish on ``executor`` (default: serially here),
+    storing nothing: the result of :func:`.cell.run_cell`, or a ``failed`` result whose error
+    names the fault (a cell whose worker died ``executor.attempts`` times, timed out after
+    ``time_limit(cell)`` seconds, or ran out of memory). Every result depends only on its
+    cell: serial, pool and Dask runs are bit-identical. ``lockstep``: the cells with small
+    asks run in groups, with the same results (see :func:`cell_stage`)."""
+    cells = list(cells)
+    stage = cell_stage(lambda store: cells, time_limit, lockstep, seconds)
+    yield from results(stage, stage.pending(None), executor or Executor())

@@ -1,10 +1,12 @@
 """The leaderboard as a library: ``run(plan, store=..., executor=...) -> Results``.
 
-``run`` is the coordinator: the paper gains' references (:func:`ensure_refs`), the plan minus
-the cells the store holds (:func:`.plan.pending`), the executor's results stored one
-transaction per finished cell (:meth:`.store.Store.put_result`; workers never write), and the
-stored rows of the plan read back into :class:`Results`. :func:`collect` is the same read
-without running anything (``--report-only``). A notebook calls them as the CLI does::
+``run`` hands the runtime's coordinator (:mod:`experiments.runtime.coordinator`) two stages:
+the paper gains' references the store lacks (:func:`ref_stage`), then the plan's cells the
+store does not hold (:func:`.plan.pending`, shaped into lockstep groups by
+:func:`.lockstep.cell_stage`), each result stored in one transaction as it arrives (workers
+never write); the stored rows of the plan are read back into :class:`Results`.
+:func:`collect` is the same read without running anything (``--report-only``). A notebook
+calls them as the CLI does::
 
     from experiments import leaderboard as lb
     plan = lb.build_plan("quick")
@@ -16,42 +18,75 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-from .engine import Executor, run_cells
-from .plan import Cell, Plan, estimate_wall, pending
-from .store import Store, provenance, using
+from experiments.runtime import coordinator
+from experiments.runtime.executor import Executor
+from experiments.runtime.provenance import provenance
+
+from . import lockstep, timemodel
+from .plan import Cell, Plan, pending
+from .store import Store, using
 from .tasks import Objective, Scenarios, TaskSpec, heldout_scenarios, train_scenarios
 
+#: what every Dask node must import: where the jobs' functions live (the cells' and the
+#: references')
+JOB_MODULES = ("experiments.leaderboard.lockstep", "experiments.leaderboard.pipeline")
 
-def paper_ref(store: Store, spec: TaskSpec, bank: Scenarios, name: str) -> float:
-    """The paper gains' cost on ``bank``: read from the store's ``refs``, else computed and
-    stored once."""
-    v = store.ref(spec.hash, bank.hash, name)
-    if v is None:
-        obj = Objective(spec, bank)
-        g = obj.paper_gains()
-        v = float(obj(g[None])[0])
-        if not store.readonly:      # a read-only store: computed, not stored
-            store.put_ref(spec.hash, bank.hash, name, [float(x) for x in g], v)
-    return v
+
+def ref_jobs(specs: dict[str, TaskSpec], plan_seed: int,
+             train_runs: dict[str, list[int]] | None = None) -> list[tuple]:
+    """``(key, spec, bank, name)`` of every reference of these tasks: the paper gains on the
+    task's held-out bank (ref name ``paper``) and, with ``train_runs``, on each listed run's
+    training scenarios (ref names ``paper-train-R``, as ``quadatt paper`` compares Case 1's
+    runs against them)."""
+    out = []
+    for key, spec in specs.items():
+        out.append((key, spec, heldout_scenarios(spec, plan_seed), "paper"))
+        out += [(key, spec, train_scenarios(spec, plan_seed, r), f"paper-train-{r}")
+                for r in (train_runs or {}).get(key, ())]
+    return out
+
+
+def ref_cost(job) -> tuple[list[float], float]:
+    """A worker's job: the paper gains and their cost on the job's bank."""
+    _, spec, bank, _ = job
+    obj = Objective(spec, bank)
+    g = obj.paper_gains()
+    return [float(x) for x in g], float(obj(g[None])[0])
+
+
+def _put_ref(store, job, result) -> None:
+    _, spec, bank, name = job
+    store.put_ref(spec.hash, bank.hash, name, *result)
+
+
+def ref_stage(specs: dict[str, TaskSpec], plan_seed: int, train_runs=None):
+    """The coordinator's stage computing the references the store lacks."""
+    jobs = ref_jobs(specs, plan_seed, train_runs)
+    return coordinator.Stage(
+        "references", ref_cost,
+        lambda st: [j for j in jobs if st.ref(j[1].hash, j[2].hash, j[3]) is None], _put_ref,
+        key=lambda j: f"ref-{j[1].hash}-{j[2].hash}-{j[3]}")
 
 
 def ensure_refs(store: Store, specs: dict[str, TaskSpec], plan_seed: int,
                 train_runs: dict[str, list[int]] | None = None) -> dict[str, dict]:
-    """The paper gains' cost per task: ``{key: {"heldout": cost, "train": {run: cost}}}``.
-
-    ``heldout``: on the task's held-out bank (ref name ``paper``); with ``train_runs`` also on
-    each listed run's training scenarios (ref names ``paper-train-R``, as ``quadatt paper``
-    compares Case 1's runs against them); ``train`` is empty otherwise."""
-    out = {}
-    for key, spec in specs.items():
-        ref = {"heldout": paper_ref(store, spec, heldout_scenarios(spec, plan_seed), "paper"),
-               "train": {}}
-        for r in (train_runs or {}).get(key, ()):
-            ref["train"][r] = paper_ref(store, spec, train_scenarios(spec, plan_seed, r),
-                                        f"paper-train-{r}")
-        out[key] = ref
+    """The paper gains' cost per task: ``{key: {"heldout": cost, "train": {run: cost}}}``,
+    read from the store's ``refs`` (computed here where missing: stored unless the store is
+    read-only)."""
+    out = {k: {"heldout": None, "train": {}} for k in specs}
+    for job in ref_jobs(specs, plan_seed, train_runs):
+        key, spec, bank, name = job
+        v = store.ref(spec.hash, bank.hash, name)
+        if v is None:
+            gains, v = ref_cost(job)
+            if not store.readonly:
+                _put_ref(store, job, (gains, v))
+        if name == "paper":
+            out[key]["heldout"] = v
+        else:
+            out[key]["train"][int(name.rsplit("-", 1)[1])] = v
     return out
 
 
@@ -67,6 +102,7 @@ class Results:
     ran: int = 0                         # cells run by this call
     wall_s: float = 0.0                  # wall time of this call
     estimate_s: float | None = None      # the plan's estimate for the cells run (None: none)
+    plan_estimate_s: float | None = None  # the whole plan's estimate (None: not measured)
     files: dict = field(default_factory=dict)
 
     @property
@@ -86,7 +122,7 @@ class Results:
         p, plan = self.prov, self.plan
         stored = sorted({(r["version"], r["git_commit"] or "n/a",
                           "dirty" if r["git_dirty"] else "clean") for r in self.rows})
-        return plan.describe() + [
+        return plan.describe(self.plan_estimate_s) + [
             f"command: {plan.command()} (with your --store and --out)",
             f"quad-att-env {p['version']}, git {p['git_commit'] or 'n/a'}"
             + (" (dirty)" if p["git_dirty"] else ""),
@@ -112,19 +148,16 @@ class Results:
         return self.files
 
 
-def collect(plan: Plan, store) -> Results:
-    """The plan's stored rows and references, running no cell (``store``: a Store or path)."""
+def collect(plan: Plan, store, estimate_s: float | None = None) -> Results:
+    """The plan's stored rows and references, running no cell (``store``: a Store or path);
+    ``estimate_s``: the plan's estimate, for the report's header (None: not said)."""
     with using(store) as st:
-        return _results(plan, st, ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed),
-                        provenance())
-
-
-def _results(plan: Plan, st, refs: dict, prov: dict) -> Results:
-    """The plan's stored rows and policies with its references ``refs`` and provenance."""
-    hashes = {s.hash for s in plan.tasks}
-    return Results(plan, st.runs({c.id for c in plan.cells}),
-                   {k: v["heldout"] for k, v in refs.items()},
-                   [p for p in st.policies() if p["task_hash"] in hashes], prov)
+        refs = ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
+        hashes = {s.hash for s in plan.tasks}
+        return Results(plan, st.runs({c.id for c in plan.cells}),
+                       {k: v["heldout"] for k, v in refs.items()},
+                       [p for p in st.policies() if p["task_hash"] in hashes], provenance(),
+                       plan_estimate_s=estimate_s)
 
 
 #: the default per-cell time limit: this many times the cell's estimate (CPU seconds, idle
@@ -136,7 +169,7 @@ TIMEOUT_FLOOR_S = 600.0
 
 
 def cell_time_limit(model, cell_timeout="auto"):
-    """``cell -> seconds`` for :func:`.engine.run_cells`: ``"auto"`` (TIMEOUT_FACTOR x the
+    """``cell -> seconds`` for :func:`.lockstep.cell_stage`: ``"auto"`` (TIMEOUT_FACTOR x the
     cell's estimate, at least TIMEOUT_FLOOR_S), a number of seconds for every cell, or None /
     0 (no limit)."""
     if cell_timeout == "auto":
@@ -150,9 +183,28 @@ def cell_time_limit(model, cell_timeout="auto"):
     return float(cell_timeout)
 
 
+def cells_stage(cells, model, cell_timeout="auto", retry_failed: bool = False,
+                lockstep_on: bool = True, ran=None, log=None):
+    """The coordinator's stage for ``cells``: those the store does not hold (failed ones
+    too with ``retry_failed``), longest first, in lockstep groups, each under its time limit
+    (:func:`cell_time_limit`). ``ran``: a list that receives the cells run (the estimate's);
+    ``log(line)`` is told how many are stored and to run."""
+    def todo(st):
+        skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
+        out = pending(cells, skip, model.cell_s)
+        if ran is not None:
+            ran[:] = out
+        if log is not None:
+            log(f"{len(cells) - len(out)} cells already stored, {len(out)} to run")
+        return out
+
+    return lockstep.cell_stage(todo, cell_time_limit(model, cell_timeout), lockstep_on,
+                               model.job_s)
+
+
 def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         retry_failed: bool = False, log=None, cell_timeout="auto",
-        lockstep: bool = True) -> Results:
+        lockstep: bool = True, model=None) -> Results:
     """Run the plan's cells the store does not hold (failed ones too with ``retry_failed``),
     storing each as it finishes, and return :func:`collect`'s results with this call's counts.
 
@@ -161,36 +213,89 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     ``cell_timeout``: see :func:`cell_time_limit` (a cell past it is stored failed, "timed
     out after N s"); ``progress(n_finished, n_todo, cell, result)`` is called after each
     stored cell; ``log(line)`` receives the coordinator's messages (default: the time
-    model's on stderr, nothing else); ``lockstep``: the cells of sequential optimizers run in
-    groups, several runs' asks in one kernel call (:mod:`.lockstep`; the same stored numbers,
-    a group timed as the sum of its cells' limits)."""
+    model's on stderr, nothing else); ``lockstep``: the cells of sequential optimizers run
+    in groups, several runs' asks in one kernel call (:mod:`.lockstep`; the same stored
+    numbers, a group timed as the sum of its cells' limits); ``model``: the plan's
+    :class:`.timemodel.TimeModel` (default: measured now)."""
     t0 = time.perf_counter()
-    with using(store) as st, st.claim(log):
-        refs = ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
-        model = replace(plan.time_model(log), lockstep=lockstep)
-        limit = cell_time_limit(model, cell_timeout)
-        skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
-        todo = pending(plan.cells, skip, model.cell_s)
-        if log is not None:
-            log(f"{len(plan.cells) - len(todo)} cells already stored, {len(todo)} to run")
-        prov = provenance()
-        n_stored = 0
-        told = len(executor.events) if executor is not None else 0
-        for cell, result in run_cells(todo, executor, time_limit=limit, lockstep=lockstep,
-                                      seconds=model.job_s):
-            st.put_result(cell, result, prov)     # an executor yields each cell once
-            n_stored += 1
-            if executor is not None and log is not None:
-                for e in executor.events[told:]:
-                    log(f"executor: {e}")
-                told = len(executor.events)
-            if progress is not None:
-                progress(n_stored, len(todo), cell, result)
-        res = _results(plan, st, refs, prov)
-    workers = executor.workers if executor is not None else 1
-    res.ran, res.wall_s = n_stored, time.perf_counter() - t0
-    res.estimate_s = estimate_wall(model.jobs_s(todo), workers) if todo else None
+    executor = executor if executor is not None else Executor()
+    if model is None:
+        model = timemodel.plan_model(plan, log, lockstep)
+    ran: list[Cell] = []
+    stages = [ref_stage({s.name: s for s in plan.tasks}, plan.seed),
+              cells_stage(plan.cells, model, cell_timeout, retry_failed, lockstep, ran, log)]
+    with using(store) as st:
+        done = coordinator.run(st, stages, executor, progress=_cells_only(progress), log=log)
+        res = collect(plan, st, timemodel.estimate(plan, model))
+    res.ran, res.wall_s = done.stored["cells"], time.perf_counter() - t0
+    res.estimate_s = timemodel.estimate(plan, model, ran) if ran else None
     return res
+
+
+def _cells_only(progress):
+    """``progress`` told of the stored cells only (not of the references)."""
+    if progress is None:
+        return None
+    return lambda n, total, item, result: (progress(n, total, item, result)
+                                           if isinstance(item, Cell) else None)
+
+
+# ------------------------------------------------------------------------------------------------
+# which plan a store holds (quadatt leaderboard --report-only)
+# ------------------------------------------------------------------------------------------------
+def plans_held(store, **kw) -> list[tuple[Plan, set[str]]]:
+    """``(plan, ids of its cells the store holds)`` of each named plan built with the options
+    ``kw`` (build_plan's) that has cells in ``store`` (a Store or a path); a plan whose budget
+    the store holds no run of is not built."""
+    from .plan import PLANS, build_plan
+
+    st = store if isinstance(store, Store) else Store(store, readonly=True)
+    try:
+        rows = st.runs()
+    finally:
+        if st is not store:
+            st.close()
+    ids, budgets = {r["cell_id"] for r in rows}, {r["budget"] for r in rows}
+    out = []
+    for name, cfg in PLANS.items():
+        if (kw.get("budget") or cfg.budget) not in budgets:
+            continue
+        plan = build_plan(name, **kw)
+        held = {c.id for c in plan.cells} & ids
+        if held:
+            out.append((plan, held))
+    return out
+
+
+def plan_in_store(store, name: str | None = None, **kw) -> tuple[Plan, str | None]:
+    """The plan to report from ``store``: plan ``name`` when given (with a note when the store
+    holds none of its cells, naming those it does hold), else the one plan whose cells it
+    holds (where one plan's held cells are all another's too, the plan holding more; a tie:
+    the smaller plan); ValueError naming them when the store holds cells of several plans, or
+    saying what to give when it holds none."""
+    from .plan import build_plan
+
+    if name is not None:
+        plan = build_plan(name, **kw)
+        held = plans_held(store, **kw)
+        if any(p.name == name for p, _ in held) or not held:
+            return plan, None
+        return plan, (f"note: the store holds none of plan {name!r}'s cells; it holds "
+                      + _held_text(held) + " (--plan NAME reports one)")
+    held = plans_held(store, **kw)
+    if not held:
+        raise ValueError(f"the store {getattr(store, 'path', store)!r} holds no cell of any "
+                         f"plan built with these options; give --plan and the --tasks, "
+                         f"--optimizers, --runs, --budget and --seed its cells were run with")
+    held.sort(key=lambda ph: (-len(ph[1]), len(ph[0].cells)))
+    if not all(ids <= held[0][1] for _, ids in held[1:]):
+        raise ValueError(f"the store holds cells of several plans: {_held_text(held)}; give "
+                         f"--plan NAME to report one")
+    return held[0][0], None
+
+
+def _held_text(held) -> str:
+    return ", ".join(f"{p.name!r} ({len(ids)} of {len(p.cells)} cells)" for p, ids in held)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,16 +1,13 @@
 """Dask clusters: connecting a client (local or at an address) and checking its nodes.
 
-The executor (:class:`experiments.leaderboard.engine.Executor`) runs jobs on the client this
-module returns; nothing here knows jobs, cells or plans.
+The executor (:class:`.executor.Executor`) runs jobs on the client this module returns;
+nothing here knows jobs, cells or plans: the modules every node must import (where the jobs'
+functions live) are the caller's.
 """
 from __future__ import annotations
 
-#: what every node of a cluster must import (the jobs' functions live there)
-JOB_MODULES = ("experiments.leaderboard.engine", "experiments.leaderboard.lockstep",
-               "experiments.paper.cases")
 
-
-def connect_dask(address=None, local=None, timeout: float = 3.0):
+def connect_dask(address=None, local=None, timeout: float = 3.0, modules=()):
     """A dask.distributed Client (no cluster code of ours); ValueError if unreachable."""
     try:
         from dask.distributed import Client, LocalCluster
@@ -29,19 +26,20 @@ def connect_dask(address=None, local=None, timeout: float = 3.0):
                          f"({type(exc).__name__}: {exc}); give a reachable "
                          f"tcp://host:port") from None
     try:
-        check_cluster(client)
+        check_cluster(client, modules)
     except ValueError as exc:
         client.close()
         raise ValueError(f"Dask cluster {address!r}: {exc}") from None
     return client
 
 
-def check_cluster(client) -> None:
-    """The scheduler (which unpickles the task graph) and every worker must import the job
-    modules (:data:`JOB_MODULES`) and the same quad_att_env version; else ValueError."""
+def check_cluster(client, modules=()) -> None:
+    """The scheduler (which unpickles the task graph) and every worker must import
+    ``modules`` (where the jobs' functions live) and the same quad_att_env version; else
+    ValueError."""
     import quad_att_env
 
-    modules = JOB_MODULES
+    modules = tuple(modules)
 
     def probe():  # nested: cloudpickle ships it by value
         import importlib

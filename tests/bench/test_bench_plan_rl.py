@@ -122,20 +122,20 @@ def test_watch_kills_a_command_past_its_timeout():
 def test_the_leaderboard_heartbeat_speaks_only_into_silence(monkeypatch):
     import time
 
-    from experiments.leaderboard import cli
+    from experiments.runtime.progress import Progress
 
-    monkeypatch.setattr(cli._Heartbeat, "EVERY_S", 0.6)
+    monkeypatch.setattr(Progress, "EVERY_S", 0.6)
     got = []
-    beat = cli._Heartbeat(got.append)
+    beat = Progress(got.append, "quadatt leaderboard")
     beat.stage = lambda: "compiling the kernel (inlining)"
     for _ in range(6):                      # talking every 0.2 s: no heartbeat
         beat.say("work")
         time.sleep(0.2)
     assert got == ["work"] * 6
     time.sleep(1.6)                         # silent: at least one heartbeat, naming the stage
-    beat.stop()
+    beat.close()
     beats = got[6:]
-    assert beats and all(b.startswith(cli.PROG) and "compiling the kernel (inlining)" in b
+    assert beats and all(b.startswith("quadatt leaderboard") and "compiling the kernel (inlining)" in b
                          for b in beats)
     n = len(got)
     time.sleep(1.2)

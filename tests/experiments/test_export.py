@@ -7,7 +7,8 @@ import pytest
 
 iohinspector = pytest.importorskip("iohinspector")
 
-from experiments.leaderboard import agents, engine, plan  # noqa: E402
+from experiments.leaderboard import agents, plan  # noqa: E402
+from experiments.leaderboard.cell import run_cell  # noqa: E402
 from experiments.leaderboard.export import export_ioh  # noqa: E402
 from experiments.leaderboard.ioh import function_id  # noqa: E402
 from experiments.leaderboard.store import Store  # noqa: E402
@@ -26,7 +27,7 @@ def store(tmp_path_factory):
     s = Store(str(tmp_path_factory.mktemp("exp") / "lb.db"))
     prov = {"version": "test", "git_commit": None, "git_dirty": 0}
     for c in cells:
-        s.put_result(c, engine.run_cell(c), prov)
+        s.put_result(c, run_cell(c), prov)
     cost, n = agents.heldout_cost(Centre(), spec, 0, "gains")
     s.put_policy({"policy_id": "p1", "agent": "tests:Centre", "mode": "gains",
                   "task": spec.name, "task_hash": spec.hash,

@@ -13,7 +13,8 @@ import pytest
 
 from experiments import leaderboard as L
 from experiments.cli import main
-from experiments.leaderboard import engine
+from experiments.leaderboard.lockstep import run_cells
+from experiments.runtime.executor import Executor, Fault, JobFailed
 from tests.experiments import fault_helpers as F
 from tests.experiments.lb_helpers import table
 
@@ -33,16 +34,16 @@ def no_worker_left():
 # the executor alone (plain jobs: no kernel)
 # ------------------------------------------------------------------------------------------------
 def test_a_job_that_kills_its_worker_is_rerun_then_given_up_and_the_others_finish():
-    with engine.Executor(2, attempts=2) as ex:
+    with Executor(2, attempts=2) as ex:
         got = dict(ex.map_unordered(F.die_on_3, range(6),
                                     on_fault=lambda job, fault: fault))
         assert {k: v for k, v in got.items() if k != 3} == {k: k * k for k in (0, 1, 2, 4, 5)}
-        assert got[3] == engine.Fault("died", "signal 9", 2, wall_s=got[3].wall_s)
+        assert got[3] == Fault("died", "signal 9", 2, wall_s=got[3].wall_s)
         assert got[3].reason("cell") == "worker died (signal 9) 2 times running this cell"
         assert sum("died (signal 9) running job 3" in e for e in ex.events) == 2
         assert len(ex.worker_pids()) <= 2
         # without on_fault the given-up job raises, naming the fault; the pool is still usable
-        with pytest.raises(engine.JobFailed, match=r"worker died \(signal 9\) 2 times"):
+        with pytest.raises(JobFailed, match=r"worker died \(signal 9\) 2 times"):
             list(ex.map_unordered(F.die_on_3, [3]))
         assert dict(ex.map_unordered(F.die_on_3, [4])) == {4: 16}
         with pytest.raises(KeyError, match="job 7 raised"):   # fn's own exception: re-raised
@@ -50,7 +51,7 @@ def test_a_job_that_kills_its_worker_is_rerun_then_given_up_and_the_others_finis
 
 
 def test_a_job_past_its_time_limit_has_its_worker_killed_and_replaced():
-    with engine.Executor(2) as ex:
+    with Executor(2) as ex:
         warm = dict(ex.map_unordered(F.sleep_then_pid, [0.0, 0.001]))   # workers started
         out = dict(ex.map_unordered(F.sleep_then_pid, [3600.0, 0.5],
                                     time_limit=lambda s: 2.0 if s > 100 else None,
@@ -70,14 +71,14 @@ def test_a_job_past_its_time_limit_has_its_worker_killed_and_replaced():
 def test_bad_limits_are_refused():
     for bad in (0, -1, True):
         with pytest.raises(ValueError, match=re.escape(repr(bad))):
-            list(engine.Executor().map_unordered(F.sleep_then_pid, [0], time_limit=bad))
+            list(Executor().map_unordered(F.sleep_then_pid, [0], time_limit=bad))
     for bad in (0, 1, 32, True):
         with pytest.raises(ValueError, match="memory_mb"):
-            engine.Executor(2, memory_mb=bad)
+            Executor(2, memory_mb=bad)
     with pytest.raises(ValueError, match="needs a local pool"):
-        engine.Executor(1, memory_mb=1000)
+        Executor(1, memory_mb=1000)
     with pytest.raises(ValueError, match="no_such_plugin_xyz"):
-        engine.Executor(2, preload=["no_such_plugin_xyz"])
+        Executor(2, preload=["no_such_plugin_xyz"])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -87,11 +88,11 @@ def test_pool_worker_killed_mid_cell_the_plan_completes_equal_to_serial(small_se
     plan, serial = small_serial
     db = str(tmp_path / "killed.db")
     killed, lines = [], []
-    with engine.Executor(2, preload=PRELOAD) as ex:
+    with Executor(2, preload=PRELOAD) as ex:
         def killer(stop):
             while not killed and not stop.wait(0.02):
                 for pid, job, secs in ex.running():
-                    if job.optimizer == "fault-slow" and 0.2 < secs < 2.5:
+                    if getattr(job, "optimizer", None) == "fault-slow" and 0.2 < secs < 2.5:
                         os.kill(pid, signal.SIGKILL)           # mid-cell: it sleeps 3 s
                         killed.append(pid)
                         break
@@ -133,9 +134,10 @@ def test_a_hanging_cell_times_out_its_worker_is_replaced_and_the_plan_completes(
     p = L.build_plan("quick", tasks=["paper-step"], optimizers=["random", "fault-hang"],
                      runs=1, budget=20)
     hung = set()
-    with engine.Executor(2, preload=PRELOAD) as ex:
+    with Executor(2, preload=PRELOAD) as ex:
         def progress(n, total, cell, result):
-            hung.update(pid for pid, job, _ in ex.running() if job.optimizer == "fault-hang")
+            hung.update(pid for pid, job, _ in ex.running()
+                        if getattr(job, "optimizer", None) == "fault-hang")
 
         res = L.run(p, db, ex, progress=progress, cell_timeout=20)
         assert hung and not any(F.alive(pid) for pid in hung)
@@ -152,7 +154,7 @@ def test_a_hanging_cell_times_out_its_worker_is_replaced_and_the_plan_completes(
 def test_serial_time_limit_interrupts_a_hanging_cell():
     (cell,) = L.build_plan("quick", tasks=["paper-step"], optimizers=["fault-hang-here"],
                            runs=1, budget=10).cells
-    ((c, res),) = engine.run_cells([cell], engine.Executor(), time_limit=2.0)
+    ((c, res),) = run_cells([cell], Executor(), time_limit=2.0)
     assert c is cell and res["status"] == "failed"
     assert res["error"] == "timed out after 2 s" and 2.0 <= res["wall_s"] < 60
     assert signal.getsignal(signal.SIGALRM) is signal.SIG_DFL       # the handler restored

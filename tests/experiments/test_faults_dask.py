@@ -13,7 +13,7 @@ import pytest
 
 from experiments import leaderboard as L
 from experiments.cli import main
-from experiments.leaderboard import engine
+from experiments.runtime.executor import ATTEMPTS, Executor, _executing
 from tests.experiments import fault_helpers as F
 from tests.experiments.lb_helpers import table
 
@@ -48,7 +48,7 @@ def _kill_a_worker_running(cluster, optimizer_of, stop, killed):
     at its first ask, so it is mid-cell)."""
     with cluster.client(1, START_S) as c:
         while not killed and not stop.wait(0.05):
-            for key, (addr, secs) in c.run_on_scheduler(engine._executing).items():
+            for key, (addr, secs) in c.run_on_scheduler(_executing).items():
                 if optimizer_of.get(key) == "fault-slow" and secs < 2.0:
                     pid = cluster.worker_pids(c)[addr]
                     os.kill(pid, signal.SIGKILL)
@@ -64,8 +64,8 @@ def test_a_dask_worker_killed_mid_cell_its_cell_is_retried_the_store_equals_seri
     optimizer_of = {f"cell-{c.id}": c.optimizer for c in plan.cells}
     killed, stop = [], threading.Event()
     db = str(tmp_path / "killed.db")
-    with engine.Executor.dask(cluster.address, preload=[F.MODULE]) as ex:
-        assert ex.client.run_on_scheduler(_allowed_failures) == engine.ATTEMPTS - 1
+    with Executor.dask(cluster.address, preload=[F.MODULE]) as ex:
+        assert ex.client.run_on_scheduler(_allowed_failures) == ATTEMPTS - 1
         watcher = threading.Thread(target=_kill_a_worker_running,
                                    args=(cluster, optimizer_of, stop, killed), daemon=True)
         watcher.start()
@@ -118,7 +118,7 @@ def test_a_cell_that_kills_every_dask_worker_is_stored_failed_after_allowed_fail
         default = c.run_on_scheduler(_allowed_failures)
     db = str(tmp_path / "kw.db")
     plan = F.small_plan("random", "fault-kill", runs=1, budget=20)
-    with engine.Executor.dask(cluster.address, preload=[F.MODULE], attempts=2) as ex:
+    with Executor.dask(cluster.address, preload=[F.MODULE], attempts=2) as ex:
         assert ex.client.run_on_scheduler(_allowed_failures) == 1
         res = L.run(plan, db, ex)
     with cluster.client(1, START_S) as c:                # ours was restored at close

@@ -16,9 +16,10 @@ import pytest
 from scipy import stats as ss
 
 from experiments.cli import main
-from experiments.leaderboard import engine, plan
+from experiments.leaderboard import plan, timemodel
 from experiments.leaderboard import stats as S
 from experiments.leaderboard import tasks as T
+from experiments.leaderboard.cell import checkpoints
 from tests.experiments.lb_helpers import rows_of, table
 
 HAVE_SB3 = importlib.util.find_spec("stable_baselines3") is not None
@@ -160,12 +161,15 @@ def test_default_plan_is_a_fixed_definition_whatever_the_machine(monkeypatch):
     assert all(len(why) > 20 for why in excluded.values())   # each with its reason
     assert not set(excluded) & (set(here.optimizers) | {t.name for t in here.tasks})
     # a machine 1000x slower: the same cells, only a warning that the target is exceeded
-    monkeypatch.setattr(plan, "time_model", lambda tasks, opts, log=None: plan.TimeModel(
-        {s.hash: 1000 * 0.0055 for s in tasks}, {o: 0.0 for o in opts}))
+    monkeypatch.setattr(timemodel, "time_model", lambda tasks, opts, log=None:
+                        timemodel.TimeModel({s.hash: 1000 * 0.0055 for s in tasks},
+                                            {o: 0.0 for o in opts}))
     slow = plan.build_plan("default", workers=2)
     assert [c.id for c in slow.cells] == [c.id for c in here.cells]
-    assert slow.estimate_s > slow.time_target_s
-    assert any(line.startswith("warning: the estimate exceeds") for line in slow.describe())
+    est = timemodel.estimate(slow, timemodel.plan_model(slow))
+    assert est > slow.time_target_s
+    assert any(line.startswith("warning: the estimate exceeds") for line in slow.describe(est))
+    assert not any(line.startswith("warning") for line in slow.describe())   # none measured
     full = plan.build_plan("full", workers=2)
     assert {t.name for t in full.tasks} == set(T.TASKS) and not full.excluded
 
@@ -327,8 +331,8 @@ def test_iqm_bootstrap_poi_and_targets():
 
 
 def test_checkpoints_are_log_spaced_and_end_at_budget():
-    assert engine.checkpoints(2000) == [16, 31, 63, 125, 250, 500, 1000, 2000]  # 2000 / 2^k
-    assert engine.checkpoints(30) == [1, 2, 3, 4, 7, 11, 18, 30]
+    assert checkpoints(2000) == [16, 31, 63, 125, 250, 500, 1000, 2000]  # 2000 / 2^k
+    assert checkpoints(30) == [1, 2, 3, 4, 7, 11, 18, 30]
 
 
 # ------------------------------------------------------------------------------------------------

@@ -9,10 +9,13 @@ import numpy as np
 import pytest
 
 from experiments import leaderboard as L
-from experiments.leaderboard import engine
+from experiments.leaderboard import cell as cell_run
 from experiments.leaderboard import lockstep as LS
 from experiments.leaderboard import plan as P
 from experiments.leaderboard import tasks as T
+from experiments.leaderboard import timemodel
+from experiments.runtime.cluster import connect_dask
+from experiments.runtime.executor import Deadline, Executor
 from tests.experiments import fault_helpers as F
 
 SEQUENTIAL = ["nelder-mead", "one-plus-one-es"]
@@ -98,11 +101,11 @@ def test_evaluate_together_equals_separate_calls():
 def test_the_time_model_prices_groups_in_lanes_and_lone_one_point_asks_one_at_a_time():
     plan = _plan(SEQUENTIAL + ["random"], runs=3, budget=100)
     h = plan.tasks[0].hash
-    m = P.TimeModel({h: 1.0}, {o: 0.0 for o in plan.optimizers}, {h: 3.0})
+    m = timemodel.TimeModel({h: 1.0}, {o: 0.0 for o in plan.optimizers}, {h: 3.0})
     held = P.HELDOUT_SCORES * 32
     nm = [c for c in plan.cells if c.optimizer == "nelder-mead"]
     assert m.cell_s(nm[0]) == 100 * 1.0 + held                        # grouped: in lanes
-    off = P.TimeModel(m.episode_s, m.overhead_s, m.single_s, lockstep=False)
+    off = timemodel.TimeModel(m.episode_s, m.overhead_s, m.single_s, lockstep=False)
     assert off.cell_s(nm[0]) == 100 * 3.0 + held                      # alone: one at a time
     rnd = [c for c in plan.cells if c.optimizer == "random"][0]
     assert off.cell_s(rnd) == m.cell_s(rnd) == 100 * 1.0 + held        # 50 a batch: lanes
@@ -129,7 +132,7 @@ def test_a_grouped_run_stores_the_per_cell_rows(per_cell, tmp_path):
 def test_grouping_through_the_pool_equals_the_per_cell_rows(per_cell, tmp_path):
     plan, rows = per_cell
     db = str(tmp_path / "pool.db")
-    with engine.Executor(workers=2) as ex:
+    with Executor(workers=2) as ex:
         res = L.run(plan, db, executor=ex)
     assert (res.done, res.failed) == (9, 0) and F.rows_of(db) == rows
 
@@ -138,7 +141,7 @@ def test_grouping_on_dask_equals_the_per_cell_rows(per_cell, tmp_path):
     pytest.importorskip("dask.distributed")
     plan, rows = per_cell
     db = str(tmp_path / "dask.db")
-    with engine.Executor(client=engine.connect_dask(local=1)) as ex:
+    with Executor(client=connect_dask(local=1)) as ex:
         res = L.run(plan, db, executor=ex)
     assert (res.done, res.failed) == (9, 0) and F.rows_of(db) == rows
 
@@ -173,19 +176,19 @@ def test_a_raising_run_fails_its_cell_and_the_others_of_its_group_go_on(monkeypa
 
 def test_a_group_given_up_on_is_rerun_cell_by_cell(monkeypatch):
     plan = _plan(["nelder-mead"], runs=2, budget=20)
-    calls, run_cell = [], engine.run_cell
+    calls, run_cell = [], cell_run.run_cell
 
     def group_times_out(job):               # the group's job (the only one) never returns
         calls.append(job)
-        raise engine._Deadline()
+        raise Deadline()
 
     def counted(cell):
         calls.append(cell)
         return run_cell(cell)
 
-    monkeypatch.setattr(LS, "run_job", group_times_out)
-    monkeypatch.setattr(engine, "run_cell", counted)
-    ex = engine.Executor()
+    monkeypatch.setattr(LS, "run_group", group_times_out)
+    monkeypatch.setattr(cell_run, "run_cell", counted)
+    ex = Executor()
     out = dict((c.id, r) for c, r in LS.run_cells(plan.cells, ex, time_limit=30.0))
     assert calls == [LS.Group(tuple(plan.cells)), *plan.cells]
     assert {r["status"] for r in out.values()} == {"done"} and set(out) == \

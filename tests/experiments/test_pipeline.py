@@ -8,9 +8,11 @@ import re
 import pytest
 
 from experiments.cli import main
-from experiments.leaderboard import engine, plan, store
 from experiments.leaderboard import lockstep as L
+from experiments.leaderboard import plan, store, timemodel
 from experiments.leaderboard import tasks as T
+from experiments.leaderboard.cell import run_cell
+from experiments.runtime.executor import Executor
 from tests.experiments.lb_helpers import pid_and_square, table
 
 
@@ -18,18 +20,18 @@ from tests.experiments.lb_helpers import pid_and_square, table
 # executor
 # ------------------------------------------------------------------------------------------------
 def test_serial_executor_runs_in_order_here_and_refuses_bad_workers():
-    ex = engine.Executor()
+    ex = Executor()
     assert ex.kind == "serial" and ex.workers == 1
     out = list(ex.map_unordered(pid_and_square, [3, 1, 2]))
     assert out == [(3, (os.getpid(), 9)), (1, (os.getpid(), 1)), (2, (os.getpid(), 4))]
     assert list(ex.map_unordered(pid_and_square, [])) == []
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match=re.escape(f"got {bad!r}")):
-            engine.Executor(bad)
+            Executor(bad)
 
 
 def test_pool_executor_yields_every_job_once_and_is_reused_until_closed():
-    with engine.Executor(2) as ex:
+    with Executor(2) as ex:
         assert ex.kind == "pool"
         first = dict(ex.map_unordered(pid_and_square, range(6)))
         pool = ex._pool
@@ -45,7 +47,7 @@ def test_pool_executor_yields_every_job_once_and_is_reused_until_closed():
 def test_dask_unreachable_is_a_value_error_naming_the_address():
     pytest.importorskip("dask.distributed")
     with pytest.raises(ValueError, match="tcp://127.0.0.1:9"):
-        engine.Executor.dask("tcp://127.0.0.1:9", timeout=0.5)
+        Executor.dask("tcp://127.0.0.1:9", timeout=0.5)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -81,7 +83,7 @@ def test_scenario_hash_keeps_the_stored_values():
 def test_put_result_stores_the_cell_identity_beside_the_result(tmp_path):
     p = plan.build_plan("quick", tasks=["paper-step"], optimizers=["random"], runs=1, budget=4)
     cell = p.cells[0]
-    res = engine.run_cell(cell)
+    res = run_cell(cell)
     s = store.Store(str(tmp_path / "r.db"))
     try:
         s.put_result(cell, res, {"version": "v", "git_commit": None, "git_dirty": 0})
@@ -101,9 +103,9 @@ def test_time_model_is_measured_once_and_says_what_it_does(monkeypatch):
     import quad_att_env
 
     spec = T.get_spec("paper-step").with_horizon(0.5)
-    monkeypatch.setattr(plan, "_EPISODE_S", {})          # as in a fresh process
+    monkeypatch.setattr(timemodel, "_EPISODE_S", {})          # as in a fresh process
     lines = []
-    m = plan.time_model([spec], ["random"], log=lines.append)
+    m = timemodel.time_model([spec], ["random"], log=lines.append)
     assert lines[0].startswith("time model: loading the kernel") and "compiles" in lines[0]
     assert any("ms of CPU per episode" in line for line in lines)
     assert m.episode_s[spec.hash] > 0 and m.overhead_s["random"] >= 0
@@ -113,7 +115,7 @@ def test_time_model_is_measured_once_and_says_what_it_does(monkeypatch):
 
     monkeypatch.setattr(quad_att_env, "make_task", boom)
     again = []
-    assert plan.time_model([spec], ["random"], log=again.append) == m and again == []
+    assert timemodel.time_model([spec], ["random"], log=again.append) == m and again == []
     cell = plan.make_cells([spec], ["random"], 1, 50, 0)[0]
     over, call = m.overhead_s["random"], m.call_s[spec.hash]
     assert m.lane_s(spec, 8) == m.episode_s[spec.hash] + call / 8
@@ -150,25 +152,25 @@ def test_paper_jobs_go_through_the_executor(tmp_path, monkeypatch):
     monkeypatch.setattr(C, "settings", lambda cfg: [C.Setting("printed", "as printed")])
     monkeypatch.setattr(C, "case1_optimizers", lambda: (["afoa"], []))
     seen = []
-    real = engine.Executor.map_unordered
+    real = Executor.map_unordered
 
     def spy(self, fn, jobs, key=None, **kw):
         jobs = list(jobs)
         seen.append((fn.__name__, len(jobs)))
         return real(self, fn, jobs, key, **kw)
 
-    monkeypatch.setattr(engine.Executor, "map_unordered", spy)
+    monkeypatch.setattr(Executor, "map_unordered", spy)
     db = str(tmp_path / "p.db")
     lines = []
-    res = run_paper(cfg, db, engine.Executor(), log=lines.append)
-    assert seen == [("run_block", 2), ("run_cell", 1)]
+    res = run_paper(cfg, db, Executor(), log=lines.append)
+    assert seen == [("ref_cost", 2), ("run_block", 2), ("run_job", 1)]
     assert (res.blocks_run, res.cells_run) == (2, 1) and res.estimate_s > 0
     assert table(db, "SELECT cas FROM paper_evals ORDER BY cas") == [("case2",), ("case3",)]
     assert table(db, "SELECT optimizer, status FROM runs") == [("afoa", "done")]
     assert set(res.refs["main"]) == {"heldout", "train"} and set(res.refs["main"]["train"]) == {0}
     seen.clear()
-    again = run_paper(cfg, db, engine.Executor())              # everything is stored
-    assert seen == [("run_block", 0), ("run_cell", 0)] and again.refs == res.refs
+    again = run_paper(cfg, db, Executor())              # everything is stored
+    assert seen == [] and again.refs == res.refs           # nothing submitted
 
 
 def test_an_ask_cost_that_grows_with_the_history_is_priced_by_its_growth():
@@ -178,14 +180,14 @@ def test_an_ask_cost_that_grows_with_the_history_is_priced_by_its_growth():
     def t(n):
         return sum(5e-3 + 1.5e-5 * i for i in range(1, n + 1))
 
-    a, b = plan._growth([(n, t(n)) for n in range(0, plan.PROBE_EVALS_GROWING + 1, 8)])
+    a, b = timemodel._growth([(n, t(n)) for n in range(0, timemodel.PROBE_EVALS_GROWING + 1, 8)])
     assert a == pytest.approx(5e-3, rel=0.02) and b == pytest.approx(1.5e-5, rel=0.02)
-    assert plan._growth([(n, 1e-3 * n) for n in range(0, 257, 8)]) == pytest.approx((1e-3, 0))
+    assert timemodel._growth([(n, 1e-3 * n) for n in range(0, 257, 8)]) == pytest.approx((1e-3, 0))
     # a cost growing faster than a line: never a negative intercept
-    a3, b3 = plan._growth([(n, 1e-6 * n ** 3) for n in range(0, 257, 8)])
+    a3, b3 = timemodel._growth([(n, 1e-6 * n ** 3) for n in range(0, 257, 8)])
     assert a3 >= 0 and b3 > 0
     spec = T.get_spec("paper-step")
-    m = plan.TimeModel({spec.hash: 0.0}, {"grows": (a, b), "flat": 1e-3})
+    m = timemodel.TimeModel({spec.hash: 0.0}, {"grows": (a, b), "flat": 1e-3})
     assert m.run_s(spec, "grows", 2000) == pytest.approx(t(2000), rel=0.02)
     assert m.run_s(spec, "flat", 2000) == pytest.approx(2.0 + plan.HELDOUT_SCORES * 0)
     assert not optimizers.make("cmaes", dim=3, budget=10, seed=0).ask_cost_grows
@@ -202,11 +204,11 @@ def test_the_probe_fits_the_growth_only_of_an_optimizer_that_declares_it(monkeyp
         calls.append(budget)
         return grown[: budget // 8 + 1], name == "grows"
 
-    monkeypatch.setattr(plan, "_timed_run", fake_run)
-    a, b = plan.probe_overhead("grows")
-    assert b == pytest.approx(1.5e-5, rel=0.02) and calls == [plan.PROBE_WARMUP,
-                                                                plan.PROBE_EVALS_GROWING]
+    monkeypatch.setattr(timemodel, "_timed_run", fake_run)
+    a, b = timemodel.probe_overhead("grows")
+    assert b == pytest.approx(1.5e-5, rel=0.02) and calls == [timemodel.PROBE_WARMUP,
+                                                                timemodel.PROBE_EVALS_GROWING]
     calls.clear()
-    flat = plan.probe_overhead("flat")
-    assert calls == [plan.PROBE_WARMUP, plan.PROBE_EVALS]
+    flat = timemodel.probe_overhead("flat")
+    assert calls == [timemodel.PROBE_WARMUP, timemodel.PROBE_EVALS]
     assert flat == pytest.approx(grown[8][1] / 64)    # the mean over its 64 evaluations

@@ -261,13 +261,14 @@ def test_an_ioh_algorithm_sees_ioh_shaped_problem_state():
 
 # ---- the engine: a misbehaving plug-in is a failed row, not a crash -------------------------
 def test_a_misbehaving_plugin_is_a_failed_cell_with_the_reason(plugmod):
-    from experiments.leaderboard import engine, plan
+    from experiments.leaderboard import plan
+    from experiments.leaderboard.cell import run_cell
     from experiments.leaderboard.tasks import TASKS
 
     spec = TASKS["paper-step"].with_horizon(0.2)
     cells = plan.make_cells([spec], [f"{plugmod}:NaNs", f"{plugmod}:good"], runs=1, budget=8,
                             seed=0)
-    out = {c.optimizer: engine.run_cell(c) for c in cells}
+    out = {c.optimizer: run_cell(c) for c in cells}
     bad = out[f"{plugmod}:NaNs"]
     assert bad["status"] == "failed"
     assert f"PluginError: plug-in '{plugmod}:NaNs'" in bad["error"]

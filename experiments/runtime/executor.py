@@ -1,53 +1,27 @@
-"""Execution: what a worker does with a cell, and where jobs run.
+"""Where jobs run: serially in this process, on a supervised pool of spawned processes, or on a
+Dask cluster; with attempts, time limits and memory limits. It knows jobs, not cells.
 
-:func:`run_cell` is the whole job of a worker: build the cell's objective, run the optimizer to
-its budget (one ``evaluate`` call per asked batch and inertia variant), score the incumbent on
-the held-out bank at the anytime checkpoints and at the end, and RETURN a plain dict. Workers
-never write; the coordinator (:mod:`.store`) does. A run that raises returns a ``failed``
-result with the traceback.
-
-:class:`Executor` is the one place where jobs (leaderboard cells, the paper's Case 2/3 blocks)
-are submitted and results come back: serially in this process, on a local process pool or on a
-Dask cluster (:func:`connect_dask`, :func:`check_cluster`). :func:`run_cells` yields results as
-cells finish, in any order; every result depends only on its cell, so serial, pool and Dask
-runs are bit-identical.
+A job is any picklable value and its function a module-level ``fn(job) -> result``;
+:meth:`Executor.map_unordered` yields ``(job, result)`` as jobs finish, in any order. Workers
+return results and never write: the coordinator (:mod:`.coordinator`) stores them.
 
 Faults (docs/leaderboard.md, "Faults"): the pool is a small supervisor of spawned worker
 processes, one job each, so it knows which job a dead or killed worker was running
 (``concurrent.futures``' pool breaks as a whole, without saying which job or signal): a
 worker that dies is replaced and its job rerun, a job is given up after ``attempts`` deaths,
 one past its time limit has its worker killed, and each worker may run under an address-space
-limit. On Dask the scheduler retries (``allowed_failures``) and the coordinator times jobs from
-what the scheduler reports executing. A job given up on becomes a :class:`Fault`; for a cell,
-a ``failed`` result naming it (:func:`failed_cell`).
+limit. On Dask the scheduler retries (``allowed_failures``) and the executor times jobs from
+what the scheduler reports executing. A job given up on becomes a :class:`Fault`, handed to
+the caller's ``on_fault``.
 """
 from __future__ import annotations
 
-import platform
 import time
 import traceback
 from collections import deque
 from dataclasses import dataclass
-from datetime import datetime, timezone
 
-import numpy as np
-
-from experiments.runtime.cluster import check_cluster, connect_dask  # noqa: F401 (re-exported)
-
-from .plan import Cell
-from .tasks import Objective
-
-N_CHECKPOINTS = 8
-
-
-def checkpoints(budget: int, n: int = N_CHECKPOINTS) -> list[int]:
-    """~n log-spaced evaluation counts ending at the budget (held-out anytime curve)."""
-    pts = np.unique(np.round(np.geomspace(max(1.0, budget / 2 ** (n - 1)), budget, n)))
-    return [int(p) for p in pts]
-
-
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+from .cluster import connect_dask
 
 
 def single_thread() -> None:
@@ -57,104 +31,6 @@ def single_thread() -> None:
     numba.set_num_threads(1)
 
 
-def run_cell(cell: Cell) -> dict:
-    """Run one cell; never raises (an exception becomes a ``failed`` result)."""
-    t0 = time.perf_counter()
-    out = cell_header(cell)
-    try:
-        out.update(_run(cell))
-        out["status"], out["error"] = "done", None
-    except Exception as exc:  # a failed run is a row, the plan goes on
-        out.update(failure(exc))
-    out["ended"] = _now()
-    out["wall_s"] = time.perf_counter() - t0
-    return out
-
-
-def cell_header(cell: Cell) -> dict:
-    """The provenance fields every result of ``cell`` starts with."""
-    return {"cell_id": cell.id, "started": _now(), "host": platform.node(),
-            "platform": platform.platform()}
-
-
-def failure(exc: Exception) -> dict:
-    """The ``status`` and ``error`` of a run that raised ``exc`` (called in its handler)."""
-    if isinstance(exc, MemoryError):  # the worker's memory limit (Executor(memory_mb=...))
-        return {"status": "failed",
-                "error": f"out of memory (MemoryError: {exc})\n{traceback.format_exc(limit=8)}"}
-    return {"status": "failed",
-            "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=8)}"}
-
-
-def _run(cell: Cell) -> dict:
-    run = CellRun(cell)
-    try:
-        while (U := run.ask()) is not None:
-            run.tell(U, run.train(run.train.from_unit(U)))
-        return run.result()
-    finally:
-        run.close()
-
-
-class CellRun:
-    """One cell's run, a step at a time: :meth:`ask` the optimizer (None at its budget), price
-    the points on ``train`` (here or, for several runs at once, :mod:`.lockstep`), :meth:`tell`
-    the costs, then :meth:`result`. The incumbent is scored on the held-out bank at the anytime
-    checkpoints as it passes them; history and counts are kept as it goes."""
-
-    def __init__(self, cell: Cell):
-        import optimizers
-
-        self.cell = cell
-        self.train = Objective(cell.task, cell.train)
-        self.heldout = Objective(cell.task, cell.heldout)
-        self.scored: dict[bytes, float] = {}  # held-out cost by incumbent (unit-cube bytes)
-        self.marks = checkpoints(cell.budget)
-        self.history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
-        self.curve: list[tuple[int, float]] = []     # (evaluation count, held-out incumbent)
-        self.best_u, self.best, self.n = None, np.inf, 0
-        self.opt = optimizers.make(cell.optimizer, dim=self.train.space.dim, budget=cell.budget,
-                                   seed=cell.optimizer_seed)
-
-    def score(self, u: np.ndarray) -> float:
-        key = u.tobytes()
-        if key not in self.scored:
-            self.scored[key] = float(self.heldout(self.train.from_unit(u[None]))[0])
-        return self.scored[key]
-
-    def ask(self) -> np.ndarray | None:
-        return None if self.opt.stop() else self.opt.ask()
-
-    def tell(self, U: np.ndarray, costs: np.ndarray) -> None:
-        self.opt.tell(U, costs)
-        for u, c in zip(U, costs, strict=True):          # the incumbent after each evaluation
-            self.n += 1
-            if c < self.best:
-                self.best, self.best_u = float(c), np.array(u)
-                self.history.append((self.n, self.best))
-            while self.marks and self.marks[0] <= self.n:
-                self.curve.append((self.marks.pop(0), self.score(self.best_u)))
-
-    def result(self) -> dict:
-        cell, opt, best = self.cell, self.opt, self.best
-        assert self.n == opt.n_evals == cell.budget, (self.n, opt.n_evals, cell.budget)
-        u_rec, c_rec = opt.recommend()
-        assert c_rec == best, (c_rec, best)
-        return {
-            "evaluations": self.n, "episodes_train": self.train.episodes,
-            "episodes_heldout": self.heldout.episodes, "final_cost": best,
-            "heldout_cost": self.score(self.best_u),
-            "best_gains": [float(g) for g in self.train.from_unit(self.best_u)],
-            "history": self.history, "heldout_curve": self.curve,
-        }
-
-    def close(self) -> None:
-        self.opt.close()
-
-
-# ------------------------------------------------------------------------------------------------
-# faults
-# ------------------------------------------------------------------------------------------------
 #: a job whose worker dies this many times is given up (Dask: the scheduler's allowed_failures
 #: is set to ATTEMPTS - 1 while an Executor is connected)
 ATTEMPTS = 3
@@ -190,8 +66,9 @@ class JobFailed(RuntimeError):
         self.job, self.fault = job, fault
 
 
-class _Deadline(BaseException):
-    """Raised in the serial path by SIGALRM (BaseException: ``run_cell`` does not catch it)."""
+class Deadline(BaseException):
+    """Raised in the serial path by SIGALRM (BaseException: a job function that catches
+    Exception does not catch it)."""
 
 
 def _limit_memory(memory_mb: int) -> None:
@@ -318,7 +195,7 @@ class _Pool:
                 self.kill(i)
 
 
-def _as_limit(time_limit):
+def as_limit(time_limit):
     """``time_limit``: None, seconds for every job, or ``job -> seconds or None``."""
     if time_limit is None or callable(time_limit):
         return time_limit or (lambda job: None)
@@ -387,7 +264,7 @@ class Executor:
         import_modules(kw.get("preload", ()))
         # how to reach the scheduler (runtime.cluster.connect_dask's keywords): not the
         # Executor's
-        reach = {k: kw.pop(k) for k in ("security", "insecure") if k in kw}
+        reach = {k: kw.pop(k) for k in ("security", "insecure", "modules") if k in kw}
         client = connect_dask(address, local, timeout, **reach)
         n = local if local is not None else max(1, len(client.scheduler_info()["workers"]))
         try:
@@ -442,7 +319,7 @@ class Executor:
         jobs = list(jobs)
         if not jobs:
             return
-        limit = _as_limit(time_limit)
+        limit = as_limit(time_limit)
         if self.kind == "serial":
             yield from self._serial_map(fn, jobs, limit, on_fault)
         elif self.kind == "pool":
@@ -470,7 +347,7 @@ class Executor:
             t0 = time.perf_counter()
             try:
                 yield j, _with_alarm(fn, j, s)
-            except _Deadline:
+            except Deadline:
                 yield j, self._give_up(j, Fault("timeout", limit_s=s,
                                                 wall_s=time.perf_counter() - t0), on_fault)
 
@@ -647,7 +524,7 @@ def _with_alarm(fn, job, seconds: float):
     import signal
 
     def ring(signum, frame):
-        raise _Deadline()
+        raise Deadline()
 
     old = signal.signal(signal.SIGALRM, ring)
     signal.setitimer(signal.ITIMER_REAL, seconds)
@@ -687,33 +564,3 @@ def _set_allowed_failures(dask_scheduler=None, n: int = ATTEMPTS - 1) -> int:
     old, dask_scheduler.allowed_failures = dask_scheduler.allowed_failures, n
     return old
 
-
-def run_cells(cells, executor: Executor | None = None, time_limit=None, lockstep=False,
-              seconds=None):
-    """Yield ``(cell, result)`` as cells finish (on ``executor``; default serial): the
-    result of :func:`run_cell`, or a ``failed`` result whose error names the fault (a cell
-    whose worker died ``executor.attempts`` times, timed out after ``time_limit(cell)``
-    seconds, or ran out of memory). Every result depends only on its cell: serial, pool and
-    Dask runs are bit-identical. ``lockstep``: the cells with small asks run in groups
-    (:mod:`.lockstep`), with the same results, the jobs longest first by ``seconds(job)``
-    (a cell or a group) when given."""
-    executor = executor if executor is not None else Executor()
-    if lockstep:
-        from .lockstep import run_cells as in_groups
-
-        yield from in_groups(cells, executor, time_limit, seconds)
-        return
-    yield from executor.map_unordered(run_cell, cells, key=_cell_key, time_limit=time_limit,
-                                      on_fault=failed_cell)
-
-
-def failed_cell(cell: Cell, fault: Fault) -> dict:
-    """The ``failed`` result of a cell the executor gave up on (it has no result of its own;
-    a lockstep group given up on is rerun cell by cell, :mod:`.lockstep`)."""
-    return {"cell_id": cell.id, "started": None, "host": None, "platform": None,
-            "status": "failed", "error": fault.reason("cell"), "ended": _now(),
-            "wall_s": fault.wall_s}
-
-
-def _cell_key(cell: Cell) -> str:
-    return f"cell-{cell.id}"  # a cell's result is a function of its id: one future per id

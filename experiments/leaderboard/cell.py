@@ -1,0 +1,143 @@
+"""A cell's run: what a worker does with one leaderboard cell.
+
+:func:`run_cell` is the whole job of a worker: build the cell's objective, run the optimizer to
+its budget (one ``evaluate`` call per asked batch and inertia variant), score the incumbent on
+the held-out bank at the anytime checkpoints and at the end, and RETURN a plain dict. Workers
+never write; the coordinator (:mod:`experiments.runtime.coordinator`) stores it. A run that
+raises returns a ``failed`` result with the traceback; a cell the executor gave up on (its
+worker died, it timed out or ran out of memory) becomes :func:`failed_cell`'s result.
+:class:`CellRun` is the same run a step at a time, for :mod:`.lockstep`.
+"""
+from __future__ import annotations
+
+import platform
+import time
+import traceback
+from datetime import datetime, timezone
+
+import numpy as np
+
+from experiments.runtime.executor import Fault
+
+from .plan import Cell
+from .tasks import Objective
+
+N_CHECKPOINTS = 8
+
+
+def checkpoints(budget: int, n: int = N_CHECKPOINTS) -> list[int]:
+    """~n log-spaced evaluation counts ending at the budget (held-out anytime curve)."""
+    pts = np.unique(np.round(np.geomspace(max(1.0, budget / 2 ** (n - 1)), budget, n)))
+    return [int(p) for p in pts]
+
+
+def now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def run_cell(cell: Cell) -> dict:
+    """Run one cell; never raises (an exception becomes a ``failed`` result)."""
+    t0 = time.perf_counter()
+    out = cell_header(cell)
+    try:
+        out.update(_run(cell))
+        out["status"], out["error"] = "done", None
+    except Exception as exc:  # a failed run is a row, the plan goes on
+        out.update(failure(exc))
+    out["ended"] = now()
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def cell_header(cell: Cell) -> dict:
+    """The provenance fields every result of ``cell`` starts with."""
+    return {"cell_id": cell.id, "started": now(), "host": platform.node(),
+            "platform": platform.platform()}
+
+
+def failure(exc: Exception) -> dict:
+    """The ``status`` and ``error`` of a run that raised ``exc`` (called in its handler)."""
+    if isinstance(exc, MemoryError):  # the worker's memory limit (Executor(memory_mb=...))
+        return {"status": "failed",
+                "error": f"out of memory (MemoryError: {exc})\n{traceback.format_exc(limit=8)}"}
+    return {"status": "failed",
+            "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=8)}"}
+
+
+def _run(cell: Cell) -> dict:
+    run = CellRun(cell)
+    try:
+        while (U := run.ask()) is not None:
+            run.tell(U, run.train(run.train.from_unit(U)))
+        return run.result()
+    finally:
+        run.close()
+
+
+class CellRun:
+    """One cell's run, a step at a time: :meth:`ask` the optimizer (None at its budget), price
+    the points on ``train`` (here or, for several runs at once, :mod:`.lockstep`), :meth:`tell`
+    the costs, then :meth:`result`. The incumbent is scored on the held-out bank at the anytime
+    checkpoints as it passes them; history and counts are kept as it goes."""
+
+    def __init__(self, cell: Cell):
+        import optimizers
+
+        self.cell = cell
+        self.train = Objective(cell.task, cell.train)
+        self.heldout = Objective(cell.task, cell.heldout)
+        self.scored: dict[bytes, float] = {}  # held-out cost by incumbent (unit-cube bytes)
+        self.marks = checkpoints(cell.budget)
+        self.history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
+        self.curve: list[tuple[int, float]] = []     # (evaluation count, held-out incumbent)
+        self.best_u, self.best, self.n = None, np.inf, 0
+        self.opt = optimizers.make(cell.optimizer, dim=self.train.space.dim, budget=cell.budget,
+                                   seed=cell.optimizer_seed)
+
+    def score(self, u: np.ndarray) -> float:
+        key = u.tobytes()
+        if key not in self.scored:
+            self.scored[key] = float(self.heldout(self.train.from_unit(u[None]))[0])
+        return self.scored[key]
+
+    def ask(self) -> np.ndarray | None:
+        return None if self.opt.stop() else self.opt.ask()
+
+    def tell(self, U: np.ndarray, costs: np.ndarray) -> None:
+        self.opt.tell(U, costs)
+        for u, c in zip(U, costs, strict=True):          # the incumbent after each evaluation
+            self.n += 1
+            if c < self.best:
+                self.best, self.best_u = float(c), np.array(u)
+                self.history.append((self.n, self.best))
+            while self.marks and self.marks[0] <= self.n:
+                self.curve.append((self.marks.pop(0), self.score(self.best_u)))
+
+    def result(self) -> dict:
+        cell, opt, best = self.cell, self.opt, self.best
+        assert self.n == opt.n_evals == cell.budget, (self.n, opt.n_evals, cell.budget)
+        u_rec, c_rec = opt.recommend()
+        assert c_rec == best, (c_rec, best)
+        return {
+            "evaluations": self.n, "episodes_train": self.train.episodes,
+            "episodes_heldout": self.heldout.episodes, "final_cost": best,
+            "heldout_cost": self.score(self.best_u),
+            "best_gains": [float(g) for g in self.train.from_unit(self.best_u)],
+            "history": self.history, "heldout_curve": self.curve,
+        }
+
+    def close(self) -> None:
+        self.opt.close()
+
+
+def failed_cell(cell: Cell, fault: Fault) -> dict:
+    """The ``failed`` result of a cell the executor gave up on (it has no result of its own;
+    a lockstep group given up on is rerun cell by cell, :mod:`.lockstep`)."""
+    return {"cell_id": cell.id, "started": None, "host": None, "platform": None,
+            "status": "failed", "error": fault.reason("cell"), "ended": now(),
+            "wall_s": fault.wall_s}
+
+
+def cell_key(cell: Cell) -> str:
+    """The name of a cell's Dask future (a cell's result is a function of its id)."""
+    return f"cell-{cell.id}"
