@@ -9,6 +9,8 @@ and which settings change a verdict (they decide it the other way) or leave it o
 cannot decide: underpowered, all failed, undecided). The rules are :mod:`.verdict`'s; every
 test is scipy.stats (paired Wilcoxon + Holm through the leaderboard's ``stats``, Spearman).
 A failed Case 1 run or Case 2/3 episode is never dropped: it is the worst value of its pair.
+The episodes the response figures draw (Figs. 4-7 and 9-10) are simulated here too, once, into
+:class:`Episodes` (:attr:`PaperAnalysis.episodes`).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ import numpy as np
 from experiments.leaderboard import analysis as LA
 from experiments.leaderboard import stats as S
 from experiments.leaderboard.tasks import TaskSpec
+from quad_att_env.sim import EpisodeResult
 
 from . import cases as C
 from . import verdict as V
@@ -519,6 +522,61 @@ def analyse_case3(payload, setting) -> Case3:
 
 
 # ================================================================================================
+# the episodes the response figures draw (Figs. 4-7 and 9-10)
+# ================================================================================================
+#: the gust seed of the Figs. 9-10 episodes, as printed
+CASE3_SEED = 0
+
+
+@dataclass(frozen=True)
+class Response:
+    """One best Case 1 run (:attr:`Case1.responses`) simulated on one gust seed (Figs. 4-7)."""
+
+    run: BestRun
+    seed: int                # the gust seed: the first of the held-out bank (plan seed 0)
+    result: EpisodeResult
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """The episodes with traces that :mod:`.figures` draws, simulated once with the compiled
+    kernel (the figures only draw them)."""
+
+    responses: tuple[Response, ...]   # Figs. 4-7: one per best run of Case1.responses
+    case3: dict                       # Figs. 9-10: controller -> EpisodeResult ({}: not drawn)
+    case3_seed: int                   # the gust seed of the Figs. 9-10 episodes
+
+
+def case1_responses(case1: Case1 | None) -> tuple[Response, ...]:
+    """The episode of each best run of :attr:`Case1.responses` on the first gust seed of the
+    held-out bank (plan seed 0), on the nominal plant of the Case 1 task."""
+    from experiments.leaderboard.tasks import Objective, Scenarios, heldout_scenarios
+
+    if case1 is None or not case1.responses:
+        return ()
+    seed = heldout_scenarios(case1.spec, 0).gusts[0]
+    task = Objective(case1.spec, Scenarios((seed,))).nominal_task()
+    return tuple(Response(b, seed, task.simulate(np.array(b.gains), seed=seed))
+                 for b in case1.responses)
+
+
+def case3_episodes(seed: int = CASE3_SEED) -> dict:
+    """{controller: episode} of the three controllers with their table gains on eq. (52)'s
+    reference (``paper-cosine``), as printed, on one gust seed (Figs. 9-10)."""
+    import quad_att_env as qa
+
+    return {c: qa.make_task("paper-cosine", controller=c).simulate(qa.paper_gains(c), seed=seed)
+            for c in C.CONTROLLERS}
+
+
+def episodes(case1: Case1 | None, with_case3: bool) -> Episodes:
+    """The response figures' episodes: Figs. 4-7 of ``case1``'s best runs and, if
+    ``with_case3`` (the baseline Case 3 block is in the store), Figs. 9-10."""
+    return Episodes(case1_responses(case1), case3_episodes(CASE3_SEED) if with_case3 else {},
+                    CASE3_SEED)
+
+
+# ================================================================================================
 # everything, and the sensitivity of every verdict
 # ================================================================================================
 @dataclass(frozen=True)
@@ -535,6 +593,7 @@ class PaperAnalysis:
     flips: dict                        # claim id -> "x under a, b; y under c": decided otherwise
     open: dict                         # claim id -> the settings that could not decide it
     sensitivity: tuple[tuple[str, Claim], ...]   # (setting, claim) rows of sensitivity.csv
+    episodes: Episodes                 # the traces the response figures draw
 
     @property
     def base(self) -> str:
@@ -626,4 +685,5 @@ def analyse(store, cfg, cells_by, specs, refs) -> PaperAnalysis:
                + (case3[base].claims if base in case3 else ()))
     flips, opened, sens_rows = sensitivity(summary, case1, case2, case3, base)
     return PaperAnalysis(cfg, rows_by, sum(len(cs) for cs in cells_by.values()), case1, sets,
-                         case2, case3, missing, summary, flips, opened, sens_rows)
+                         case2, case3, missing, summary, flips, opened, sens_rows,
+                         episodes(case1, base in case3))

@@ -1,6 +1,6 @@
 """The paper report's PNGs, drawn from a :class:`.analysis.PaperAnalysis` (nothing here decides
-a claim). Each writer returns the file names it wrote. The response figures (Figs. 4-7 and
-9-10) simulate one episode per curve with the compiled kernel; nothing else simulates.
+a claim or simulates: the response figures, Figs. 4-7 and 9-10, draw the episodes of
+:attr:`.analysis.PaperAnalysis.episodes`). Each writer returns the file names it wrote.
 """
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import os
 import numpy as np
 
 from . import cases as C
-from .analysis import Case1, Case2, PaperAnalysis
+from .analysis import Case1, Case2, PaperAnalysis, Response
 from .claims import FIG3, TABLE3
 
 DPI = 150   # at least 150 dpi: the panels are read, not glanced at
@@ -99,21 +99,20 @@ def episode_panels(res, title: str):
     return fig
 
 
-def fig4_7(case1: Case1, out_dir) -> list[str]:
-    """Figs. 4-7 rerun: the episode of each best run of :attr:`.Case1.responses` on the first
-    gust seed of the held-out bank (plan seed 0)."""
-    from experiments.leaderboard.tasks import Objective, Scenarios, heldout_scenarios
+def response_figure(resp: Response):
+    """Figs. 4-7 of one best Case 1 run (:func:`episode_panels`), its gust seed and cost in the
+    title."""
+    return episode_panels(resp.result, f"Figs. 4-7 rerun: best {resp.run.optimizer} gains, "
+                                       f"held-out gust seed {resp.seed} (ITSE sum "
+                                       f"{resp.result.cost:.4g})")
 
-    if not case1.responses:
-        return []
-    seed = heldout_scenarios(case1.spec, 0).gusts[0]
-    task = Objective(case1.spec, Scenarios((seed,))).nominal_task()
+
+def fig4_7(responses: tuple[Response, ...], out_dir) -> list[str]:
+    """Figs. 4-7 rerun: one PNG per best run of :attr:`.analysis.Case1.responses`, from its
+    episode (:attr:`.analysis.Episodes.responses`)."""
     written = []
-    for b in case1.responses:
-        res = task.simulate(np.array(b.gains), seed=seed)
-        fig = episode_panels(res, f"Figs. 4-7 rerun: best {b.optimizer} gains, held-out gust "
-                                  f"seed {seed} (ITSE sum {res.cost:.4g})")
-        written += _save(fig, out_dir, f"fig4-7_best_{b.label}.png")
+    for resp in responses:
+        written += _save(response_figure(resp), out_dir, f"fig4-7_best_{resp.run.label}.png")
     return written
 
 
@@ -136,13 +135,9 @@ def fig8(an: Case2, cfg, out_dir) -> list[str]:
     return _save(fig, out_dir, "fig8_robustness.png")
 
 
-def fig9_10(out_dir) -> list[str]:
-    """Figs. 9-10 rerun: roll and roll torque of the three controllers (their table gains)
-    on eq. (52)'s reference, gust seed 0, as printed."""
-    import quad_att_env as qa
-
-    results = {c: qa.make_task("paper-cosine", controller=c).simulate(qa.paper_gains(c), seed=0)
-               for c in C.CONTROLLERS}
+def case3_figure(results: dict, seed: int):
+    """Figs. 9-10 rerun: roll and roll torque of each controller's episode (``results``:
+    controller -> EpisodeResult, their table gains on eq. (52)'s reference), as printed."""
     plt = _plt()
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True)
     for c, res in results.items():
@@ -156,9 +151,14 @@ def fig9_10(out_dir) -> list[str]:
     a2.set_yscale("symlog", linthresh=1.0)
     a2.set_xlabel("t [s]")
     a1.legend(fontsize=7)
-    a1.set_title("Figs. 9-10 rerun: gust seed 0, as printed", fontsize=9)
+    a1.set_title(f"Figs. 9-10 rerun: gust seed {seed}, as printed", fontsize=9)
     fig.subplots_adjust(left=0.13, right=0.97, bottom=0.1, top=0.93, hspace=0.08)
-    return _save(fig, out_dir, "fig9-10_case3.png")
+    return fig
+
+
+def fig9_10(results: dict, seed: int, out_dir) -> list[str]:
+    """Figs. 9-10 rerun (:func:`case3_figure`) as fig9-10_case3.png."""
+    return _save(case3_figure(results, seed), out_dir, "fig9-10_case3.png")
 
 
 def limit_sweep(an: PaperAnalysis) -> list[float]:
@@ -228,12 +228,13 @@ def fig_limits(an: PaperAnalysis, out_dir) -> list[str]:
 def write_figures(an: PaperAnalysis, out_dir) -> list[str]:
     """Every figure the analysis has data for; the file names written."""
     out = []
+    ep = an.episodes
     if an.case1 is not None:
-        out += fig3(an.case1, an.cfg, out_dir) + fig4_7(an.case1, out_dir)
+        out += fig3(an.case1, an.cfg, out_dir) + fig4_7(ep.responses, out_dir)
     if an.base in an.case2:
         out += fig8(an.case2[an.base], an.cfg, out_dir)
-    if an.base in an.case3:
-        out += fig9_10(out_dir)
+    if ep.case3:
+        out += fig9_10(ep.case3, ep.case3_seed, out_dir)
     if an.case3:
         out += fig_limits(an, out_dir)
     return out

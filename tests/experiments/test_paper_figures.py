@@ -1,9 +1,12 @@
 """The paper report's figures read what they show: Fig. 3 on the channel-mean cost with the
 paper's values marked, Figs. 4-7 with the angular-velocity panel (Fig. 6), the torque-limit
 sweeps with the roll/pitch-only panel and the settings where every seed failed marked, and
-every PNG at 150 dpi. Synthetic inputs; nothing here simulates."""
+every PNG at 150 dpi; the response figures draw the episodes the analysis simulated (a
+figure that simulates raises here). Synthetic inputs; only the last test simulates (the
+analysis's Figs. 9-10 episodes)."""
 from __future__ import annotations
 
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -14,6 +17,8 @@ from experiments.paper import cases as C
 from experiments.paper import figures as F
 from experiments.paper.claims import FIG3, TABLE3
 from quad_att_env.params import CHANNELS
+from quad_att_env.sim import EpisodeResult, Simulator
+from quad_att_env.tasks import Task
 from tests.experiments.test_report_paper import case3_payload
 
 CFG = C.get_config(True, 4)
@@ -139,3 +144,96 @@ def test_pngs_are_written_at_150_dpi(tmp_path):
         assert im.size == (1290, 660)
         # PNG stores whole pixels per metre: 5906 px/m is 150.012 dpi
         assert im.info["dpi"] == pytest.approx((150, 150), abs=0.02)
+
+
+def _episode(scale: float, cost: float = 1.5) -> EpisodeResult:
+    """A synthetic episode: traces of 11 steps, channel c scaled by ``scale`` x (c + 1)."""
+    t = np.linspace(0.0, 1.0, 11)
+    k = scale * (np.arange(3) + 1.0)
+    traces = {"t": t, "reference": np.outer(np.ones_like(t), k), "angle": np.outer(t, k),
+              "rate": np.outer(np.cos(t), k), "torque": np.outer(t - 0.5, k),
+              "disturbance": np.outer(t, -k), "observer": np.stack([np.outer(t, k)] * 3, axis=2)}
+    return EpisodeResult(traces, {}, cost, False, None)
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Every simulation path raises: what still runs only draws."""
+    def boom(*a, **k):
+        raise AssertionError("a figure simulated")
+    monkeypatch.setattr(Task, "simulate", boom)
+    monkeypatch.setattr(Simulator, "simulate", boom)
+    monkeypatch.setattr(Task, "evaluate", boom)
+
+
+def test_response_figures_draw_the_analysis_episodes(no_simulation, tmp_path):
+    best = A.BestRun("overall", "cmaes", (1.0,) * 12, 0.01, "cell-7")
+    resp = A.Response(best, 41, _episode(2.0, cost=0.01234))
+    fig = F.response_figure(resp)
+    assert fig._suptitle.get_text() == ("Figs. 4-7 rerun: best cmaes gains, held-out gust seed "
+                                        "41 (ITSE sum 0.01234)")
+    axes = np.array(fig.axes).reshape(4, 3)
+    for c in range(3):
+        ref, angle = axes[0, c].get_lines()
+        np.testing.assert_array_equal(angle.get_ydata(), resp.result.traces["angle"][:, c])
+        np.testing.assert_array_equal(ref.get_ydata(), resp.result.traces["reference"][:, c])
+        (torque,) = axes[2, c].get_lines()
+        np.testing.assert_array_equal(torque.get_ydata(), resp.result.traces["torque"][:, c])
+    _close(fig)
+    # one file per response, named by the run's label
+    afoa = A.Response(A.BestRun("afoa", "afoa", (1.0,) * 12, 0.02, "cell-1"), 41, _episode(1.0))
+    assert F.fig4_7((afoa, resp), str(tmp_path)) == ["fig4-7_best_afoa.png",
+                                                      "fig4-7_best_overall.png"]
+    assert F.fig4_7((), str(tmp_path)) == []
+    assert sorted(os.listdir(tmp_path)) == ["fig4-7_best_afoa.png", "fig4-7_best_overall.png"]
+
+
+def test_case3_figure_draws_roll_and_roll_torque_of_each_episode(no_simulation):
+    results = {c: _episode(i + 1.0) for i, c in enumerate(C.CONTROLLERS)}
+    fig = F.case3_figure(results, 3)
+    a1, a2 = fig.axes
+    assert a1.get_title() == "Figs. 9-10 rerun: gust seed 3, as printed"
+    roll = {ln.get_label(): ln for ln in a1.get_lines()}
+    torque = {ln.get_label(): ln for ln in a2.get_lines()}
+    assert list(roll) == [*C.CONTROLLERS, "reference eq. (52)"] and list(torque) == list(results)
+    for c, res in results.items():
+        np.testing.assert_array_equal(roll[c].get_ydata(), res.traces["angle"][:, 0])
+        np.testing.assert_array_equal(torque[c].get_ydata(), res.traces["torque"][:, 0])
+    np.testing.assert_array_equal(roll["reference eq. (52)"].get_ydata(),
+                                  results[C.CONTROLLERS[0]].traces["reference"][:, 0])
+    assert a2.get_yscale() == "symlog"
+    _close(fig)
+
+
+def test_write_figures_draws_the_episodes_of_the_analysis(no_simulation, tmp_path):
+    grid = np.array([1.0, 10.0])
+    case1 = SimpleNamespace(curves={"afoa": np.array([[0.9, 0.3], [0.6, 0.2]])}, grid=grid,
+                            ref_train_median=0.021)
+    resp = A.Response(A.BestRun("afoa", "afoa", (1.0,) * 12, 0.02, "c"), 5, _episode(1.0))
+    ep = A.Episodes((resp,), {c: _episode(1.0) for c in C.CONTROLLERS}, 0)
+    an = SimpleNamespace(case1=case1, cfg=SimpleNamespace(runs=2), case2={}, case3={},
+                         base="printed", episodes=ep)
+    assert F.write_figures(an, str(tmp_path)) == ["fig3_iteration.png", "fig4-7_best_afoa.png",
+                                                  "fig9-10_case3.png"]
+    # without the baseline Case 3 block the analysis has no Figs. 9-10 episodes: no figure
+    an = SimpleNamespace(**{**vars(an), "case1": None,
+                            "episodes": A.Episodes((), {}, 0)})
+    assert F.write_figures(an, str(tmp_path / "none")) == []
+
+
+def test_the_case3_episodes_are_the_ones_the_task_scores():
+    import quad_att_env as qa
+
+    ep = A.episodes(None, with_case3=True)
+    assert ep.responses == () and ep.case3_seed == A.CASE3_SEED == 0
+    assert list(ep.case3) == list(C.CONTROLLERS)
+    for c, res in ep.case3.items():
+        task = qa.make_task("paper-cosine", controller=c)
+        # the drawn episode is the one the task's objective scores (roll ITSE, gust seed 0)
+        assert res.cost == pytest.approx(task.evaluate(qa.paper_gains(c)[None], seeds=(0,))[0],
+                                         rel=1e-12)
+        # eq. (52)'s reference: zero until 5 s, then 0.1 cos
+        ref, t = res.traces["reference"][:, 0], res.traces["t"]
+        assert np.all(ref[t < 4.99] == 0.0) and ref[np.searchsorted(t, 5.0) + 1] == \
+            pytest.approx(0.1, abs=1e-4)
+    assert A.episodes(None, with_case3=False).case3 == {}
