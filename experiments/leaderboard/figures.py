@@ -4,8 +4,10 @@
 :data:`FIGURES` registers each figure: file name, caption, the layout of its panels and the
 plot function, called once per task with ``(ax, stats, look)`` (``ax``: one Axes, or for the
 attitude figure the task's row of three). :func:`write_figures` lays the panels out (one per
-task, side by side; the attitude figure one row per task) and saves. The attitude figure is the
-report's only simulation: one episode per optimizer on the task's first held-out scenario.
+task, side by side; the attitude figure one row per task) and saves. The report's only
+simulation is the attitude figure's episodes (:func:`attitude_episodes`: the paper's gains and
+one episode per optimizer on the task's first held-out scenario), run once into an
+:class:`Attitude` before any panel is drawn; no plot function simulates.
 """
 from __future__ import annotations
 
@@ -15,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_att_env.sim import EpisodeResult
+
 from .analysis import TaskStats
 from .tasks import Objective, Scenarios, heldout_scenarios
 
@@ -22,12 +26,34 @@ DPI = 150   # at least 150 dpi: a reader zooms into the panels
 
 
 @dataclass(frozen=True)
+class Attitude:
+    """The attitude figure's episodes of one task, on its first held-out gust (and inertia)
+    scenario: the paper's gains and each done optimizer's best run (lowest held-out cost)."""
+
+    gust: int                  # the gust seed of the episodes
+    paper: EpisodeResult       # the task's paper gains
+    best: dict                 # optimizer -> EpisodeResult of its best gains
+
+
+def attitude_episodes(st: TaskStats, plan_seed: int) -> Attitude:
+    """The :class:`Attitude` of one task, on the held-out bank of ``plan_seed``."""
+    held = heldout_scenarios(st.spec, plan_seed)
+    core = Objective(st.spec, Scenarios(held.gusts[:1],
+                                        None if held.inertia is None else held.inertia[:1]))
+    sim_task = core.nominal_task()
+    gust = held.gusts[0]
+    return Attitude(gust, sim_task.simulate(sim_task.paper_gains(), seed=gust),
+                    {o.optimizer: sim_task.simulate(np.array(o.best_gains), seed=gust)
+                     for o in st.done})
+
+
+@dataclass(frozen=True)
 class Look:
     """What every panel shares: a colour per optimizer (same in every figure) and, for the
-    attitude figure, the plan seed of each task (its held-out bank)."""
+    attitude figure, each task's :class:`Attitude` (simulated before any panel is drawn)."""
 
     color: dict
-    plan_seed_of: dict
+    attitude: dict             # task name -> Attitude
 
 
 @dataclass(frozen=True)
@@ -167,18 +193,14 @@ def plot_poi(ax, st: TaskStats, look: Look) -> None:
 
 def plot_attitude(row_axes, st: TaskStats, look: Look) -> None:
     """Roll, pitch, yaw of the paper's gains and of each optimizer's best run (lowest
-    held-out cost), one episode each on the first held-out gust (and inertia) scenario."""
-    held = heldout_scenarios(st.spec, look.plan_seed_of[st.task])
-    core = Objective(st.spec, Scenarios(held.gusts[:1],
-                                        None if held.inertia is None else held.inertia[:1]))
-    sim_task = core.nominal_task()
-    gust = held.gusts[0]
-    res = sim_task.simulate(sim_task.paper_gains(), seed=gust)
+    held-out cost): the task's :class:`Attitude` episodes."""
+    at = look.attitude[st.task]
+    res = at.paper
     for c, ax in enumerate(row_axes):
         ax.plot(res.traces["t"], res.traces["reference"][:, c], "k:", lw=1.0, label="reference")
         ax.plot(res.traces["t"], res.traces["angle"][:, c], "k--", lw=0.8, label="paper gains")
     for o in st.done:
-        res = sim_task.simulate(np.array(o.best_gains), seed=gust)
+        res = at.best[o.optimizer]
         for c, ax in enumerate(row_axes):
             ax.plot(res.traces["t"], res.traces["angle"][:, c], color=look.color[o.optimizer],
                     lw=0.9, label=o.optimizer)
@@ -224,7 +246,8 @@ def colors(stats: list[TaskStats]) -> dict:
 
 
 def write_figures(stats: list[TaskStats], out_dir, plan_seed_of) -> list[str]:
-    """Every figure of :data:`FIGURES` for the tasks with a done run; the file names written."""
+    """Every figure of :data:`FIGURES` for the tasks with a done run (``plan_seed_of``: task
+    name -> plan seed, whose held-out bank the attitude episodes use); the file names written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -233,7 +256,8 @@ def write_figures(stats: list[TaskStats], out_dir, plan_seed_of) -> list[str]:
     stats = [st for st in stats if st.done]
     if not stats:
         return []
-    look = Look(colors(stats), dict(plan_seed_of))
+    look = Look(colors(stats), {st.task: attitude_episodes(st, plan_seed_of[st.task])
+                                for st in stats})
     for name, f in FIGURES.items():
         fig, targets = f.layout.make(plt, len(stats))
         for target, st in zip(targets, stats, strict=True):
