@@ -1,9 +1,17 @@
-"""Figures in the style of the paper's Fig. 4-7 (matplotlib, imported lazily)."""
+"""Figures in the style of the paper's Figs. 4-7 and the env's render (matplotlib, imported
+lazily). Nothing here simulates: a plot function draws an episode already run
+(:class:`~quad_att_env.sim.EpisodeResult`, from :meth:`~quad_att_env.tasks.Task.simulate`) or
+the env's recorded history."""
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .params import CHANNELS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .sim import EpisodeResult
 
 
 def _plt():
@@ -16,8 +24,9 @@ def _plt():
     return plt
 
 
-def episode_figure(result, title: str = ""):
-    """Attitude vs reference, torques, and true vs estimated lumped disturbance per channel."""
+def episode_figure(result: EpisodeResult, title: str = ""):
+    """Attitude vs reference, torques, and true vs estimated lumped disturbance per channel of
+    one simulated episode."""
     plt = _plt()
     tr = result.traces
     t = tr["t"]
@@ -44,7 +53,8 @@ def episode_figure(result, title: str = ""):
     return fig
 
 
-def save_episode_figure(result, path: str, title: str = "") -> None:
+def save_episode_figure(result: EpisodeResult, path: str, title: str = "") -> None:
+    """:func:`episode_figure` of ``result`` saved as ``path`` (110 dpi)."""
     fig = episode_figure(result, title)
     fig.savefig(path, dpi=110)
     _plt().close(fig)
