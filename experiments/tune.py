@@ -1,8 +1,9 @@
 """`quadatt tune`: tune a controller's gains on a task with one optimizer.
 
-The optimizer searches the unit cube; the task's :class:`~quad_att_env.tasks.Space` maps it
-onto the documented gain bounds (log-scaled where they span decades). Each asked batch is
-scored in one call of the compiled batch kernel.
+The optimizer searches the unit cube; the task's :class:`~quad_att_env.space.Space`
+(``task.space``) maps it onto the documented gain bounds (log-scaled where they span two
+decades or more). Each asked batch is scored in one call of the compiled batch kernel
+(``Task.evaluate``).
 """
 from __future__ import annotations
 
