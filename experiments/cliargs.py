@@ -153,8 +153,19 @@ def sweep_parser(prog: str, doc: str, dim: int, budget: int) -> argparse.Argumen
     return ap
 
 
+def tls_files(text: str) -> tuple[str, str, str]:
+    """``"CA,CERT,KEY"`` -> three paths of readable PEM files (a Dask client's TLS)."""
+    from experiments.runtime.cluster import tls_files as check
+
+    try:
+        return check(text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--dask-security ")) from None
+
+
 def add_executor_args(p: argparse.ArgumentParser, cell_timeout: bool = False) -> None:
-    """``--workers N | --dask ADDRESS | --dask-local N``, ``--preload MODULE`` and
+    """``--workers N | --dask ADDRESS | --dask-local N``, ``--dask-security CA,CERT,KEY`` and
+    ``--dask-insecure`` (how ``--dask`` may reach its scheduler), ``--preload MODULE`` and
     ``--cell-memory MB`` (the leaderboard and paper commands); ``--cell-timeout S`` where
     cells are timed."""
     ex = p.add_mutually_exclusive_group()
@@ -163,6 +174,13 @@ def add_executor_args(p: argparse.ArgumentParser, cell_timeout: bool = False) ->
     ex.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
     ex.add_argument("--dask-local", type=positive_int, metavar="N",
                     help="a local Dask cluster of N workers")
+    p.add_argument("--dask-security", type=tls_files, metavar="CA,CERT,KEY", default=None,
+                   help="PEM files of a TLS client (the cluster's CA, a certificate it signed, "
+                        "its key) for --dask tls://HOST:PORT")
+    p.add_argument("--dask-insecure", action="store_true",
+                   help="allow plain --dask tcp:// to a host that is not loopback: whoever "
+                        "reaches that port runs code as the workers' user (trusted networks "
+                        "only)")
     p.add_argument("--preload", action=Names, metavar="MODULE", default=[],
                    help="modules imported here and by every worker before its first job "
                         "(plug-ins that register optimizers)")

@@ -139,7 +139,8 @@ def _run(plan, args, say, beat):
         else:
             with store.claim(say):               # refused at once if another one writes
                 kw = {"memory_mb": args.cell_memory, "preload": args.preload}
-                executor = (Executor.dask(args.dask, args.dask_local, **kw)
+                executor = (Executor.dask(args.dask, args.dask_local, security=args.dask_security,
+                                          insecure=args.dask_insecure, **kw)
                             if args.dask or args.dask_local else
                             Executor(args.workers or 2, **kw))
                 _say_plan(plan, say)

@@ -37,7 +37,8 @@ def _executor(args):
 
     kw = {"memory_mb": args.cell_memory, "preload": args.preload}
     if args.dask or args.dask_local:
-        return Executor.dask(args.dask, args.dask_local, **kw)
+        return Executor.dask(args.dask, args.dask_local, security=args.dask_security,
+                             insecure=args.dask_insecure, **kw)
     # quick: a pool's start-up (numba loading in every spawned worker) costs more than the
     # quick plan itself
     return Executor(args.workers or (1 if args.quick and not args.cell_memory else 2), **kw)
