@@ -135,8 +135,8 @@ def test_the_leaderboard_heartbeat_speaks_only_into_silence(monkeypatch):
     time.sleep(1.6)                         # silent: at least one heartbeat, naming the stage
     beat.close()
     beats = got[6:]
-    assert beats and all(b.startswith("quadatt leaderboard") and "compiling the kernel (inlining)" in b
-                         for b in beats)
+    assert beats and all(b.startswith("quadatt leaderboard")
+                         and "compiling the kernel (inlining)" in b for b in beats)
     n = len(got)
     time.sleep(1.2)
     assert len(got) == n                    # stopped
