@@ -236,11 +236,12 @@ def evaluate_agent(store, agent: str, task: str = "paper-step", mode: str = "gai
     """Train (or load) ``agent``, score it on the plan's held-out bank of ``task`` and store
     the row in ``policies`` of ``store`` (a Store or a path, opened only once the arguments
     are checked). A failing agent is a ``failed`` row with its error, not an exception; bad
-    arguments raise ValueError before anything runs. Returns the row."""
+    arguments raise ValueError before anything runs. Returns the stored row (a
+    :class:`~experiments.runtime.store.PolicyRow`)."""
     import time
     from datetime import datetime, timezone
 
-    from .store import using
+    from experiments.runtime.store import PolicyRow, using
 
     kind, obj, spec = _check(agent, task, mode, timesteps, plan, load, save)
     with using(store) as st:
@@ -260,8 +261,9 @@ def evaluate_agent(store, agent: str, task: str = "paper-step", mode: str = "gai
             row.update(status="failed", error=f"{type(exc).__name__}: {exc}")
         row["ended"] = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
         row["wall_s"] = time.perf_counter() - t0
-        st.put_policy(row)
-    return row
+        stored = PolicyRow.from_dict(row)
+        st.put_policy(stored)
+    return stored
 
 
 def _check(agent, task, mode, timesteps, plan, load, save):
@@ -291,7 +293,7 @@ def _policy_row(agent, kind, spec, mode, timesteps, seed, plan_seed, load) -> di
     """The identity and provenance part of a ``policies`` row."""
     from datetime import datetime, timezone
 
-    from .store import provenance
+    from experiments.runtime.provenance import provenance
 
     prov = provenance()
     row = {"agent": agent, "mode": mode, "task": spec.name, "task_hash": spec.hash,

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from experiments.runtime.store import PolicyRow
+
 from . import stats as S
 from .tasks import TaskSpec
 
@@ -40,7 +42,7 @@ def _frozen(x, dtype=float) -> np.ndarray:
 
 def targets_for(done, paper) -> list[tuple[str, float]]:
     """Targets stated in the report: paper held-out x (1, 0.1), best final x (10, 2)."""
-    best = min(r["final_cost"] for r in done)
+    best = min(r.final_cost for r in done)
     t = []
     if paper is not None:
         t += [("paper x1", paper), ("paper x0.1", 0.1 * paper)]
@@ -284,19 +286,19 @@ def comparison(names, M, entries=(), controls=()) -> dict:
 
 
 def _curves(d, grid, targets) -> Curves:
-    best = np.array([S.best_so_far(r["history"], grid) for r in d])        # (runs, grid)
+    best = np.array([S.best_so_far(r.history, grid) for r in d])            # (runs, grid)
     reached = best[:, None, :] <= np.array([v for _, v in targets])[None, :, None]
     m, lo, hi = S.ecdf_band(reached, seed=0)
     return Curves(best=_frozen(best),
-                  heldout_x=_frozen([p[0] for p in d[0]["heldout_curve"]], None),
-                  heldout=_frozen([[p[1] for p in r["heldout_curve"]] for r in d]),
+                  heldout_x=_frozen([p[0] for p in d[0].heldout_curve], None),
+                  heldout=_frozen([[p[1] for p in r.heldout_curve] for r in d]),
                   ecdf=(_frozen(m), _frozen(lo), _frozen(hi)))
 
 
 def _to_target(d, targets) -> tuple[tuple[float, float | None], ...]:
     out = []
     for _, v in targets:
-        hits = [e for e in (S.evals_to_target(r["history"], v) for r in d) if e is not None]
+        hits = [e for e in (S.evals_to_target(r.history, v) for r in d) if e is not None]
         out.append((len(hits) / len(d), float(np.median(hits)) if hits else None))
     return tuple(out)
 
@@ -304,8 +306,8 @@ def _to_target(d, targets) -> tuple[tuple[float, float | None], ...]:
 def optimizer_stats(opt, d, failed, paper, rank, grid, targets) -> OptimizerStats:
     """Summary, targets, gap and curves of one optimizer: ``d`` its done rows (may be empty),
     ``failed`` how many of its runs failed (counted as +inf)."""
-    fin = _frozen([r["final_cost"] for r in d])
-    held = _frozen([r["heldout_cost"] for r in d])
+    fin = _frozen([r.final_cost for r in d])
+    held = _frozen([r.heldout_cost for r in d])
     fails = [S.FAILED] * failed
     fin_all, held_all = np.r_[fin, fails], np.r_[held, fails]
     base = dict(median_final=float(np.median(fin_all)), iqr_final=S.iqr(fin_all),
@@ -314,23 +316,23 @@ def optimizer_stats(opt, d, failed, paper, rank, grid, targets) -> OptimizerStat
                 success_rate=None if paper is None else float(np.mean(held_all < paper)))
     if not d:
         return OptimizerStats(opt, 0, failed, fin, held, **base)
-    best = min(d, key=lambda r: r["heldout_cost"])
+    best = min(d, key=lambda r: r.heldout_cost)
     return OptimizerStats(
         opt, len(d), failed, fin, held, **base,
-        median_wall_s=float(np.median([r["wall_s"] for r in d])),
-        median_episodes=float(np.median([r["episodes_train"] + r["episodes_heldout"]
+        median_wall_s=float(np.median([r.wall_s for r in d])),
+        median_episodes=float(np.median([r.episodes_train + r.episodes_heldout
                                          for r in d])),
         to_target=_to_target(d, targets), gap=float(np.median(held / fin)),
         done_medians=(float(np.median(fin)), float(np.median(held))),
-        best_gains=tuple(float(g) for g in best["best_gains"]),
+        best_gains=tuple(float(g) for g in best.best_gains),
         curves=_curves(d, grid, targets))
 
 
 def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
     """The statistics of one task from its rows (store order: optimizer, run), done and
     failed alike. ``paper_ref``: the paper gains' held-out cost (None: unknown)."""
-    rows = [r for r in rows if r["status"] in ("done", "failed")]
-    done = [r for r in rows if r["status"] == "done"]
+    rows = [r for r in rows if r.status in ("done", "failed")]
+    done = [r for r in rows if r.status == "done"]
     names, runs, M, incomplete = (S.block_table(rows) if rows
                                   else ([], [], np.zeros((0, 0)), []))
     entries = (() if paper_ref is None or not runs
@@ -339,12 +341,12 @@ def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
     cmp = comparison(names, M, entries)
     ranks = dict(zip(names, cmp["ranks"], strict=True)) if cmp["ranks"] is not None else {}
     targets = tuple(targets_for(done, paper_ref)) if done else ()
-    grid = eval_grid(max(r["budget"] for r in done)) if done else None
+    grid = eval_grid(max(r.budget for r in done)) if done else None
     opts = tuple(
-        optimizer_stats(o, [r for r in done if r["optimizer"] == o],
-                        sum(r["optimizer"] == o and r["status"] == "failed" for r in rows),
+        optimizer_stats(o, [r for r in done if r.optimizer == o],
+                        sum(r.optimizer == o and r.status == "failed" for r in rows),
                         paper_ref, float(ranks[o]) if o in ranks else None, grid, targets)
-        for o in sorted({r["optimizer"] for r in rows}))
+        for o in sorted({r.optimizer for r in rows}))
     return TaskStats(spec=spec, paper=paper_ref, optimizers=opts, names=tuple(names),
                      runs=tuple(runs), M=_frozen(M), incomplete=tuple(incomplete),
                      entries=entries, targets=targets,
@@ -433,32 +435,32 @@ class BoardRow:
     note: str = ""                              # why a row is not ranked (failed, other bank)
 
 
-def _policy_row(p: dict, bank: str | None) -> BoardRow:
-    if p["status"] != "done":
-        return BoardRow(p["agent"], POLICY, None, mode=p["mode"],
-                        note=f"failed: {(p.get('error') or '').splitlines()[0][:80]}"
-                        if p.get("error") else str(p["status"]))
-    other = p["heldout_hash"] != bank  # done: policy_board's bank is set (runs' or a done row's)
-    episode = (None if p.get("heldout_median") is None else
-               (p["heldout_q25"], p["heldout_median"], p["heldout_q75"]))
-    return BoardRow(p["agent"], POLICY, p["heldout_cost"], episode=episode,
-                    lost_share=p.get("lost_share"),
-                    peak_torque=None if p.get("peak_torque") is None
-                    else tuple(p["peak_torque"]),
-                    wilcoxon_p=p.get("wilcoxon_p"), wins=p.get("wins"),
-                    episodes=p["heldout_episodes"], mode=p["mode"],
-                    note=f"held-out bank {p['heldout_hash']}, not the task's" if other else "")
+def _policy_row(p: PolicyRow, bank: str | None) -> BoardRow:
+    if p.status != "done":
+        return BoardRow(p.agent, POLICY, None, mode=p.mode,
+                        note=f"failed: {(p.error or '').splitlines()[0][:80]}"
+                        if p.error else str(p.status))
+    other = p.heldout_hash != bank  # done: policy_board's bank is set (runs' or a done row's)
+    episode = (None if p.heldout_median is None else
+               (p.heldout_q25, p.heldout_median, p.heldout_q75))
+    return BoardRow(p.agent, POLICY, p.heldout_cost, episode=episode,
+                    lost_share=p.lost_share,
+                    peak_torque=None if p.peak_torque is None
+                    else tuple(p.peak_torque),
+                    wilcoxon_p=p.wilcoxon_p, wins=p.wins,
+                    episodes=p.heldout_episodes, mode=p.mode,
+                    note=f"held-out bank {p.heldout_hash}, not the task's" if other else "")
 
 
 def _base_row(policies, bank) -> BoardRow | None:
     """The residual policies' base gains, from the first done residual row on ``bank``."""
     for p in policies:
-        if (p["mode"] == "residual" and p["status"] == "done"
-                and p.get("base_heldout_cost") is not None
-                and p["heldout_hash"] == bank):
-            return BoardRow(BASE_ENTRY, BASE, p["base_heldout_cost"],
-                            episode=(None, p["base_heldout_median"], None),
-                            lost_share=p["base_lost_share"], episodes=p["heldout_episodes"],
+        if (p.mode == "residual" and p.status == "done"
+                and p.base_heldout_cost is not None
+                and p.heldout_hash == bank):
+            return BoardRow(BASE_ENTRY, BASE, p.base_heldout_cost,
+                            episode=(None, p.base_heldout_median, None),
+                            lost_share=p.base_lost_share, episodes=p.heldout_episodes,
                             mode="gains")
     return None
 
@@ -471,7 +473,7 @@ def policy_board(optimizers, paper: float | None, policies,
     the held-out bank hash of the task's runs (None: unknown; the first done policy's bank is
     then the one ranked). Failed rows and rows on another bank follow, unranked."""
     if bank is None:
-        bank = next((p["heldout_hash"] for p in policies if p["status"] == "done"), None)
+        bank = next((p.heldout_hash for p in policies if p.status == "done"), None)
     rows = []
     for o in optimizers:
         q25, q75 = S.quantiles(np.r_[o.heldout, [S.FAILED] * o.failed], [25, 75])

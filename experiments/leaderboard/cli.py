@@ -81,9 +81,10 @@ def add_parser(sub):
 def run_leaderboard_cli(args, out=None) -> int:
     """Validate everything, run the pending cells (each stored as it ends), write the report."""
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
+    from experiments.runtime.store import StoreError
+
     from .engine import import_modules
     from .plan import build_plan, check_args
-    from .store import StoreError
 
     beat = _Heartbeat(lambda line: print(line, file=out, flush=True))
     say = beat.say
@@ -127,9 +128,10 @@ def run_leaderboard_cli(args, out=None) -> int:
 
 def _run(plan, args, say, beat):
     """Open (and, to run cells, claim) the store, run or collect, write the report."""
+    from experiments.runtime.store import Store
+
     from .engine import Executor
     from .pipeline import collect, run
-    from .store import Store
 
     store = Store(args.store, readonly=args.report_only)
     executor = bar = None
@@ -166,8 +168,9 @@ def _store_op(args, say) -> int:
     """--check-store, --backup COPY, --merge OTHER (exit 1: problems found, cells refused)."""
     import os
 
+    from experiments.runtime.store import Store
+
     from .pipeline import check_store
-    from .store import Store
 
     if args.check_store:
         problems, n = check_store(args.store)
@@ -438,8 +441,9 @@ class _Bar:
 # ------------------------------------------------------------------------------------------------
 def run_agent_cli(args) -> int:
     """Train (or load) an agent, score it on the held-out bank, store it in ``policies``."""
+    from experiments.runtime.store import StoreError
+
     from .agents import evaluate_agent
-    from .store import StoreError
 
     prog = "quadatt evaluate-agent"
     try:
@@ -448,20 +452,20 @@ def run_agent_cli(args) -> int:
                              plan_seed=args.plan_seed, load=args.load, save=args.save)
     except (ValueError, StoreError) as exc:
         return A.fail(prog, str(exc))
-    if row["status"] != "done":
-        print(f"{prog}: {args.agent} failed: {row['error']}", file=sys.stderr)
+    if row.status != "done":
+        print(f"{prog}: {args.agent} failed: {row.error}", file=sys.stderr)
         return 1
-    print(f"{args.agent} ({args.mode}) on {row['task']}: held-out cost "
-          f"{row['heldout_cost']:.6g} over {row['heldout_episodes']} episodes (episode median "
-          f"{row['heldout_median']:.6g} [{row['heldout_q25']:.6g}, {row['heldout_q75']:.6g}], "
-          f"lost control {row['lost_share']:.0%}); trained {row['train_steps']} env steps, "
-          f"{row['train_episodes']} episodes; stored in {args.store} (policy "
-          f"{row['policy_id']})")
+    print(f"{args.agent} ({args.mode}) on {row.task}: held-out cost "
+          f"{row.heldout_cost:.6g} over {row.heldout_episodes} episodes (episode median "
+          f"{row.heldout_median:.6g} [{row.heldout_q25:.6g}, {row.heldout_q75:.6g}], "
+          f"lost control {row.lost_share:.0%}); trained {row.train_steps} env steps, "
+          f"{row.train_episodes} episodes; stored in {args.store} (policy "
+          f"{row.policy_id})")
     if args.mode == "residual":
-        p = row["wilcoxon_p"]
-        print(f"base gains on the same episodes: held-out cost {row['base_heldout_cost']:.6g} "
-              f"(episode median {row['base_heldout_median']:.6g}, lost control "
-              f"{row['base_lost_share']:.0%}); paired Wilcoxon p = "
+        p = row.wilcoxon_p
+        print(f"base gains on the same episodes: held-out cost {row.base_heldout_cost:.6g} "
+              f"(episode median {row.base_heldout_median:.6g}, lost control "
+              f"{row.base_lost_share:.0%}); paired Wilcoxon p = "
               + ("n/a (every episode ties)" if p is None else f"{p:.3g}")
-              + f"; the policy wins {row['wins']}/{row['heldout_episodes']} episodes")
+              + f"; the policy wins {row.wins}/{row.heldout_episodes} episodes")
     return 0

@@ -67,7 +67,7 @@ def _safe(name: str) -> str:
 
 
 def _spec(row) -> T.TaskSpec:
-    d = dict(row["task_spec"])
+    d = dict(row.task_spec)
     d["overrides"] = tuple(tuple(kv) for kv in d["overrides"])
     return T.TaskSpec(**d)
 
@@ -76,7 +76,7 @@ def _functions(rows) -> dict:
     """task_hash -> (TaskSpec, function name): the hash is appended where one name has
     several specs in this export. (Policies name their task by hash only: one whose task has
     no exported run is skipped, its spec is not in the store.)"""
-    specs = {r["task_hash"]: _spec(r) for r in rows}
+    specs = {r.task_hash: _spec(r) for r in rows}
     names = defaultdict(set)
     for h, s in specs.items():
         names[s.name].add(h)
@@ -85,17 +85,17 @@ def _functions(rows) -> dict:
 
 
 def _float_attrs(row, keys) -> dict:
-    return {k: float(row[k]) for k in keys if row.get(k) is not None}
+    return {k: float(getattr(row, k)) for k in keys if getattr(row, k) is not None}
 
 
 def _cell_run(row) -> dict:
-    return {"instance": int(row["run"]) + 1, "evals": int(row["evaluations"]),
-            "best": {"evals": int(row["history"][-1][0]), "y": float(row["final_cost"]),
-                     "x": [float(g) for g in row["best_gains"]]},
+    return {"instance": int(row.run) + 1, "evals": int(row.evaluations),
+            "best": {"evals": int(row.history[-1][0]), "y": float(row.final_cost),
+                     "x": [float(g) for g in row.best_gains]},
             **_float_attrs(row, RUN_ATTRIBUTES),
-            "cell_id": row["cell_id"], "heldout_hash": row["heldout_hash"],
-            "train_seeds": row["train_seeds"],
-            "train_inertia": row["train_inertia"], "heldout_curve": row["heldout_curve"]}
+            "cell_id": row.cell_id, "heldout_hash": row.heldout_hash,
+            "train_seeds": row.train_seeds,
+            "train_inertia": row.train_inertia, "heldout_curve": row.heldout_curve}
 
 
 def _write(folder, fid, fname, algorithm, info, exp_attrs, run_attrs, runs, lines,
@@ -125,35 +125,35 @@ def export_ioh(rows, out_dir, policies=()) -> dict:
     ``out_dir`` in the IOHprofiler format; see the module docstring. Returns ``{"files":
     [json paths], "runs": n, "policies": n, "skipped": [reasons]}``."""
     rows = list(rows)
-    done = [r for r in rows if r.get("status") == "done"]
-    skipped = [f"{r['optimizer']} on {r['task']} run {r['run']}: {r.get('status')}"
-               for r in rows if r.get("status") != "done"]
+    done = [r for r in rows if r.status == "done"]
+    skipped = [f"{r.optimizer} on {r.task} run {r.run}: {r.status}"
+               for r in rows if r.status != "done"]
     funcs = _functions(done)
     groups = defaultdict(list)           # (optimizer, task_hash) -> rows
-    for r in sorted(done, key=lambda r: (r["optimizer"], r["task_hash"], r["run"])):
-        groups[(r["optimizer"], r["task_hash"])].append(r)
+    for r in sorted(done, key=lambda r: (r.optimizer, r.task_hash, r.run)):
+        groups[(r.optimizer, r.task_hash)].append(r)
     os.makedirs(out_dir, exist_ok=True)
     files = []
     for (opt, th), rs in groups.items():
         spec, fname = funcs[th]
         folder = os.path.join(out_dir, _safe(opt))
         exp = {**task_attributes(spec),
-               "heldout_hash": ",".join(sorted({r["heldout_hash"] for r in rs})),
-               "version": ",".join(sorted({r["version"] for r in rs}))}
+               "heldout_hash": ",".join(sorted({r.heldout_hash for r in rs})),
+               "version": ",".join(sorted({r.version for r in rs}))}
         extra = {"task_spec": spec.to_json(),
-                 "optimizer_identity": json.loads(rs[0]["params"])}
+                 "optimizer_identity": json.loads(rs[0].params)}
         runs = [_cell_run(r) for r in rs]
         files.append(_write(folder, function_id(spec), fname, opt, "quad-att-env leaderboard",
-                            exp, RUN_ATTRIBUTES, runs, [r["history"] for r in rs], extra))
+                            exp, RUN_ATTRIBUTES, runs, [r.history for r in rs], extra))
         held = [{**run, "evals": 1, "best": {**run["best"], "evals": 1,
-                                             "y": float(r["heldout_cost"])}}
+                                             "y": float(r.heldout_cost)}}
                 for run, r in zip(runs, rs)]
         files.append(_write(folder, function_id(spec, heldout=True), f"{fname}/heldout", opt,
                             "final incumbent on the held-out bank", exp, RUN_ATTRIBUTES, held,
-                            [[(1, r["heldout_cost"])] for r in rs], extra))
+                            [[(1, r.heldout_cost)] for r in rs], extra))
     banks = defaultdict(set)
     for r in done:
-        banks[r["task_hash"]].add(r["heldout_hash"])
+        banks[r.task_hash].add(r.heldout_hash)
     n_pol = _export_policies(policies, funcs, banks, out_dir, files, skipped)
     return {"files": files, "runs": len(done), "policies": n_pol, "skipped": skipped}
 
@@ -161,32 +161,32 @@ def export_ioh(rows, out_dir, policies=()) -> dict:
 def _export_policies(policies, funcs, banks, out_dir, files, skipped) -> int:
     groups = defaultdict(list)           # (algorithm, task_hash) -> policy rows
     for p in policies:
-        if p.get("status") != "done":
-            skipped.append(f"policy {p['agent']} on {p['task']}: {p.get('status')}")
-        elif p["task_hash"] not in funcs:
-            skipped.append(f"policy {p['agent']} on {p['task']}: no stored run of task spec "
-                           f"{p['task_hash']} in this export")
-        elif p["heldout_hash"] not in banks[p["task_hash"]]:
-            skipped.append(f"policy {p['agent']} on {p['task']}: scored on held-out bank "
-                           f"{p['heldout_hash']}, the runs on {sorted(banks[p['task_hash']])}")
+        if p.status != "done":
+            skipped.append(f"policy {p.agent} on {p.task}: {p.status}")
+        elif p.task_hash not in funcs:
+            skipped.append(f"policy {p.agent} on {p.task}: no stored run of task spec "
+                           f"{p.task_hash} in this export")
+        elif p.heldout_hash not in banks[p.task_hash]:
+            skipped.append(f"policy {p.agent} on {p.task}: scored on held-out bank "
+                           f"{p.heldout_hash}, the runs on {sorted(banks[p.task_hash])}")
         else:
-            algo = f"agent:{p['agent']}" + (f":{p['mode']}" if p.get("mode") else "")
-            groups[(algo, p["task_hash"])].append(p)
+            algo = f"agent:{p.agent}" + (f":{p.mode}" if p.mode else "")
+            groups[(algo, p.task_hash)].append(p)
     n = 0
     for (algo, th), ps in sorted(groups.items()):
         spec, fname = funcs[th]
-        ps = sorted(ps, key=lambda p: p["policy_id"])
+        ps = sorted(ps, key=lambda p: p.policy_id)
         runs = [{"instance": 1, "evals": 1,
-                 "best": {"evals": 1, "y": float(p["heldout_cost"]), "x": []},
-                 **_float_attrs(p, POLICY_ATTRIBUTES), "policy_id": p["policy_id"],
-                 "loaded_from": p.get("loaded_from")} for p in ps]
-        exp = {**task_attributes(spec), "heldout_hash": ps[0]["heldout_hash"],
-               "version": ",".join(sorted({p["version"] for p in ps}))}
+                 "best": {"evals": 1, "y": float(p.heldout_cost), "x": []},
+                 **_float_attrs(p, POLICY_ATTRIBUTES), "policy_id": p.policy_id,
+                 "loaded_from": p.loaded_from} for p in ps]
+        exp = {**task_attributes(spec), "heldout_hash": ps[0].heldout_hash,
+               "version": ",".join(sorted({p.version for p in ps}))}
         files.append(_write(os.path.join(out_dir, _safe(algo)), function_id(spec, heldout=True),
                             f"{fname}/heldout", algo, "evaluate-agent policy on the held-out "
                             "bank", exp, POLICY_ATTRIBUTES, runs,
-                            [[(1, p["heldout_cost"])] for p in ps],
-                            {"task_spec": spec.to_json(), "agent": ps[0]["agent"],
-                             "mode": ps[0].get("mode")}))
+                            [[(1, p.heldout_cost)] for p in ps],
+                            {"task_spec": spec.to_json(), "agent": ps[0].agent,
+                             "mode": ps[0].mode}))
         n += len(ps)
     return n

@@ -18,9 +18,11 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
+from experiments.runtime.provenance import provenance
+from experiments.runtime.store import PolicyRow, RunRow, Store, using
+
 from .engine import Executor, run_cells
 from .plan import Cell, Plan, estimate_wall, pending
-from .store import Store, provenance, using
 from .tasks import Objective, Scenarios, TaskSpec, heldout_scenarios, train_scenarios
 
 
@@ -60,9 +62,9 @@ class Results:
     """What the store holds for a plan (its rows, whatever run wrote them)."""
 
     plan: Plan
-    rows: list[dict]
+    rows: list[RunRow]
     refs: dict[str, float]               # task name -> the paper gains' held-out cost
-    policies: list[dict]                 # evaluate-agent rows of the plan's tasks
+    policies: list[PolicyRow]            # evaluate-agent rows of the plan's tasks
     prov: dict                           # this coordinator's provenance
     ran: int = 0                         # cells run by this call
     wall_s: float = 0.0                  # wall time of this call
@@ -71,11 +73,11 @@ class Results:
 
     @property
     def done(self) -> int:
-        return sum(r["status"] == "done" for r in self.rows)
+        return sum(r.status == "done" for r in self.rows)
 
     @property
     def failed(self) -> int:
-        return sum(r["status"] == "failed" for r in self.rows)
+        return sum(r.status == "failed" for r in self.rows)
 
     @property
     def missing(self) -> int:
@@ -84,8 +86,8 @@ class Results:
     def header_lines(self) -> list[str]:
         """The plan and provenance lines at the top of leaderboard.md."""
         p, plan = self.prov, self.plan
-        stored = sorted({(r["version"], r["git_commit"] or "n/a",
-                          "dirty" if r["git_dirty"] else "clean") for r in self.rows})
+        stored = sorted({(r.version, r.git_commit or "n/a",
+                          "dirty" if r.git_dirty else "clean") for r in self.rows})
         return plan.describe() + [
             f"command: {plan.command()} (with your --store and --out)",
             f"quad-att-env {p['version']}, git {p['git_commit'] or 'n/a'}"
@@ -124,7 +126,7 @@ def _results(plan: Plan, st, refs: dict, prov: dict) -> Results:
     hashes = {s.hash for s in plan.tasks}
     return Results(plan, st.runs({c.id for c in plan.cells}),
                    {k: v["heldout"] for k, v in refs.items()},
-                   [p for p in st.policies() if p["task_hash"] in hashes], prov)
+                   [p for p in st.policies() if p.task_hash in hashes], prov)
 
 
 #: the default per-cell time limit: this many times the cell's estimate (CPU seconds, idle
@@ -208,58 +210,59 @@ def check_store(path: str) -> tuple[list[str], int]:
             return problems, 0
         rows = st.runs()
     for r in rows:
-        problems += [f"run {r['cell_id']} ({r['task']}, {r['optimizer']}, run {r['run']}): {p}"
+        problems += [f"run {r.cell_id} ({r.task}, {r.optimizer}, run {r.run}): {p}"
                      for p in row_problems(r)]
     return problems, len(rows)
 
 
-def row_problems(r: dict) -> list[str]:
+def row_problems(r: RunRow) -> list[str]:
     """What is wrong with one stored run (empty: nothing)."""
     try:
         cell = _cell_of(r)
     except (TypeError, ValueError, KeyError) as exc:
         return [f"its identity columns cannot be read ({type(exc).__name__}: {exc})"]
     out = []
-    if cell.task.hash != r["task_hash"]:
-        out.append(f"task_hash {r['task_hash']} is not its task spec's ({cell.task.hash})")
-    if cell.heldout.hash != r["heldout_hash"]:
-        out.append(f"heldout_hash {r['heldout_hash']} is not its plan seed's bank "
+    if cell.task.hash != r.task_hash:
+        out.append(f"task_hash {r.task_hash} is not its task spec's ({cell.task.hash})")
+    if cell.heldout.hash != r.heldout_hash:
+        out.append(f"heldout_hash {r.heldout_hash} is not its plan seed's bank "
                    f"({cell.heldout.hash})")
     if cell.train != train_scenarios(cell.task, cell.plan_seed, cell.run):
         out.append(f"its training scenarios are not run {cell.run}'s of its plan seed")
-    if cell.id != r["cell_id"]:
+    if cell.id != r.cell_id:
         out.append(f"its cell id does not match its spec (recomputed {cell.id})")
-    if r["status"] == "done":
+    if r.status == "done":
         out += _incomplete(r)
-    elif r["status"] != "failed":
-        out.append(f"status {r['status']!r} is neither done nor failed")
+    elif r.status != "failed":
+        out.append(f"status {r.status!r} is neither done nor failed")
     return out
 
 
-def _cell_of(r: dict) -> Cell:
-    spec = dict(r["task_spec"])
+def _cell_of(r: RunRow) -> Cell:
+    spec = dict(r.task_spec)
     spec["overrides"] = tuple(tuple(kv) for kv in spec["overrides"])
     task = TaskSpec(**spec)
-    inertia = (None if r["train_inertia"] is None
-               else tuple(tuple(float(x) for x in v) for v in r["train_inertia"]))
-    return Cell(task, r["optimizer"], r["params"], int(r["run"]), int(r["budget"]),
-                int(r["plan_seed"]), int(r["optimizer_seed"]),
-                Scenarios(tuple(int(g) for g in r["train_seeds"]), inertia),
-                heldout_scenarios(task, int(r["plan_seed"])), r["version"])
+    inertia = (None if r.train_inertia is None
+               else tuple(tuple(float(x) for x in v) for v in r.train_inertia))
+    return Cell(task, r.optimizer, r.params, int(r.run), int(r.budget),
+                int(r.plan_seed), int(r.optimizer_seed),
+                Scenarios(tuple(int(g) for g in r.train_seeds), inertia),
+                heldout_scenarios(task, int(r.plan_seed)), r.version)
 
 
-def _incomplete(r: dict) -> list[str]:
+def _incomplete(r: RunRow) -> list[str]:
     out = []
     for c in ("final_cost", "heldout_cost"):
-        if not isinstance(r[c], (int, float)) or not math.isfinite(r[c]):
-            out.append(f"done, but {c} is {r[c]!r}")
-    if r["evaluations"] != r["budget"]:
-        out.append(f"done, but {r['evaluations']} evaluations of a budget of {r['budget']}")
-    hist, curve = r["history"] or [], r["heldout_curve"] or []
-    if not hist or hist[-1][1] != r["final_cost"]:
+        v = getattr(r, c)
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            out.append(f"done, but {c} is {v!r}")
+    if r.evaluations != r.budget:
+        out.append(f"done, but {r.evaluations} evaluations of a budget of {r.budget}")
+    hist, curve = r.history or [], r.heldout_curve or []
+    if not hist or hist[-1][1] != r.final_cost:
         out.append("done, but its history does not end at its final cost")
-    if not curve or curve[-1] != [r["budget"], r["heldout_cost"]]:
+    if not curve or curve[-1] != [r.budget, r.heldout_cost]:
         out.append("done, but its held-out curve does not end at (budget, held-out cost)")
-    if not r["best_gains"]:
+    if not r.best_gains:
         out.append("done, but it has no best gains")
     return out

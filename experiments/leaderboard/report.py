@@ -47,7 +47,7 @@ FIGURES = {name: f.caption for name, f in _FIGURES.items()}
 
 
 def spec_of(row) -> TaskSpec:
-    d = dict(row["task_spec"])
+    d = dict(row.task_spec)
     d["overrides"] = tuple(tuple(kv) for kv in d["overrides"])
     return TaskSpec(**d)
 
@@ -59,9 +59,9 @@ def task_groups(rows):
     """{task name: (spec, rows)} in the order tasks first appear (done and failed rows)."""
     groups: dict[str, tuple] = {}
     for r in rows:
-        if r["task"] not in groups:
-            groups[r["task"]] = (spec_of(r), [])
-        groups[r["task"]][1].append(r)
+        if r.task not in groups:
+            groups[r.task] = (spec_of(r), [])
+        groups[r.task][1].append(r)
     return groups
 
 
@@ -96,13 +96,14 @@ def summarize(rows, refs: dict) -> list[dict]:
 def runs_table(rows) -> list[dict]:
     out = []
     for r in rows:
-        eps = None if r["episodes_train"] is None else r["episodes_train"] + r["episodes_heldout"]
-        out.append({**{k: r.get(k) for k in RUN_FIELDS},
-                    "train_seeds": " ".join(map(str, r["train_seeds"])),
-                    "train_inertia": "" if r["train_inertia"] is None
-                    else json.dumps(r["train_inertia"]),
+        eps = None if r.episodes_train is None else r.episodes_train + r.episodes_heldout
+        stored = r.to_dict()
+        out.append({**{k: stored.get(k) for k in RUN_FIELDS},
+                    "train_seeds": " ".join(map(str, r.train_seeds)),
+                    "train_inertia": "" if r.train_inertia is None
+                    else json.dumps(r.train_inertia),
                     "episodes": eps,
-                    "error": (r["error"] or "").splitlines()[0] if r["error"] else ""})
+                    "error": (r.error or "").splitlines()[0] if r.error else ""})
     return out
 
 
@@ -348,11 +349,11 @@ def _policies_md(policies, stats, refs, banks) -> list[str]:
     gains, and its policies (:func:`.analysis.policy_board`)."""
     by_task = {st.task: st for st in stats}
     L = ["## policies beside tuned gains (evaluate-agent)", "", POLICY_CAPTION, ""]
-    for task in dict.fromkeys(p["task"] for p in policies):
+    for task in dict.fromkeys(p.task for p in policies):
         st = by_task.get(task)
         bank = banks.get(task)
         board = policy_board(st.optimizers if st is not None else (), refs.get(task),
-                             [p for p in policies if p["task"] == task], bank)
+                             [p for p in policies if p.task == task], bank)
         L += [f"### {task}" + (f" (held-out bank {bank})" if bank else ""), "",
               "| rank | entry | kind | held-out cost | episode ITSE | lost control | peak "
               "torque | vs base gains | note |", "|" + "---|" * 9]
@@ -365,7 +366,7 @@ def heldout_banks(rows) -> dict[str, str]:
     """task -> the held-out bank hash its runs were scored on (tasks with one bank only)."""
     seen: dict[str, set] = {}
     for r in rows:
-        seen.setdefault(r["task"], set()).add(r.get("heldout_hash"))
+        seen.setdefault(r.task, set()).add(r.heldout_hash)
     return {t: next(iter(h)) for t, h in seen.items() if len(h) == 1 and None not in h}
 
 
@@ -378,7 +379,7 @@ def write_report(rows, refs, out_dir, header_lines, policies=(), plan_seed_of=No
     overall = overall_stats(stats)
     summary = [summary_row(st, o) for st in stats for o in st.optimizers]
     write_csv(os.path.join(out_dir, "summary.csv"), SUMMARY_FIELDS, summary)
-    seeds = plan_seed_of or {r["task"]: r["plan_seed"] for r in rows}
+    seeds = plan_seed_of or {r.task: r.plan_seed for r in rows}
     figs = write_figures(stats, out_dir, seeds) if with_figures else []
     md = markdown(stats, header_lines, list(policies), figs, refs, overall, heldout_banks(rows))
     with open(os.path.join(out_dir, "leaderboard.md"), "w") as fh:

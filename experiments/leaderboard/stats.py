@@ -115,18 +115,19 @@ def stratified_iqm_ci(samples, seed: int = 0, level: float = 0.95,
 # ------------------------------------------------------------------------------------------------
 # the block table
 # ------------------------------------------------------------------------------------------------
-def block_table(rows: list[dict], key: str = "heldout_cost"):
+def block_table(rows: list, key: str = "heldout_cost"):
     """(names, complete runs, (runs, k) array, incomplete) from the done AND failed rows of ONE
-    task. A failed row costs :data:`FAILED`. ``incomplete``: [(run, (names without a row))] for
-    the runs some optimizer has no row for (left out of the table)."""
-    names = sorted({r["optimizer"] for r in rows})
+    task (store rows, read by attribute; ``key``: the cost column). A failed row costs
+    :data:`FAILED`. ``incomplete``: [(run, (names without a row))] for the runs some optimizer
+    has no row for (left out of the table)."""
+    names = sorted({r.optimizer for r in rows})
     by = {}
     for r in rows:
-        if r["status"] == "done":
-            by[(r["optimizer"], r["run"])] = float(r[key])
-        elif r["status"] == "failed":
-            by[(r["optimizer"], r["run"])] = FAILED
-    all_runs = sorted({r["run"] for r in rows})
+        if r.status == "done":
+            by[(r.optimizer, r.run)] = float(getattr(r, key))
+        elif r.status == "failed":
+            by[(r.optimizer, r.run)] = FAILED
+    all_runs = sorted({r.run for r in rows})
     runs = [k for k in all_runs if all((o, k) in by for o in names)]
     incomplete = [(k, tuple(o for o in names if (o, k) not in by)) for k in all_runs
                   if k not in runs]

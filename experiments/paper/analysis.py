@@ -68,11 +68,11 @@ class Case1Verdicts:
 
 
 def _norm(r, key: str, form: str, paper_train: dict) -> float:
-    v = r[key]
+    v = getattr(r, key)
     if form == "mean":
-        return v / 3.0 if not r["task"].endswith("-mean") else v
+        return v / 3.0 if not r.task.endswith("-mean") else v
     if form == "relative":
-        return v / paper_train[r["run"]]
+        return v / paper_train[r.run]
     return v
 
 
@@ -85,12 +85,12 @@ def analyse_case1(rows, paper_train: dict, key: str = "final_cost", form: str = 
     cost over the Table 2 gains' cost on the same scenario). ``paper_train[run]`` is that
     reference cost (on held-out rows: the held-out one, same for every run).
     """
-    use = [r for r in rows if r["status"] in ("done", "failed")
-           and (runs is None or r["run"] in runs)]
-    done = [r for r in use if r["status"] == "done"]
-    nfail = Counter(r["optimizer"] for r in use if r["status"] == "failed")
-    vals = {o: np.array([_norm(r, key, form, paper_train) for r in done if r["optimizer"] == o])
-            for o in sorted({r["optimizer"] for r in use})}
+    use = [r for r in rows if r.status in ("done", "failed")
+           and (runs is None or r.run in runs)]
+    done = [r for r in use if r.status == "done"]
+    nfail = Counter(r.optimizer for r in use if r.status == "failed")
+    vals = {o: np.array([_norm(r, key, form, paper_train) for r in done if r.optimizer == o])
+            for o in sorted({r.optimizer for r in use})}
     claims = []
     for o, printed in FIG3.items():
         if o in vals:
@@ -117,7 +117,7 @@ def superiority(rows, key: str = "final_cost", a: str = "afoa",
                 cid: str = "fig3-superior") -> Claim | None:
     """"AFOA is superior to FOA and IGA": paired Wilcoxon ``a`` vs foa and vs iga (a failed
     run is the worst of its pair), Holm over the two."""
-    sub = [r for r in rows if r["optimizer"] in (a, "foa", "iga")]
+    sub = [r for r in rows if r.optimizer in (a, "foa", "iga")]
     names, runs, M, _ = S.block_table(sub, key)
     if a not in names or len(runs) < 1 or len(names) < 2:
         return None
@@ -151,13 +151,13 @@ class Case1Row:
 
 def case1_summary(rows, paper_train, paper_heldout) -> tuple[Case1Row, ...]:
     out = []
-    for o in sorted({r["optimizer"] for r in rows}):
-        rs = [r for r in rows if r["optimizer"] == o and r["status"] == "done"]
-        nf = sum(r["optimizer"] == o and r["status"] == "failed" for r in rows)
+    for o in sorted({r.optimizer for r in rows}):
+        rs = [r for r in rows if r.optimizer == o and r.status == "done"]
+        nf = sum(r.optimizer == o and r.status == "failed" for r in rows)
         fails = np.full(nf, math.nan)
-        fc = np.r_[[r["final_cost"] for r in rs], fails]
-        rel = np.r_[[r["final_cost"] / paper_train[r["run"]] for r in rs], fails]
-        ho = np.r_[[r["heldout_cost"] for r in rs], fails]
+        fc = np.r_[[r.final_cost for r in rs], fails]
+        rel = np.r_[[r.final_cost / paper_train[r.run] for r in rs], fails]
+        ho = np.r_[[r.heldout_cost for r in rs], fails]
 
         def sm(x):
             return V.summarize(x, failed_as=math.inf)
@@ -165,7 +165,7 @@ def case1_summary(rows, paper_train, paper_heldout) -> tuple[Case1Row, ...]:
         out.append(Case1Row(
             o, ORIGIN.get(o, "ours"), len(rs), sm(fc), sm(fc / 3), sm(rel), sm(ho),
             sm(ho / paper_heldout),
-            float(np.median([r["wall_s"] for r in rs])) if rs else math.nan, nf))
+            float(np.median([r.wall_s for r in rs])) if rs else math.nan, nf))
     return tuple(out)
 
 
@@ -224,11 +224,11 @@ class Case1:
 def _best_runs(done) -> tuple[BestRun, ...]:
     out = []
     for o in list(C.PAPER_OPTIMIZERS) + ["overall"]:
-        rs = [r for r in done if o == "overall" or r["optimizer"] == o]
+        rs = [r for r in done if o == "overall" or r.optimizer == o]
         if rs:
-            b = min(rs, key=lambda r: r["heldout_cost"])
-            out.append(BestRun(o, b["optimizer"], tuple(b["best_gains"]), b["heldout_cost"],
-                               b["cell_id"]))
+            b = min(rs, key=lambda r: r.heldout_cost)
+            out.append(BestRun(o, b.optimizer, tuple(b.best_gains), b.heldout_cost,
+                               b.cell_id))
     return tuple(out)
 
 
@@ -261,8 +261,8 @@ def case1_variants(rows_by, refs, cfg) -> tuple[Variant, ...]:
 def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
     """Case 1 from the stored runs of every variant (``main`` must have a done run)."""
     main = rows_by["main"]
-    done = [r for r in main if r["status"] == "done"]
-    names, runs, M, _ = S.block_table([r for r in main if r["status"] in ("done", "failed")],
+    done = [r for r in main if r.status == "done"]
+    names, runs, M, _ = S.block_table([r for r in main if r.status in ("done", "failed")],
                                       "final_cost")
     train = refs["main"]["train"]
     table2 = (LA.Entry("Table 2 gains", "reference", np.array([train[r] for r in runs]),
@@ -270,12 +270,12 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
     cmp = LA.comparison(names, M, table2, controls=(("against AFOA (the paper's claim)",
                                                      "afoa"),))
     grid = np.unique(np.round(np.geomspace(1, cfg.budget, 60))).astype(int)
-    curves = {o: np.array([S.best_so_far(r["history"], grid) for r in done
-                           if r["optimizer"] == o])
-              for o in sorted({r["optimizer"] for r in done})}
+    curves = {o: np.array([S.best_so_far(r.history, grid) for r in done
+                           if r.optimizer == o])
+              for o in sorted({r.optimizer for r in done})}
     return Case1(
         spec=specs["main"],
-        ours=tuple(n for n in sorted({r["optimizer"] for r in main})
+        ours=tuple(n for n in sorted({r.optimizer for r in main})
                    if n not in C.PAPER_OPTIMIZERS),
         summary=case1_summary(main, refs["main"]["train"], refs["main"]["heldout"]),
         names=tuple(names), blocks=len(runs), comparison=cmp, best=_best_runs(done),
@@ -542,7 +542,7 @@ class PaperAnalysis:
 
     @property
     def n_done(self) -> int:
-        return sum(r["status"] == "done" for rs in self.rows_by.values() for r in rs)
+        return sum(r.status == "done" for rs in self.rows_by.values() for r in rs)
 
 
 def analyse_blocks(store, cfg, sets) -> tuple[dict, dict, tuple[str, ...]]:
@@ -617,7 +617,7 @@ def analyse(store, cfg, cells_by, specs, refs) -> PaperAnalysis:
     variant, ``{"heldout": cost, "train": {run: cost}}``)."""
     rows_by = {k: store.runs({c.id for c in cs}) for k, cs in cells_by.items()}
     case1 = (analyse_case1_runs(rows_by, refs, specs, cfg)
-             if any(r["status"] == "done" for r in rows_by["main"]) else None)
+             if any(r.status == "done" for r in rows_by["main"]) else None)
     sets = tuple(C.settings(cfg))
     case2, case3, missing = analyse_blocks(store, cfg, sets)
     base = sets[0].key

@@ -51,7 +51,7 @@ def _command(args) -> str:
 
 def run_paper_cli(args, out=None) -> int:
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
-    from experiments.leaderboard.store import Store, StoreError
+    from experiments.runtime.store import Store, StoreError
 
     from . import cases as C
     from .run import collect_paper, run_paper

@@ -67,9 +67,9 @@ def case1_summary_rows(c1: Case1) -> list[dict]:
 def case1_runs_rows(an: PaperAnalysis) -> list[dict]:
     keys = ("task", "optimizer", "run", "status", "budget", "evaluations", "final_cost",
             "heldout_cost", "wall_s", "optimizer_seed")
-    return [{k: r.get(k) for k in keys}
-            | {"train_seed": r["train_seeds"][0] if r.get("train_seeds") else None,
-               "best_gains": " ".join(f"{g:.6g}" for g in (r.get("best_gains") or []))}
+    return [{k: getattr(r, k) for k in keys}
+            | {"train_seed": r.train_seeds[0] if r.train_seeds else None,
+               "best_gains": " ".join(f"{g:.6g}" for g in (r.best_gains or []))}
             for rs in an.rows_by.values() for r in rs]
 
 
@@ -190,14 +190,14 @@ def timing(store, rows_by) -> str:
     (and the sum of cell times), Cases 2-3 as the sum of their blocks."""
     from datetime import datetime
 
-    rs = [r for rows in rows_by.values() for r in rows if r.get("started") and r.get("ended")]
+    rs = [r for rows in rows_by.values() for r in rows if r.started and r.ended]
     out = []
     if rs:
-        t0 = min(datetime.fromisoformat(r["started"]) for r in rs)
-        t1 = max(datetime.fromisoformat(r["ended"]) for r in rs)
+        t0 = min(datetime.fromisoformat(r.started) for r in rs)
+        t1 = max(datetime.fromisoformat(r.ended) for r in rs)
         out.append(f"Case 1: {len(rs)} cells, {(t1 - t0).total_seconds() / 60:.1f} min from the "
                    f"first start to the last end (cell times sum to "
-                   f"{sum(r['wall_s'] for r in rs) / 3600:.2f} h; 2 shared cores).")
+                   f"{sum(r.wall_s for r in rs) / 3600:.2f} h; 2 shared cores).")
     n, wall = store.block_stats()
     if n:
         out.append(f"Cases 2-3: {n} stored blocks, {wall / 60:.1f} min of simulation.")

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from experiments.leaderboard.engine import Executor, run_cells
 from experiments.leaderboard.pipeline import ensure_refs
 from experiments.leaderboard.plan import estimate_wall, pending, time_model
-from experiments.leaderboard.store import provenance, using
+from experiments.runtime.provenance import provenance
+from experiments.runtime.store import using
 
 from . import cases as C
 
