@@ -31,13 +31,55 @@ class PaperPredictor:
 
 
 def rows_of(db):
-    """A store's runs by cell id, without the columns that vary between identical reruns
-    (``store.VOLATILE``: timing and provenance)."""
-    from experiments.leaderboard import store
+    """A store's runs by cell id (``RunRow``), the columns that vary between identical reruns
+    (``VOLATILE``: timing and provenance) set to None."""
+    import dataclasses
 
-    with store.Store(db, readonly=True) as s:
-        return {r["cell_id"]: {k: v for k, v in r.items() if k not in store.VOLATILE}
-                for r in s.runs()}
+    from experiments.runtime.store import VOLATILE, Store
+
+    with Store(db, readonly=True) as s:
+        return {r.cell_id: dataclasses.replace(r, **dict.fromkeys(VOLATILE)) for r in s.runs()}
+
+
+#: the tables of a schema-1 store, as the first stores created them (before the policies'
+#: distribution columns of version 2): the migration tests build old stores from this, not
+#: from the code's current schema
+V1_DDL = (
+    "CREATE TABLE schema (version INTEGER)",
+    "CREATE TABLE runs (cell_id TEXT PRIMARY KEY, task TEXT, task_hash TEXT, task_spec TEXT, "
+    "optimizer TEXT, params TEXT, run INTEGER, budget INTEGER, plan_seed INTEGER, "
+    "optimizer_seed INTEGER, train_seeds TEXT, train_inertia TEXT, heldout_hash TEXT, "
+    "version TEXT, git_commit TEXT, git_dirty INTEGER, numpy TEXT, numba TEXT, scipy TEXT, "
+    "gymnasium TEXT, sb3 TEXT, python TEXT, platform TEXT, host TEXT, started TEXT, "
+    "ended TEXT, wall_s REAL, status TEXT, error TEXT, evaluations INTEGER, "
+    "episodes_train INTEGER, episodes_heldout INTEGER, final_cost REAL, heldout_cost REAL, "
+    "best_gains TEXT, history TEXT, heldout_curve TEXT)",
+    "CREATE TABLE policies (policy_id TEXT PRIMARY KEY, agent TEXT, mode TEXT, task TEXT, "
+    "task_hash TEXT, heldout_hash TEXT, plan_seed INTEGER, seed INTEGER, timesteps INTEGER, "
+    "train_steps INTEGER, train_episodes INTEGER, loaded_from TEXT, heldout_cost REAL, "
+    "heldout_episodes INTEGER, version TEXT, git_commit TEXT, git_dirty INTEGER, sb3 TEXT, "
+    "started TEXT, ended TEXT, wall_s REAL, status TEXT, error TEXT)",
+    "CREATE TABLE refs (task_hash TEXT, heldout_hash TEXT, name TEXT, gains TEXT, "
+    "heldout_cost REAL, PRIMARY KEY (task_hash, heldout_hash, name))",
+    "CREATE TABLE paper_evals (key TEXT PRIMARY KEY, cas TEXT, setting TEXT, spec TEXT, "
+    "payload TEXT, version TEXT, created TEXT, wall_s REAL)",
+)
+#: the header marker of a store ("QATE"), as the first stores wrote it
+V1_APPLICATION_ID = 0x51415445
+
+
+def v1_store(path: str, *sql: str, version: int = 1) -> None:
+    """A store as the first quad-att-env wrote it (marker, ``schema`` row ``version``, the
+    version-1 tables), then the statements ``sql`` (rows to hold)."""
+    con = sqlite3.connect(path)
+    con.execute(f"PRAGMA application_id={V1_APPLICATION_ID}")
+    for q in V1_DDL:
+        con.execute(q)
+    con.execute("INSERT INTO schema VALUES (?)", (version,))
+    for q in sql:
+        con.execute(q)
+    con.commit()
+    con.close()
 
 
 def table(db: str, sql: str) -> list[tuple]:

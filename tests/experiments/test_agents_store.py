@@ -3,41 +3,32 @@ written before they existed still opens (read-only: as it is, the new columns No
 writing: upgraded in place, its old rows kept) and merges."""
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import os
-import sqlite3
 
 import pytest
 
-from experiments.leaderboard import store as S
-from tests.experiments.lb_helpers import table
+from experiments.runtime import store as S
+from experiments.runtime.store import schema
+from tests.experiments.lb_helpers import table, v1_store
 
-#: the policies table as the first schema-1 stores created it (before the distribution columns)
-OLD_POLICIES = (
-    "CREATE TABLE policies (policy_id TEXT PRIMARY KEY, agent TEXT, mode TEXT, task TEXT, "
-    "task_hash TEXT, heldout_hash TEXT, plan_seed INTEGER, seed INTEGER, timesteps INTEGER, "
-    "train_steps INTEGER, train_episodes INTEGER, loaded_from TEXT, heldout_cost REAL, "
-    "heldout_episodes INTEGER, version TEXT, git_commit TEXT, git_dirty INTEGER, sb3 TEXT, "
-    "started TEXT, ended TEXT, wall_s REAL, status TEXT, error TEXT)")
 NEW = ["heldout_median", "heldout_q25", "heldout_q75", "lost_share", "peak_torque",
        "base_heldout_cost", "base_heldout_median", "base_lost_share", "wilcoxon_p", "wins"]
+POLICY_COLUMNS = [c for c, _ in schema.POLICY_COLUMNS]
 
 
 def _old_store(path):
     """A store as an earlier quad-att-env wrote it: marker, schema 1, every table, and the
     policies table without the distribution columns, holding one row."""
-    con = sqlite3.connect(path)
-    con.execute(f"PRAGMA application_id={S.APPLICATION_ID}")
-    con.execute("CREATE TABLE schema (version INTEGER)")
-    con.execute("INSERT INTO schema VALUES (1)")
-    con.execute(S._ddl("runs", S.RUN_COLUMNS))
-    con.execute(S._ddl("refs", S.REF_COLUMNS, key=S.REF_KEY))
-    con.execute(S._ddl("paper_evals", S.BLOCK_COLUMNS))
-    con.execute(OLD_POLICIES)
-    con.execute("INSERT INTO policies (policy_id, agent, mode, task, heldout_hash, "
-                "heldout_cost, heldout_episodes, status) VALUES ('old', 'm:f', 'gains', "
-                "'paper-step', 'h', 0.5, 32, 'done')")
-    con.commit()
-    con.close()
+    v1_store(path, "INSERT INTO policies (policy_id, agent, mode, task, heldout_hash, "
+                   "heldout_cost, heldout_episodes, status) VALUES ('old', 'm:f', 'gains', "
+                   "'paper-step', 'h', 0.5, 32, 'done')")
+
+
+def _digest(path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
 
 
 def _row(pid, **kw):
@@ -53,9 +44,10 @@ def test_a_policy_row_round_trips_every_column(tmp_path):
     with S.Store(str(tmp_path / "s.db")) as st:
         st.put_policy(_row("p"))
         st.put_policy(_row("z", mode="residual", wilcoxon_p=None, wins=0, peak_torque=None))
-        got = {p["policy_id"]: p for p in st.policies()}
-    assert got["p"] == {**dict.fromkeys(c for c, _ in S.POLICY_COLUMNS), **_row("p")}
-    assert got["z"]["wilcoxon_p"] is None and got["z"]["peak_torque"] is None
+        got = {p.policy_id: p for p in st.policies()}
+    assert dataclasses.asdict(got["p"]) == {**dict.fromkeys(POLICY_COLUMNS), **_row("p")}
+    assert isinstance(got["p"], S.PolicyRow) and got["p"] == S.PolicyRow(**_row("p"))
+    assert got["z"].wilcoxon_p is None and got["z"].peak_torque is None
     assert table(str(tmp_path / "s.db"), "SELECT peak_torque, typeof(wins) FROM policies "
                                          "WHERE policy_id='p'") == [("[1.5, 0.25, 0.125]",
                                                                      "integer")]
@@ -65,12 +57,13 @@ def test_an_old_store_opens_read_only_as_it_is(tmp_path):
     db = str(tmp_path / "old.db")
     _old_store(db)
     assert S.inspect(db) == "upgrade"
-    before = open(db, "rb").read()
+    before = _digest(db)
     with S.Store(db, readonly=True) as st:
         (p,) = st.policies()
-    assert (p["policy_id"], p["heldout_cost"], p["status"]) == ("old", 0.5, "done")
-    assert all(p[c] is None for c in NEW)
-    assert open(db, "rb").read() == before          # a reader added nothing
+        assert st.schema_version() == 1
+    assert (p.policy_id, p.heldout_cost, p.status) == ("old", 0.5, "done")
+    assert all(getattr(p, c) is None for c in NEW)
+    assert _digest(db) == before                     # a reader added nothing
     with S.Store(db, readonly=True) as st, pytest.raises(S.StoreError, match="read-only"):
         st.put_policy(_row("x"))
 
@@ -80,11 +73,11 @@ def test_an_old_store_is_upgraded_in_place_for_writing(tmp_path):
     _old_store(db)
     with S.Store(db) as st:
         st.put_policy(_row("new"))
-        got = {p["policy_id"]: p for p in st.policies()}
+        got = {p.policy_id: p for p in st.policies()}
     cols = [c[1] for c in table(db, "PRAGMA table_info(policies)")]
-    assert cols == [c for c, _ in S.POLICY_COLUMNS]   # the old ones first, the new appended
-    assert got["old"]["heldout_cost"] == 0.5 and all(got["old"][c] is None for c in NEW)
-    assert got["new"]["peak_torque"] == [1.5, 0.25, 0.125] and got["new"]["wins"] == 27
+    assert cols == POLICY_COLUMNS                    # the old ones first, the new appended
+    assert got["old"].heldout_cost == 0.5 and all(getattr(got["old"], c) is None for c in NEW)
+    assert got["new"].peak_torque == [1.5, 0.25, 0.125] and got["new"].wins == 27
     assert S.inspect(db) == "ours"
     size, mtime = os.path.getsize(db), os.stat(db).st_mtime_ns
     S.Store(db).close()                              # an upgraded store: opening writes nothing
@@ -98,11 +91,11 @@ def test_an_old_store_merges_into_a_new_one(tmp_path):
     with S.Store(old, readonly=True) as other, S.Store(new) as st:
         st.put_policy(_row("p"))
         got = st.merge_from(other)
-        pols = {p["policy_id"]: p for p in st.policies()}
+        pols = {p.policy_id: p for p in st.policies()}
     assert got["policies"] == 1 and not got["conflicts"]
-    assert set(pols) == {"old", "p"} and all(pols["old"][c] is None for c in NEW)
-    assert pols["p"]["wilcoxon_p"] == 0.0031
+    assert set(pols) == {"old", "p"} and all(getattr(pols["old"], c) is None for c in NEW)
+    assert pols["p"].wilcoxon_p == 0.0031
     # the other way: opening the old store to write upgrades it, then it takes the row
     with S.Store(new, readonly=True) as other, S.Store(old) as st:
         assert st.merge_from(other)["policies"] == 1
-        assert {p["policy_id"]: p["wins"] for p in st.policies()} == {"old": None, "p": 27}
+        assert {p.policy_id: p.wins for p in st.policies()} == {"old": None, "p": 27}

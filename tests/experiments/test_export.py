@@ -2,6 +2,8 @@
 run's best-so-far history, final and held-out costs, and evaluate-agent policies."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,8 +12,8 @@ iohinspector = pytest.importorskip("iohinspector")
 from experiments.leaderboard import agents, engine, plan  # noqa: E402
 from experiments.leaderboard.export import export_ioh  # noqa: E402
 from experiments.leaderboard.ioh import function_id  # noqa: E402
-from experiments.leaderboard.store import Store  # noqa: E402
 from experiments.leaderboard.tasks import TASKS, heldout_scenarios  # noqa: E402
+from experiments.runtime.store import Store  # noqa: E402
 
 
 class Centre:
@@ -54,21 +56,21 @@ def test_export_round_trips_through_iohinspector(store, tmp_path):
     assert set(ov["algorithm_name"].to_list()) == {"random", "cmaes", "agent:tests:Centre:gains"}
     data = dm.load(monotonic=False, include_meta_data=True)
     for r in rows:
-        trace = data.filter((data["algorithm_name"] == r["optimizer"])
-                            & (data["function_id"] == fid) & (data["instance"] == r["run"] + 1))
+        trace = data.filter((data["algorithm_name"] == r.optimizer)
+                            & (data["function_id"] == fid) & (data["instance"] == r.run + 1))
         got = list(zip(trace["evaluations"].to_list(), trace["raw_y"].to_list()))
-        assert got == [(n, y) for n, y in r["history"]]               # exactly the store's
-        meta = ov.filter((ov["algorithm_name"] == r["optimizer"]) & (ov["function_id"] == fid)
-                         & (ov["instance"] == r["run"] + 1))
-        assert meta["best_y"].to_list() == [r["final_cost"]]
-        assert meta["evals"].to_list() == [r["budget"]]
-        held = ov.filter((ov["algorithm_name"] == r["optimizer"]) & (ov["function_id"] == hid)
-                         & (ov["instance"] == r["run"] + 1))
-        assert held["best_y"].to_list() == [r["heldout_cost"]]
-    (pol,) = [p for p in pols if p["status"] == "done"]
+        assert got == [(n, y) for n, y in r.history]               # exactly the store's
+        meta = ov.filter((ov["algorithm_name"] == r.optimizer) & (ov["function_id"] == fid)
+                         & (ov["instance"] == r.run + 1))
+        assert meta["best_y"].to_list() == [r.final_cost]
+        assert meta["evals"].to_list() == [r.budget]
+        held = ov.filter((ov["algorithm_name"] == r.optimizer) & (ov["function_id"] == hid)
+                         & (ov["instance"] == r.run + 1))
+        assert held["best_y"].to_list() == [r.heldout_cost]
+    (pol,) = [p for p in pols if p.status == "done"]
     agent = ov.filter(ov["algorithm_name"] == "agent:tests:Centre:gains")
     assert agent["function_id"].to_list() == [hid]
-    assert agent["best_y"].to_list() == [pol["heldout_cost"]]
+    assert agent["best_y"].to_list() == [pol.heldout_cost]
     assert ov["horizon"].unique().to_list() == [0.2]                 # task attributes too
 
 
@@ -78,19 +80,19 @@ def test_runs_carry_their_scenarios_and_a_policy_on_another_bank_is_skipped(stor
 
     s, spec = store
     rows = s.runs()
-    other = dict(s.policies()[0], status="done", heldout_hash="0" * 16, heldout_cost=1.0,
-                 policy_id="p3")
+    other = dataclasses.replace(s.policies()[0], status="done", heldout_hash="0" * 16,
+                                heldout_cost=1.0, policy_id="p3")
     res = export_ioh(rows, tmp_path, [other])
     assert res["policies"] == 0 and "scored on held-out bank 0000000000000000" in \
         res["skipped"][0]
     js = json.loads(next(pathlib.Path(tmp_path, "random").glob(
         f"IOHprofiler_f{function_id(spec)}_*.json")).read_text())
     runs = js["scenarios"][0]["runs"]
-    by_run = {r["run"]: r for r in rows if r["optimizer"] == "random"}
+    by_run = {r.run: r for r in rows if r.optimizer == "random"}
     for run in runs:
         r = by_run[int(run["run"])]
-        assert run["train_seeds"] == r["train_seeds"] and run["cell_id"] == r["cell_id"]
-        assert run["heldout_curve"] == r["heldout_curve"]
-        assert run["heldout_cost"] == r["heldout_cost"]
+        assert run["train_seeds"] == r.train_seeds and run["cell_id"] == r.cell_id
+        assert run["heldout_curve"] == r.heldout_curve
+        assert run["heldout_cost"] == r.heldout_cost
     assert js["task_spec"] == spec.to_json()
     assert set(js["run_attributes"]) <= set(runs[0])

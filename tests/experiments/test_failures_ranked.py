@@ -33,9 +33,9 @@ def crashed(tmp_path_factory):
 def test_the_crash_is_a_failed_row_with_its_reason(crashed):
     res = crashed[0]
     assert (res.done, res.failed, res.missing) == (8, 1, 0)
-    (bad,) = [r for r in res.rows if r["status"] == "failed"]
-    assert (bad["optimizer"], bad["run"]) == (CRASHY, 1)
-    assert "RuntimeError: crashed in the run with optimizer seed" in bad["error"]
+    (bad,) = [r for r in res.rows if r.status == "failed"]
+    assert (bad.optimizer, bad.run) == (CRASHY, 1)
+    assert "RuntimeError: crashed in the run with optimizer seed" in bad.error
 
 
 def test_the_crash_ranks_last_in_its_block_and_the_block_stays(crashed):
@@ -57,8 +57,8 @@ def test_the_crash_ranks_last_in_its_block_and_the_block_stays(crashed):
 def test_the_crash_is_counted_in_the_summary(crashed):
     res, files, md = crashed
     row = next(s for s in files["summary"] if s["optimizer"] == CRASHY)
-    done = sorted(r["heldout_cost"] for r in res.rows
-                  if r["optimizer"] == CRASHY and r["status"] == "done")
+    done = sorted(r.heldout_cost for r in res.rows
+                  if r.optimizer == CRASHY and r.status == "done")
     assert (row["runs"], row["failed"], row["fail_share"]) == (2, 1, pytest.approx(1 / 3))
     assert row["median_heldout"] == done[1]          # median of (a, b, +inf): the larger one
     assert row["success_rate"] == pytest.approx(sum(c < res.refs["paper-step"]

@@ -15,7 +15,8 @@ import sys
 import pytest
 
 from experiments.cli import main
-from experiments.leaderboard import store
+from experiments.runtime import store
+from experiments.runtime.store import storage
 from tests.experiments import fault_helpers as F
 from tests.experiments.lb_helpers import table
 
@@ -222,7 +223,7 @@ def test_a_failed_commit_exits_2_keeps_what_was_stored_and_a_rerun_completes(bas
     def full(db_):
         raise sqlite3.OperationalError("database or disk is full")
 
-    monkeypatch.setattr(store, "_commit", full)     # the documented test hook
+    monkeypatch.setattr(storage, "_commit", full)   # the documented test hook
     assert lb(*MORE, "--store", db, "--out", str(tmp_path / "o")) == 2
     err = capsys.readouterr().err
     assert f"store {db!r}: the disk is full (database or disk is full)" in err

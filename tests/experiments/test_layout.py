@@ -1,4 +1,5 @@
-"""The shape of experiments/: only the store speaks SQL, and functions stay short.
+"""The shape of experiments/: only the store speaks SQL (in its package, only storage.py), and
+functions stay short.
 
 Scanned statically over every ``.py`` under ``experiments/``. Files another branch is
 rewriting right now are listed in PENDING with the rule they still break; a listed file that
@@ -14,7 +15,8 @@ import re
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-STORE = "experiments/leaderboard/store.py"
+STORE = "experiments/runtime/store/storage.py"
+STORE_PACKAGE = "experiments/runtime/store/"
 SQL = re.compile(r"\b(SELECT|INSERT|CREATE TABLE|PRAGMA)\b")
 MAX_LINES = 60
 #: rule -> files allowed to break it until their rewrite lands (being split, see branch report)
@@ -61,6 +63,9 @@ def test_rule_holds_outside_the_pending_files(rule, check):
 
 def test_the_store_is_where_the_sql_is():
     assert len(sql_in(ROOT / STORE)) >= 10
+    rest = [f for f in _files() if f.startswith(STORE_PACKAGE) and f != STORE]
+    assert len(rest) >= 5                         # schema, rows, lock, errors, recognize, ...
+    assert {f: sql_in(ROOT / f) for f in rest if sql_in(ROOT / f)} == {}
 
 
 def test_the_checks_see_what_they_look_for(tmp_path):

@@ -56,23 +56,23 @@ def e2e(tmp_path_factory):
 def test_quick_plan_end_to_end_outputs_agree_with_store(e2e):
     db, out = e2e
     rows = rows_of(db)
-    assert len(rows) == 2 * 3 * 2 and all(r["status"] == "done" for r in rows.values())
+    assert len(rows) == 2 * 3 * 2 and all(r.status == "done" for r in rows.values())
     for f in ["runs.csv", "summary.csv", "leaderboard.md", *S_FIGS]:
         assert os.path.getsize(os.path.join(out, f)) > 0, f
     csv_rows = read_csv(os.path.join(out, "runs.csv"))
     assert {r["cell_id"] for r in csv_rows} == set(rows)
     for r in csv_rows:
         s = rows[r["cell_id"]]
-        assert float(r["final_cost"]) == s["final_cost"]
-        assert float(r["heldout_cost"]) == s["heldout_cost"]
-        assert int(r["evaluations"]) == s["evaluations"] == 30 == int(r["budget"])
-        assert r["train_seeds"] == " ".join(map(str, s["train_seeds"]))
-        assert int(r["episodes"]) == s["episodes_train"] + s["episodes_heldout"]
+        assert float(r["final_cost"]) == s.final_cost
+        assert float(r["heldout_cost"]) == s.heldout_cost
+        assert int(r["evaluations"]) == s.evaluations == 30 == int(r["budget"])
+        assert r["train_seeds"] == " ".join(map(str, s.train_seeds))
+        assert int(r["episodes"]) == s.episodes_train + s.episodes_heldout
         # the best-so-far history ends at the final cost; the anytime curve at the held-out cost
-        assert s["history"][-1][1] == s["final_cost"]
-        assert s["heldout_curve"][-1] == [30, s["heldout_cost"]]
+        assert s.history[-1][1] == s.final_cost
+        assert s.heldout_curve[-1] == [30, s.heldout_cost]
         per_eval = 1 if r["task"] == "paper-step" else 4  # robust: 2 gusts x 2 inertia errors
-        assert s["episodes_train"] == 30 * per_eval
+        assert s.episodes_train == 30 * per_eval
     summary = read_csv(os.path.join(out, "summary.csv"))
     assert len(summary) == 6
     for srow in summary:
@@ -244,7 +244,7 @@ def test_sigkill_mid_plan_then_rerun_equals_uninterrupted(tmp_path):
     assert table(db, "PRAGMA integrity_check") == [("ok",)]
     partial = rows_of(db)
     assert 1 <= len(partial) < 8, "killed too late: the plan had finished"
-    assert all(r["status"] == "done" and r["heldout_cost"] is not None
+    assert all(r.status == "done" and r.heldout_cost is not None
                for r in partial.values())
     assert lb(*args, "--store", db, "--out", str(tmp_path / "o2")) == 0
     ref = str(tmp_path / "ref.db")

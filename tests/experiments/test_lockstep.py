@@ -3,6 +3,7 @@ stepped together, their asks priced in one kernel call, store exactly what the p
 stores; a raising run fails alone; serial, pool and Dask agree."""
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -122,8 +123,8 @@ def test_a_grouped_run_stores_the_per_cell_rows(per_cell, tmp_path):
     assert (res.done, res.failed) == (9, 0)
     got = F.rows_of(db)
     assert got == rows                                     # every column but timing/provenance
-    assert {r["evaluations"] for r in got.values()} == {40}
-    assert all(r["wall_s"] > 0 for r in res.rows)
+    assert {r.evaluations for r in got.values()} == {40}
+    assert all(r.wall_s > 0 for r in res.rows)
 
 
 def test_grouping_through_the_pool_equals_the_per_cell_rows(per_cell, tmp_path):
@@ -162,13 +163,12 @@ def test_a_raising_run_fails_its_cell_and_the_others_of_its_group_go_on(monkeypa
         res = L.run(plan, dbs[lockstep], lockstep=lockstep)
         assert (res.done, res.failed) == (2, 1)
     per, grp = F.rows_of(dbs[False]), F.rows_of(dbs[True])
-    assert grp[bad.id]["status"] == "failed"
-    assert grp[bad.id]["error"].splitlines()[0] == per[bad.id]["error"].splitlines()[0]
-    assert "raised at ask 5 of the run with seed" in grp[bad.id]["error"]
-    drop = {"error"}
-    assert {k: {c: v for c, v in r.items() if c not in drop} for k, r in grp.items()} == \
-        {k: {c: v for c, v in r.items() if c not in drop} for k, r in per.items()}
-    assert all(grp[c.id]["status"] == "done" for c in plan.cells if c is not bad)
+    assert grp[bad.id].status == "failed"
+    assert grp[bad.id].error.splitlines()[0] == per[bad.id].error.splitlines()[0]
+    assert "raised at ask 5 of the run with seed" in grp[bad.id].error
+    assert {k: dataclasses.replace(r, error=None) for k, r in grp.items()} == \
+        {k: dataclasses.replace(r, error=None) for k, r in per.items()}
+    assert all(grp[c.id].status == "done" for c in plan.cells if c is not bad)
 
 
 def test_a_group_given_up_on_is_rerun_cell_by_cell(monkeypatch):

@@ -8,9 +8,10 @@ import re
 import pytest
 
 from experiments.cli import main
-from experiments.leaderboard import engine, plan, store
+from experiments.leaderboard import engine, plan
 from experiments.leaderboard import lockstep as L
 from experiments.leaderboard import tasks as T
+from experiments.runtime import store
 from tests.experiments.lb_helpers import pid_and_square, table
 
 
@@ -88,10 +89,10 @@ def test_put_result_stores_the_cell_identity_beside_the_result(tmp_path):
         (row,) = s.runs()
     finally:
         s.close()
-    assert row["cell_id"] == cell.id and row["heldout_hash"] == cell.heldout.hash
-    assert row["train_seeds"] == list(cell.train.gusts) and row["budget"] == 4
-    assert row["final_cost"] == res["final_cost"] and row["status"] == "done"
-    assert row["version"] == cell.version      # the cell's version wins over the provenance's
+    assert row.cell_id == cell.id and row.heldout_hash == cell.heldout.hash
+    assert row.train_seeds == list(cell.train.gusts) and row.budget == 4
+    assert row.final_cost == res["final_cost"] and row.status == "done"
+    assert row.version == cell.version      # the cell's version wins over the provenance's
 
 
 # ------------------------------------------------------------------------------------------------

@@ -14,6 +14,7 @@ from experiments.leaderboard import figures as F
 from experiments.leaderboard import report as R
 from experiments.leaderboard import stats as S
 from experiments.leaderboard.tasks import TASKS
+from experiments.runtime.store import RunRow
 
 # held-out costs per (optimizer, run); c's run 3 failed, d failed in every run
 HELD = {"a": [1.0, 1.5, 1.0, 2.0], "b": [2.0, 1.0, 3.0, 2.5], "c": [3.0, 4.0, 2.0]}
@@ -26,15 +27,16 @@ INF = np.inf
 def _row(opt, run, held, spec, status="done"):
     fin = held / 2.0                     # final training cost: half the held-out one
     ok = status == "done"
-    return {"task": spec.name, "task_spec": spec.to_json(), "optimizer": opt,
-            "run": run, "status": status, "budget": BUDGET, "plan_seed": 0,
-            "train_seeds": [2 * run], "train_inertia": None,
-            "final_cost": fin if ok else None, "heldout_cost": held if ok else None,
-            "history": [(1, 10 * fin), (5, 2 * fin), (BUDGET, fin)] if ok else None,
-            "heldout_curve": [(2, 3 * held), (BUDGET, held)] if ok else None,
-            "best_gains": [float(g) for g in (1 + 0.01 * run) * _paper_gains()] if ok else None,
-            "wall_s": 1.0 + run, "episodes_train": 10, "episodes_heldout": 32,
-            "error": None if ok else "RuntimeError: boom"}
+    return RunRow(
+        cell_id=f"{spec.name}/{opt}/{run}", task=spec.name, task_spec=spec.to_json(),
+        optimizer=opt, run=run, status=status, budget=BUDGET, plan_seed=0,
+        train_seeds=[2 * run], train_inertia=None,
+        final_cost=fin if ok else None, heldout_cost=held if ok else None,
+        history=[(1, 10 * fin), (5, 2 * fin), (BUDGET, fin)] if ok else None,
+        heldout_curve=[(2, 3 * held), (BUDGET, held)] if ok else None,
+        best_gains=[float(g) for g in (1 + 0.01 * run) * _paper_gains()] if ok else None,
+        wall_s=1.0 + run, episodes_train=10, episodes_heldout=32,
+        error=None if ok else "RuntimeError: boom")
 
 
 def _paper_gains():
@@ -52,7 +54,7 @@ def spec():
 def rows(spec):
     out = [_row(o, r, h, spec) for o, hs in HELD.items() for r, h in enumerate(hs)]
     out += [_row(o, r, 0.0, spec, "failed") for o, r in FAILS]
-    return sorted(out, key=lambda r: (r["optimizer"], r["run"]))   # the store's order
+    return sorted(out, key=lambda r: (r.optimizer, r.run))   # the store's order
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +148,7 @@ def test_curves_are_read_at_the_grid(st):
 
 
 def test_a_missing_cell_makes_its_block_incomplete_not_a_failure(rows, spec):
-    part = [r for r in rows if not (r["optimizer"] == "d" and r["run"] == 2)]
+    part = [r for r in rows if not (r.optimizer == "d" and r.run == 2)]
     st = A.task_stats(spec, part, PAPER)
     assert st.runs == (0, 1, 3) and st.incomplete == ((2, ("d",)),)
     by = {o.optimizer: o for o in st.optimizers}
@@ -319,7 +321,7 @@ def _policy(pid, mode, cost, bank="B", status="done", task="paper-step", **kw):
 
 def _policy_store(tmp_path):
     """A hand-built store's policies (through the store, as the pipeline reads them)."""
-    from experiments.leaderboard.store import Store
+    from experiments.runtime.store import Store
 
     pols = [_policy("res", "residual", 1.1, base_heldout_cost=1.3, base_heldout_median=1.15,
                     base_lost_share=2 / 32, wilcoxon_p=0.0031, wins=27),
@@ -348,7 +350,7 @@ def test_policies_and_tuned_gains_share_one_ranked_table_per_task(rows, spec, tm
     median of their runs' incumbents, failed runs +inf): by hand, pol:res 1.1 < paper 1.2 <
     a 1.25 < base gains 1.3 < b 2.25 < c 3.5 < pol:gains 5.0; d (every run failed), a policy
     on another bank and a failed policy are listed without a rank."""
-    runs = [dict(r, heldout_hash="B") for r in rows]
+    runs = [dataclasses.replace(r, heldout_hash="B") for r in rows]
     R.write_report(runs, {spec.name: PAPER, "robust": 0.7}, str(tmp_path), ["h"],
                    _policy_store(tmp_path), with_figures=False)
     md = (tmp_path / "leaderboard.md").read_text()

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from experiments.leaderboard import stats as S
-from experiments.leaderboard.store import Store
 from experiments.leaderboard.tasks import TASKS
 from experiments.paper import analysis as A
 from experiments.paper import cases as C
@@ -20,6 +19,7 @@ from experiments.paper import claims as CL
 from experiments.paper import figures as F
 from experiments.paper import report as R
 from experiments.paper import verdict as V
+from experiments.runtime.store import RunRow, Store
 
 AMPS = [0.01, 0.1, 1.0, 10.0, 100.0]
 RUNS = 8
@@ -61,13 +61,13 @@ def case1_rows(spec, runs=RUNS):
     for o, f in FINAL.items():
         for r in range(runs):
             c = f * (1 + 0.01 * r)
-            rows.append({"cell_id": f"{o}-{r}", "task": spec.name, "optimizer": o, "run": r,
-                         "status": "done", "budget": CFG.budget, "evaluations": CFG.budget,
-                         "final_cost": c, "heldout_cost": 1.1 * c, "wall_s": 1.0,
-                         "history": [(1, 10 * c), (CFG.budget, c)], "train_seeds": [2 * r],
-                         "best_gains": [g * (1 + 0.001 * r) for g in gains],
-                         "optimizer_seed": r, "started": "2026-01-01T00:00:00",
-                         "ended": f"2026-01-01T00:0{r}:30"})
+            rows.append(RunRow(cell_id=f"{o}-{r}", task=spec.name, optimizer=o, run=r,
+                               status="done", budget=CFG.budget, evaluations=CFG.budget,
+                               final_cost=c, heldout_cost=1.1 * c, wall_s=1.0,
+                               history=[(1, 10 * c), (CFG.budget, c)], train_seeds=[2 * r],
+                               best_gains=[g * (1 + 0.001 * r) for g in gains],
+                               optimizer_seed=r, started="2026-01-01T00:00:00",
+                               ended=f"2026-01-01T00:0{r}:30"))
     return rows
 
 
@@ -108,9 +108,9 @@ def test_the_scale_free_afoa_is_judged_beside_the_printed_one():
     # direction: undecided, though 8 runs could decide: Holm floor 2 x 2 / 256); above IGA in
     # every run (does not hold). "superior to both" then does not hold.
     rows = case1_rows(TASKS["paper-step"])
-    scaled = [{**r, "optimizer": "afoa-scaled", "cell_id": "s" + r["cell_id"],
-               "final_cost": r["final_cost"] * (1 + 0.001 * (-1) ** r["run"])}
-              for r in rows if r["optimizer"] == "foa"]
+    scaled = [dataclasses.replace(r, optimizer="afoa-scaled", cell_id="s" + r.cell_id,
+                                  final_cost=r.final_cost * (1 + 0.001 * (-1) ** r.run))
+              for r in rows if r.optimizer == "foa"]
     train = {r: 0.006 for r in range(RUNS)}
     cl = {c.id: c for c in A.analyse_case1(rows + scaled, train).claims}
     sup = cl["fig3-superior-scaled"]
@@ -194,8 +194,9 @@ def test_case3_failures_name_the_channel_and_are_all_failed():
 
 def test_a_crashed_case1_run_is_the_worst_of_its_run():
     rows = case1_rows(TASKS["paper-step"])
-    r0 = next(r for r in rows if r["optimizer"] == "afoa" and r["run"] == 0)
-    r0.update(status="failed", final_cost=None, heldout_cost=None)
+    i0 = next(i for i, r in enumerate(rows) if r.optimizer == "afoa" and r.run == 0)
+    rows[i0] = dataclasses.replace(rows[i0], status="failed", final_cost=None,
+                                   heldout_cost=None)
     train = {r: 0.006 for r in range(RUNS)}
     cl = {c.id: c for c in A.analyse_case1(rows, train).claims}
     assert cl["fig3-afoa"].ours.endswith("(1 of 8 failed)")
@@ -298,13 +299,13 @@ def paper_store(tmp_path_factory):
     store = Store(str(d / "p.db"))
     rows = case1_rows(spec)
     for r in rows:
-        store.put_run({**r, "task_spec": spec.to_json()})
+        store.put_run(dataclasses.replace(r, task_spec=spec.to_json()))
     s = C.settings(CFG)[0]
     for case, n, amps, payload in (("case3", CFG.seeds3, None, case3_payload()),
                                    ("case2", CFG.seeds2, CFG.amplitudes, case2_payload())):
         key, kspec = C.eval_key(case, s, n, amps)
         C.put_eval(store, key, case, s, kspec, payload, 30.0)
-    cells_by = {"main": [SimpleNamespace(id=r["cell_id"]) for r in rows]}
+    cells_by = {"main": [SimpleNamespace(id=r.cell_id) for r in rows]}
     refs = {"main": {"heldout": 0.0066, "train": {r: 0.006 for r in range(RUNS)}}}
     yield store, cells_by, {"main": spec}, refs, d
     store.close()

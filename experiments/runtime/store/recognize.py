@@ -1,6 +1,6 @@
 """Recognising a file before anything is written to it.
 
-A store carries ``PRAGMA application_id`` :data:`.schema.APPLICATION_ID` and one ``schema``
+A store carries the header's application id :data:`.schema.APPLICATION_ID` and one ``schema``
 row with its version. :func:`precheck` looks at the file itself (a directory, unreadable, not
 SQLite); :func:`classify` decides from what a read-only, immutable look inside found
 (:class:`Facts`, read by :mod:`.storage`, the one module with SQL): another program's database,

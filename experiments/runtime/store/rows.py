@@ -24,7 +24,7 @@ class _Row:
 
     @classmethod
     def from_record(cls, names, values):
-        """The row of one SELECT result: ``values`` of the columns ``names`` (a column not
+        """The row of one query result: ``values`` of the columns ``names`` (a column not
         among them is None)."""
         return cls(**{n: json.loads(v) if n in cls.JSON and v is not None else v
                       for n, v in zip(names, values, strict=True)})

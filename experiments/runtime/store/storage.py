@@ -163,7 +163,11 @@ class Store:
             return
         self._db = _writer(self.path)
         if state.kind != "ours":
-            self._migrate(state.version)
+            try:
+                self._migrate(state.version)
+            except BaseException:
+                self._db.close()
+                raise
 
     def _migrate(self, version: int) -> None:
         """Run the migrations after ``version`` and record :data:`.schema.SCHEMA_VERSION`, in
