@@ -111,8 +111,11 @@ def test_stratified_bootstrap_resamples_within_each_task():
 
 
 def test_block_table_puts_failures_in_and_leaves_missing_blocks_out():
+    from experiments.runtime.store import RunRow
+
     def row(o, r, c, status="done"):
-        return {"optimizer": o, "run": r, "status": status, "heldout_cost": c}
+        return RunRow(f"{o}/{r}", optimizer=o, run=r, status=status, heldout_cost=c)
+
     rows = [row("a", 0, 1.0), row("b", 0, 0.0, "failed"), row("a", 1, 2.0), row("b", 1, 3.0),
             row("a", 2, 1.5)]
     names, runs, M, incomplete = S.block_table(rows)
