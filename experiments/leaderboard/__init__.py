@@ -10,9 +10,9 @@ and how results are kept is :mod:`experiments.runtime` (executor, coordinator, s
 is the same plan minus the cells the store holds.
 """
 from experiments.runtime.executor import Executor
+from experiments.runtime.store import Store
 
 from .pipeline import Results, collect, ensure_refs, run
 from .plan import build_plan
-from .store import Store
 
 __all__ = ["Executor", "Results", "Store", "build_plan", "collect", "ensure_refs", "run"]

@@ -87,10 +87,10 @@ def run_leaderboard_cli(args, out=None) -> int:
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
     from experiments.runtime.executor import import_modules
     from experiments.runtime.progress import Progress
+    from experiments.runtime.store import StoreError
     from experiments.runtime.warmup import KernelLoad
 
     from .plan import check_args
-    from .store import StoreError
 
     voice = Progress(lambda line: print(line, file=out, flush=True), PROG,
                      bar=not (args.quiet or args.report_only))
@@ -157,9 +157,9 @@ def _plan(args, say):
 def _run(plan, args, voice):
     """Open (and, to run cells, claim) the store, run or collect, write the report."""
     from experiments.runtime.executor import Executor
+    from experiments.runtime.store import Store
 
     from .pipeline import JOB_MODULES, collect, run
-    from .store import Store
 
     say = voice.say
     store = Store(args.store, readonly=args.report_only)
@@ -200,8 +200,9 @@ def _store_op(args, say) -> int:
     """--check-store, --backup COPY, --merge OTHER (exit 1: problems found, cells refused)."""
     import os
 
+    from experiments.runtime.store import Store
+
     from .pipeline import check_store
-    from .store import Store
 
     if args.check_store:
         problems, n = check_store(args.store)
@@ -277,8 +278,9 @@ def _summary(res, out_dir, files, say) -> None:
 # ------------------------------------------------------------------------------------------------
 def run_agent_cli(args) -> int:
     """Train (or load) an agent, score it on the held-out bank, store it in ``policies``."""
+    from experiments.runtime.store import StoreError
+
     from .agents import evaluate_agent
-    from .store import StoreError
 
     prog = "quadatt evaluate-agent"
     try:
@@ -287,20 +289,20 @@ def run_agent_cli(args) -> int:
                              plan_seed=args.plan_seed, load=args.load, save=args.save)
     except (ValueError, StoreError) as exc:
         return cliargs.fail(prog, str(exc))
-    if row["status"] != "done":
-        print(f"{prog}: {args.agent} failed: {row['error']}", file=sys.stderr)
+    if row.status != "done":
+        print(f"{prog}: {args.agent} failed: {row.error}", file=sys.stderr)
         return 1
-    print(f"{args.agent} ({args.mode}) on {row['task']}: held-out cost "
-          f"{row['heldout_cost']:.6g} over {row['heldout_episodes']} episodes (episode median "
-          f"{row['heldout_median']:.6g} [{row['heldout_q25']:.6g}, {row['heldout_q75']:.6g}], "
-          f"lost control {row['lost_share']:.0%}); trained {row['train_steps']} env steps, "
-          f"{row['train_episodes']} episodes; stored in {args.store} (policy "
-          f"{row['policy_id']})")
+    print(f"{args.agent} ({args.mode}) on {row.task}: held-out cost "
+          f"{row.heldout_cost:.6g} over {row.heldout_episodes} episodes (episode median "
+          f"{row.heldout_median:.6g} [{row.heldout_q25:.6g}, {row.heldout_q75:.6g}], "
+          f"lost control {row.lost_share:.0%}); trained {row.train_steps} env steps, "
+          f"{row.train_episodes} episodes; stored in {args.store} (policy "
+          f"{row.policy_id})")
     if args.mode == "residual":
-        p = row["wilcoxon_p"]
-        print(f"base gains on the same episodes: held-out cost {row['base_heldout_cost']:.6g} "
-              f"(episode median {row['base_heldout_median']:.6g}, lost control "
-              f"{row['base_lost_share']:.0%}); paired Wilcoxon p = "
+        p = row.wilcoxon_p
+        print(f"base gains on the same episodes: held-out cost {row.base_heldout_cost:.6g} "
+              f"(episode median {row.base_heldout_median:.6g}, lost control "
+              f"{row.base_lost_share:.0%}); paired Wilcoxon p = "
               + ("n/a (every episode ties)" if p is None else f"{p:.3g}")
-              + f"; the policy wins {row['wins']}/{row['heldout_episodes']} episodes")
+              + f"; the policy wins {row.wins}/{row.heldout_episodes} episodes")
     return 0

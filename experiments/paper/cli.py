@@ -55,9 +55,9 @@ def _command(args) -> str:
 
 def run_paper_cli(args, out=None) -> int:
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
-    from experiments.leaderboard.store import Store, StoreError
     from experiments.runtime.executor import JobFailed, import_modules
     from experiments.runtime.progress import Progress
+    from experiments.runtime.store import Store, StoreError
 
     from . import cases
     from .run import collect_paper

@@ -16,10 +16,10 @@ import time
 from dataclasses import dataclass
 
 from experiments.leaderboard import pipeline, timemodel
-from experiments.leaderboard.store import using
 from experiments.runtime import coordinator
 from experiments.runtime.executor import Executor
 from experiments.runtime.provenance import provenance
+from experiments.runtime.store import using
 
 from . import cases
 
