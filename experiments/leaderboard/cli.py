@@ -166,7 +166,7 @@ def _run(plan, args, voice):
     executor = None
     try:
         if args.report_only:
-            res = collect(plan, store, stored_estimate(store, plan))
+            res = collect(plan, store)
         else:
             with store.claim(say):               # refused at once if another one writes
                 kw = {"memory_mb": args.cell_memory, "preload": args.preload}
@@ -189,11 +189,6 @@ def _run(plan, args, voice):
         if executor is not None:
             executor.close()
         store.close()
-
-
-def stored_estimate(store, plan):
-    """The plan's estimate as recorded by the run that stored its cells (None: not kept)."""
-    return None
 
 
 def _store_op(args, say) -> int:

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 from experiments.runtime import coordinator
 from experiments.runtime.executor import Executor
 from experiments.runtime.provenance import provenance
-from experiments.runtime.store import PolicyRow, RunRow, Store, using
+from experiments.runtime.store import PlanRunRow, PolicyRow, RunRow, Store, using
 
-from . import lockstep, timemodel
+from . import cell, lockstep, timemodel
 from .plan import Cell, Plan, pending
 from .tasks import Objective, Scenarios, TaskSpec, heldout_scenarios, train_scenarios
 
@@ -150,10 +150,14 @@ class Results:
 
 def collect(plan: Plan, store, estimate_s: float | None = None) -> Results:
     """The plan's stored rows and references, running no cell (``store``: a Store or path);
-    ``estimate_s``: the plan's estimate, for the report's header (None: not said)."""
+    ``estimate_s``: the plan's estimate for the report's header (None: the one its last
+    recorded run printed, if the store keeps it; no machine is timed here)."""
     with using(store) as st:
         refs = ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
         hashes = {s.hash for s in plan.tasks}
+        if estimate_s is None:
+            runs = st.plan_runs(plan.key)
+            estimate_s = runs[-1].estimate_s if runs else None
         return Results(plan, st.runs({c.id for c in plan.cells}),
                        {k: v["heldout"] for k, v in refs.items()},
                        [p for p in st.policies() if p.task_hash in hashes], provenance(),
@@ -224,12 +228,29 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     ran: list[Cell] = []
     stages = [ref_stage({s.name: s for s in plan.tasks}, plan.seed),
               cells_stage(plan.cells, model, cell_timeout, retry_failed, lockstep, ran, log)]
-    with using(store) as st:
+    estimate = timemodel.estimate(plan, model)
+    with using(store) as st, st.claim(log):
+        record = _record(st, plan, executor.workers, estimate, None)
         done = coordinator.run(st, stages, executor, progress=_cells_only(progress), log=log)
-        res = collect(plan, st, timemodel.estimate(plan, model))
-    res.ran, res.wall_s = done.stored["cells"], time.perf_counter() - t0
-    res.estimate_s = timemodel.estimate(plan, model, ran) if ran else None
+        res = collect(plan, st, estimate)
+        res.ran, res.wall_s = done.stored["cells"], time.perf_counter() - t0
+        res.estimate_s = timemodel.estimate(plan, model, ran) if ran else None
+        _record(st, plan, executor.workers, estimate, res, record)
     return res
+
+
+def _record(st, plan: Plan, workers: int, estimate: float, res, started=None) -> PlanRunRow:
+    """The plan's run in the store: at its start (``res`` None), then completed with what it
+    ran and measured (the same row, by its start)."""
+    prov = provenance()
+    row = PlanRunRow(plan.key, plan.name, started.started if started else cell.now(),
+                     cell.now() if res is not None else None, len(plan.cells),
+                     res.ran if res is not None else None, workers, estimate,
+                     res.estimate_s if res is not None else None,
+                     res.wall_s if res is not None else None, prov["version"],
+                     prov["git_commit"])
+    st.put_plan_run(row)
+    return row
 
 
 def _cells_only(progress):

@@ -122,6 +122,11 @@ class Plan:
     skipped: list[str] = field(default_factory=list)   # not installed
     time_target_s: float | None = None
 
+    @property
+    def key(self) -> str:
+        """The plan's identity in the store (a digest of its cells' ids)."""
+        return T.digest(sorted(c.id for c in self.cells))
+
     def heldout(self, task: T.TaskSpec) -> T.Scenarios:
         return T.heldout_scenarios(task, self.seed)
 

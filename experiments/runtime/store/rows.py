@@ -183,7 +183,26 @@ class BlockRow(_Row):
         return self.record(("key", "cas", "setting", "spec", "payload"))
 
 
+@dataclass(frozen=True)
+class PlanRunRow(_Row):
+    """One coordinator run of a plan: what it estimated and what it measured."""
+
+    plan_key: str                               # digest of the plan's cell ids
+    plan: str | None = None                     # its name
+    started: str | None = None                  # ISO 8601, UTC
+    ended: str | None = None
+    cells: int | None = None                    # the plan's cells
+    ran: int | None = None                      # cells this run ran
+    workers: int | None = None
+    estimate_s: float | None = None             # s: the plan's estimate (every cell)
+    run_estimate_s: float | None = None         # s: the estimate of the cells it ran
+    wall_s: float | None = None                 # s: this run's wall time
+    version: str | None = None
+    git_commit: str | None = None
+
+
 #: table -> its row type
-ROWS = {"runs": RunRow, "policies": PolicyRow, "refs": RefRow, "paper_evals": BlockRow}
+ROWS = {"runs": RunRow, "policies": PolicyRow, "refs": RefRow, "paper_evals": BlockRow,
+        "plan_runs": PlanRunRow}
 assert all([f.name for f in dataclasses.fields(ROWS[t])] == [c for c, _ in schema.TABLES[t]]
            for t in ROWS)

@@ -20,12 +20,15 @@ migration function, an entry in :data:`MIGRATIONS`, :data:`SCHEMA_VERSION` + 1, 
 - version 2: ``policies`` gains the held-out distribution and the residual test
   (:data:`POLICY_V2`). Stores written while those columns were added under version 1 hold some
   or all of them already: the migration adds only the missing ones.
+- version 3: ``plan_runs`` (:data:`PLAN_RUN_COLUMNS`): one row per coordinator run of a plan,
+  with the estimate it printed and the wall time it measured, so a report read later says
+  both without timing the machine again.
 """
 from __future__ import annotations
 
 from typing import Protocol
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 #: ``PRAGMA application_id`` of a quad-att-env store (the header's "QATE"): a store is
 #: recognised by it (or, written before it, by its ``schema`` and ``runs`` tables) before
@@ -90,9 +93,19 @@ BLOCK_COLUMNS = (
 )
 BLOCK_JSON = frozenset({"spec", "payload"})
 
+#: version 3: a plan's runs by its key (a digest of its cell ids): when, on how many workers,
+#: the plan's estimate (all its cells) and this run's (the cells it ran), its wall time
+PLAN_RUN_COLUMNS = (
+    ("plan_key", "TEXT"), ("plan", "TEXT"), ("started", "TEXT"), ("ended", "TEXT"),
+    ("cells", "INTEGER"), ("ran", "INTEGER"), ("workers", "INTEGER"),
+    ("estimate_s", "REAL"), ("run_estimate_s", "REAL"), ("wall_s", "REAL"),
+    ("version", "TEXT"), ("git_commit", "TEXT"),
+)
+PLAN_RUN_KEY = ("plan_key", "started")
+
 #: table -> its columns at :data:`SCHEMA_VERSION`
 TABLES = {"schema": SCHEMA_COLUMNS, "runs": RUN_COLUMNS, "policies": POLICY_COLUMNS,
-          "refs": REF_COLUMNS, "paper_evals": BLOCK_COLUMNS}
+          "refs": REF_COLUMNS, "paper_evals": BLOCK_COLUMNS, "plan_runs": PLAN_RUN_COLUMNS}
 
 
 class Operations(Protocol):
@@ -123,6 +136,11 @@ def _v2(op: Operations) -> None:
     op.add_columns("policies", POLICY_V2)
 
 
+def _v3(op: Operations) -> None:
+    """The plans' runs (none in a store written before)."""
+    op.create_table("plan_runs", PLAN_RUN_COLUMNS, key=PLAN_RUN_KEY)
+
+
 #: version -> the migration from the version before it
-MIGRATIONS = {1: _v1, 2: _v2}
+MIGRATIONS = {1: _v1, 2: _v2, 3: _v3}
 assert sorted(MIGRATIONS) == list(range(1, SCHEMA_VERSION + 1))

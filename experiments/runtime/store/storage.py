@@ -24,7 +24,7 @@ from datetime import datetime, timezone
 from . import recognize as R
 from .errors import StoreError, damaged, write_error
 from .lock import LOCK_SUFFIX, Lock
-from .rows import ROWS, BlockRow, PolicyRow, RefRow, RunRow
+from .rows import ROWS, BlockRow, PlanRunRow, PolicyRow, RefRow, RunRow
 from .schema import MIGRATIONS, SCHEMA_VERSION, TABLES
 
 
@@ -45,6 +45,10 @@ def _replace(name, names) -> str:
 
 def _columns(con: sqlite3.Connection, table: str) -> list[str]:
     return [c[1] for c in con.execute(f"PRAGMA table_info({table})")]
+
+
+def _tables(con: sqlite3.Connection) -> set[str]:
+    return {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -294,6 +298,20 @@ class Store:
         """Every policy row (by task, held-out cost). A store opened read-only that was
         written before a column existed gives None for it."""
         return self._rows("policies", "task, heldout_cost")
+
+    # ---- plans' runs --------------------------------------------------------------------
+    def put_plan_run(self, row: PlanRunRow) -> None:
+        """Record one coordinator run of a plan (one transaction)."""
+        with self.transaction():
+            self._put("plan_runs", row)
+
+    def plan_runs(self, plan_key: str | None = None) -> list[PlanRunRow]:
+        """The recorded runs (of the plan ``plan_key``; None: all), oldest first; empty for a
+        store written before version 3 (opened read-only)."""
+        if "plan_runs" not in _tables(self._db):
+            return []
+        rows = self._rows("plan_runs", "started")
+        return rows if plan_key is None else [r for r in rows if r.plan_key == plan_key]
 
     # ---- checks, merges, backups ---------------------------------------------------------
     def integrity(self) -> list[str]:
