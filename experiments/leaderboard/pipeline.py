@@ -230,27 +230,22 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
               cells_stage(plan.cells, model, cell_timeout, retry_failed, lockstep, ran, log)]
     estimate = timemodel.estimate(plan, model)
     with using(store) as st, st.claim(log):
-        record = _record(st, plan, executor.workers, estimate, None)
+        started = cell.now()
         done = coordinator.run(st, stages, executor, progress=_cells_only(progress), log=log)
         res = collect(plan, st, estimate)
         res.ran, res.wall_s = done.stored["cells"], time.perf_counter() - t0
         res.estimate_s = timemodel.estimate(plan, model, ran) if ran else None
-        _record(st, plan, executor.workers, estimate, res, record)
+        _record(st, plan, executor.workers, estimate, res, started)
     return res
 
 
-def _record(st, plan: Plan, workers: int, estimate: float, res, started=None) -> PlanRunRow:
-    """The plan's run in the store: at its start (``res`` None), then completed with what it
-    ran and measured (the same row, by its start)."""
+def _record(st, plan: Plan, workers: int, estimate: float, res: Results, started: str) -> None:
+    """The plan's run in the store, when it has ended: its estimate, what it ran and its wall
+    time (a killed run records nothing: its cells are stored, and its rerun records itself)."""
     prov = provenance()
-    row = PlanRunRow(plan.key, plan.name, started.started if started else cell.now(),
-                     cell.now() if res is not None else None, len(plan.cells),
-                     res.ran if res is not None else None, workers, estimate,
-                     res.estimate_s if res is not None else None,
-                     res.wall_s if res is not None else None, prov["version"],
-                     prov["git_commit"])
-    st.put_plan_run(row)
-    return row
+    st.put_plan_run(PlanRunRow(plan.key, plan.name, started, cell.now(), len(plan.cells),
+                               res.ran, workers, estimate, res.estimate_s, res.wall_s,
+                               prov["version"], prov["git_commit"]))
 
 
 def _cells_only(progress):

@@ -1,6 +1,7 @@
 """The store's schema versions: a version-1 store (built here from the first stores' DDL) is
 read as it is by a read-only open (its bytes unchanged) and upgraded in place by a writable one
-(version 2, old rows intact, the new columns None); a store of a newer version is refused
+(to the current version, old rows intact, the new columns None, the new tables empty); a
+store of a newer version is refused
 naming both versions; the typed rows match the tables and round-trip."""
 from __future__ import annotations
 
@@ -43,21 +44,21 @@ def v1(tmp_path):
 
 
 def test_the_versions_are_numbered_and_each_has_its_migration():
-    assert schema.SCHEMA_VERSION == 2
-    assert sorted(schema.MIGRATIONS) == [1, 2]
+    assert schema.SCHEMA_VERSION == 3
+    assert sorted(schema.MIGRATIONS) == [1, 2, 3]
     assert [c for c, _ in schema.POLICY_COLUMNS] == [c for c, _ in schema.POLICY_V1] + V2
 
 
 def test_every_row_type_has_exactly_its_tables_columns():
     for name, cls in [("runs", S.RunRow), ("policies", S.PolicyRow), ("refs", S.RefRow),
-                      ("paper_evals", S.BlockRow)]:
+                      ("paper_evals", S.BlockRow), ("plan_runs", S.PlanRunRow)]:
         assert [f.name for f in dataclasses.fields(cls)] == [c for c, _ in schema.TABLES[name]]
 
 
 def test_a_new_store_is_built_by_the_migrations_to_the_current_schema(tmp_path):
     db = str(tmp_path / "new.db")
     S.Store(db).close()
-    assert table(db, "SELECT version FROM schema") == [(2,)]
+    assert table(db, "SELECT version FROM schema") == [(3,)]
     assert table(db, "PRAGMA application_id") == [(schema.APPLICATION_ID,)]
     for name, cols in schema.TABLES.items():
         assert [c[1] for c in table(db, f"PRAGMA table_info({name})")] == [c for c, _ in cols]
@@ -71,6 +72,7 @@ def test_a_version_1_store_opens_read_only_as_it_is(v1):
         assert st.schema_version() == 1
         (run,), (pol,), (ref,) = st.runs(), st.policies(), st.refs()
         assert st.ref("t", "h") == 0.125
+        assert st.plan_runs() == []                                   # a table it lacks
     assert isinstance(run, S.RunRow) and isinstance(pol, S.PolicyRow)
     assert (run.cell_id, run.final_cost, run.history) == ("c1", 0.25, [[1, 1.0], [4, 0.25]])
     assert run.train_seeds == [1, 2] and run.train_inertia is None and run.best_gains is None
@@ -82,9 +84,10 @@ def test_a_version_1_store_opens_read_only_as_it_is(v1):
 
 def test_a_version_1_store_is_upgraded_in_place_by_a_writable_open(v1):
     with S.Store(v1) as st:
-        assert st.schema_version() == 2
+        assert st.schema_version() == 3
         (run,), (pol,) = st.runs(), st.policies()
-    assert table(v1, "SELECT version FROM schema") == [(2,)]
+        assert st.plan_runs() == []
+    assert table(v1, "SELECT version FROM schema") == [(3,)]
     cols = [c[1] for c in table(v1, "PRAGMA table_info(policies)")]
     assert cols == [c for c, _ in schema.POLICY_COLUMNS]
     assert (run.cell_id, run.final_cost, run.history) == ("c1", 0.25, [[1, 1.0], [4, 0.25]])
@@ -105,7 +108,7 @@ def test_a_version_1_store_that_already_has_the_later_columns_is_upgraded(tmp_pa
              OLD_POLICY, "UPDATE policies SET wins = 3")
     with S.Store(db) as st:
         (pol,) = st.policies()
-    assert pol.wins == 3 and table(db, "SELECT version FROM schema") == [(2,)]
+    assert pol.wins == 3 and table(db, "SELECT version FROM schema") == [(3,)]
     assert [c[1] for c in table(db, "PRAGMA table_info(policies)")] == [
         c for c, _ in schema.POLICY_COLUMNS]
 
@@ -130,12 +133,12 @@ def test_a_store_of_a_newer_version_is_refused_naming_both(v1, readonly):
     import sqlite3
 
     con = sqlite3.connect(v1)
-    con.execute("UPDATE schema SET version = 3")
+    con.execute("UPDATE schema SET version = 4")
     con.commit()
     con.close()
     before = digest(v1)
-    with pytest.raises(S.StoreError, match=r"has schema version \[3\]; this quad-att-env reads "
-                                           r"and writes only version 2; upgrade quad-att-env"):
+    with pytest.raises(S.StoreError, match=r"has schema version \[4\]; this quad-att-env reads "
+                                           r"and writes only version 3; upgrade quad-att-env"):
         S.Store(v1, readonly=readonly)
     assert digest(v1) == before and beside(v1) == []
 
@@ -152,7 +155,7 @@ def test_a_version_no_store_had_is_refused(tmp_path, versions):
     con.commit()
     con.close()
     with pytest.raises(S.StoreError, match=rf"has schema version \{versions}; this "
-                                           r"quad-att-env reads versions 1 to 2"):
+                                           r"quad-att-env reads versions 1 to 3"):
         S.inspect(db)
 
 
