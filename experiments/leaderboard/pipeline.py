@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from experiments.runtime import coordinator
 from experiments.runtime.executor import Executor
@@ -151,13 +151,15 @@ class Results:
 def collect(plan: Plan, store, estimate_s: float | None = None) -> Results:
     """The plan's stored rows and references, running no cell (``store``: a Store or path);
     ``estimate_s``: the plan's estimate for the report's header (None: the one its last
-    recorded run printed, if the store keeps it; no machine is timed here)."""
+    recorded run printed, on that run's workers, if the store keeps it; no machine is timed
+    here)."""
     with using(store) as st:
         refs = ensure_refs(st, {s.name: s for s in plan.tasks}, plan.seed)
         hashes = {s.hash for s in plan.tasks}
         if estimate_s is None:
             runs = st.plan_runs(plan.key)
-            estimate_s = runs[-1].estimate_s if runs else None
+            if runs:      # as that run said it: its estimate on its workers
+                estimate_s, plan = runs[-1].estimate_s, replace(plan, workers=runs[-1].workers)
         return Results(plan, st.runs({c.id for c in plan.cells}),
                        {k: v["heldout"] for k, v in refs.items()},
                        [p for p in st.policies() if p.task_hash in hashes], provenance(),
