@@ -9,9 +9,13 @@ Knows nothing of quadrotors: never imports ``quad_att_env`` or ``experiments``.
 50
 
 ``import optimizers`` loads nothing else (PEP 562): each public name imports its module on
-first access, and the built-in optimizers and installed plug-ins are registered on the first
-``available()``, ``make()``, ``spec()`` or ``register()``. So a module that needs only the box
-map (``quad_att_env.space`` imports :mod:`optimizers.box`) loads no registry and no optimizer.
+first access. The registry (:mod:`optimizers.registry`, with the built-in optimizers of
+:mod:`optimizers._builtin`) is imported on the first ``available()``, ``make()``, ``spec()``
+or ``register()``, and the installed plug-ins are read then. So a module that needs only the
+box map (:mod:`optimizers.box`) loads no registry and no optimizer.
+
+The modules import one another one way: ``registry -> _builtin -> the optimizers``,
+``registry -> plugins``, and all of them ``-> _spec`` (the entry type) ``-> base -> box``.
 """
 
 from __future__ import annotations

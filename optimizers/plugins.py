@@ -9,7 +9,7 @@ and ``tell(U, costs)``), or an ``Optimizer`` subclass. It is named either
   (``name = "mypkg.module:factory"`` in its ``pyproject.toml``), listed by
   ``optimizers.available()``; one that fails to load is listed by ``optimizers.broken()``.
 
-Identity (:func:`code_identity`, the ``plugin`` field of its :class:`~optimizers.registry.Spec`
+Identity (:func:`code_identity`, the ``plugin`` field of its :class:`~optimizers._spec.Spec`
 and of ``optimizers.identity(name)``): the module, the attribute, the installed distribution
 and its version (``None`` for a module no distribution installed), and the sha256 of the
 module's file, so an edited plug-in is a new contestant even without a version bump.
@@ -35,8 +35,8 @@ from importlib import metadata
 
 import numpy as np
 
+from ._spec import Spec
 from .base import Optimizer
-from .registry import Spec
 
 __all__ = ["PluginError", "Guarded", "guard", "resolve", "code_identity", "load_entry_points"]
 

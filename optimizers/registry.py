@@ -15,14 +15,20 @@ Names resolve in this order:
 Plug-ins (2 and 4) are built through :func:`optimizers.plugins.guard`, so a plug-in that
 raises, breaks its budget, asks outside the cube or asks NaN ends its run with a
 :class:`~optimizers.plugins.PluginError` naming what it did.
+
+The arrows point one way: this module reads the built-in table (:mod:`optimizers._builtin`)
+and asks :mod:`optimizers.plugins` to resolve plug-ins; both of those import only the entry
+type :class:`~optimizers._spec.Spec` (re-exported here), never the registry.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
 
+from . import _builtin
+from ._spec import Spec
 from .base import Optimizer
+from .plugins import build_guarded, load_entry_points, resolve
 
 __all__ = ["register", "register_prefix", "make", "available", "spec", "identity", "broken",
            "Spec", "ENTRY_POINT_GROUP"]
@@ -30,36 +36,45 @@ __all__ = ["register", "register_prefix", "make", "available", "spec", "identity
 #: The entry-point group installed plug-ins announce themselves in (``name = "pkg.mod:attr"``).
 ENTRY_POINT_GROUP = "quad_att_env.optimizers"
 
-
-@dataclass(frozen=True)
-class Spec:
-    name: str
-    factory: Callable[..., Optimizer]  # factory(dim, budget, seed, **params)
-    defaults: dict[str, Any] = field(default_factory=dict)
-    description: str = ""
-    #: None for built-in and ``register``-ed optimizers; for plug-ins the JSON-able identity of
-    #: the code (:func:`optimizers.plugins.code_identity`: module, attribute, distribution,
-    #: version, sha256 of the module file) -- every plug-in is built guarded
-    plugin: dict | None = None
-
-
 _REGISTRY: dict[str, Spec] = {}
 #: ``prefix -> resolver(rest) -> Spec``: names ``prefix + rest`` that are not registered are
 #: built on demand (e.g. ``ng:<any Nevergrad registry name>``); not listed by ``available()``.
 _PREFIXES: dict[str, Callable[[str], Spec]] = {}
 _BROKEN: dict[str, str] = {}        # entry-point plug-ins that failed to load: name -> error
-_LOADED = {"builtins": False, "entry_points": False}
+_LOADED = {"entry_points": False}
+
+
+def _add(s: Spec) -> None:
+    if not isinstance(s.name, str) or not s.name:
+        raise ValueError(f"optimizer name must be a non-empty str, got {s.name!r}")
+    if s.name in _REGISTRY:
+        raise ValueError(f"optimizer name {s.name!r} is already registered "
+                         f"(registered: {sorted(_REGISTRY)})")
+    if not callable(s.factory):
+        raise TypeError(f"factory for {s.name!r} must be callable, got {s.factory!r}")
+    _REGISTRY[s.name] = s
+
+
+def _add_prefix(prefix: str, resolver: Callable[[str], Spec]) -> None:
+    if not isinstance(prefix, str) or not prefix.endswith(":"):
+        raise ValueError(f"prefix must be a str ending with ':', got {prefix!r}")
+    if prefix in _PREFIXES:
+        raise ValueError(f"prefix {prefix!r} is already registered")
+    _PREFIXES[prefix] = resolver
+
+
+for _s in _builtin.BUILTINS:
+    _add(_s)
+for _p, _r in _builtin.PREFIXES.items():
+    _add_prefix(_p, _r)
+del _s, _p, _r
 
 
 def _load() -> None:
-    """Register the built-ins, then the installed plug-ins (once per process)."""
-    if not _LOADED["builtins"]:
-        _LOADED["builtins"] = True
-        from . import _builtin  # noqa: F401, PLC0415  (its register() calls fill _REGISTRY)
+    """Register the installed plug-ins (once per process, on first use: it reads every
+    installed distribution's metadata)."""
     if not _LOADED["entry_points"]:
         _LOADED["entry_points"] = True
-        from .plugins import load_entry_points  # noqa: PLC0415
-
         for s in load_entry_points(ENTRY_POINT_GROUP, _BROKEN):
             if s.name in _REGISTRY:
                 _BROKEN[s.name] = (f"entry point {s.name!r} ({s.plugin['factory']}) clashes "
@@ -72,28 +87,14 @@ def register(name: str, factory: Callable[..., Optimizer], *, description: str =
              **defaults) -> None:
     """Register ``factory`` (a class or callable ``(dim, budget, seed, **params)``) as ``name``
     with keyword ``defaults`` that ``make`` may override. Duplicate names raise ValueError."""
-    if not _LOADED["builtins"]:
-        _load()
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"optimizer name must be a non-empty str, got {name!r}")
-    if name in _REGISTRY:
-        raise ValueError(f"optimizer name {name!r} is already registered "
-                         f"(registered: {sorted(_REGISTRY)})")
-    if not callable(factory):
-        raise TypeError(f"factory for {name!r} must be callable, got {factory!r}")
-    _REGISTRY[name] = Spec(name, factory, dict(defaults), description)
+    _load()
+    _add(Spec(name, factory, dict(defaults), description))
 
 
 def register_prefix(prefix: str, resolver: Callable[[str], Spec]) -> None:
     """Resolve unregistered names ``prefix + rest`` with ``resolver(rest) -> Spec`` (which
     raises ValueError for an unknown ``rest``). Duplicate prefixes raise ValueError."""
-    if not _LOADED["builtins"]:
-        _load()
-    if not isinstance(prefix, str) or not prefix.endswith(":"):
-        raise ValueError(f"prefix must be a str ending with ':', got {prefix!r}")
-    if prefix in _PREFIXES:
-        raise ValueError(f"prefix {prefix!r} is already registered")
-    _PREFIXES[prefix] = resolver
+    _add_prefix(prefix, resolver)
 
 
 def available() -> list[str]:
@@ -123,8 +124,6 @@ def spec(name: str) -> Spec:
         if name.startswith(prefix):
             return resolver(name[len(prefix):])
     if ":" in name:
-        from .plugins import resolve  # noqa: PLC0415
-
         return resolve(name)
     raise ValueError(f"unknown optimizer {name!r}; available: {available()} (or a plug-in "
                      f"'module:attr', e.g. 'mypkg.opt:factory')")
@@ -174,7 +173,5 @@ def make(name: str, dim=None, budget: int | None = None, seed=None, *, box=None,
         raise TypeError("make() needs budget (int >= 1)")
     kwargs = {**s.defaults, **params}
     if s.plugin is not None:
-        from .plugins import build_guarded  # noqa: PLC0415
-
         return build_guarded(s, dim, budget, seed, kwargs)
     return s.factory(dim, budget, seed, **kwargs)
