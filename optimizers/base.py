@@ -40,18 +40,17 @@ def reflect(x: np.ndarray) -> np.ndarray:
 # ================================================================================================
 # Optimizer base
 # ================================================================================================
-def _check_int(name: str, value, lo: int) -> int:
+def check_int(name: str, value, lo: int) -> int:
+    """``value`` as an int, for ``dim``, ``budget`` and the optimizers' static parameters.
+
+    A value below ``lo`` raises ValueError quoting it and the bound; a value that is not an
+    integer (a float, a str; a bool, although Python counts it one) raises TypeError, as
+    ``range(2.5)`` does, with the same message and the type."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be an int >= {lo}, got {value!r} ({type(value).__name__})")
     if value < lo:
         raise ValueError(f"{name} must be >= {lo}, got {value!r}")
     return int(value)
-
-
-def check_int(name: str, value, lo: int) -> None:
-    """Raise ValueError unless ``value`` is an int (not a bool) >= ``lo`` (static parameters)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise ValueError(f"{name} must be an int >= {lo}, got {value!r}")
 
 
 def check_range(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False) -> None:
@@ -108,9 +107,9 @@ class Optimizer:
             d = dim.dim
         else:
             self.box = None
-            d = _check_int("dim", dim, 1)
+            d = check_int("dim", dim, 1)
         self.dim = d
-        self.budget = _check_int("budget", budget, 1)
+        self.budget = check_int("budget", budget, 1)
         if isinstance(seed, np.random.Generator):
             self.rng = seed
         elif seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):

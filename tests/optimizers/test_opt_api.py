@@ -48,6 +48,25 @@ def test_make_refuses_unknown_name_and_missing_args():
         optimizers.make("random", dim=3, budget=3, seed="x")
 
 
+
+def test_one_integer_check_for_dim_budget_and_static_parameters():
+    from optimizers.base import check_int
+
+    assert check_int("pop_size", np.int64(5), 4) == 5 and type(check_int("n", 5, 4)) is int
+    with pytest.raises(ValueError, match=r"^pop_size must be >= 4, got 3$"):
+        check_int("pop_size", 3, 4)
+    for bad, kind in ((2.5, "float"), (True, "bool"), ("5", "str")):
+        with pytest.raises(TypeError, match=rf"^pop_size must be an int >= 4, got .* \({kind}\)$"):
+            check_int("pop_size", bad, 4)
+    # the same rule and message whether the int is the budget or a static parameter
+    with pytest.raises(ValueError, match=r"^pop_size must be >= 4, got 3$"):
+        optimizers.make("de", dim=2, budget=10, seed=0, pop_size=3)
+    with pytest.raises(TypeError, match=r"^pop_size must be an int >= 4, got 30.0 \(float\)$"):
+        optimizers.make("de", dim=2, budget=10, seed=0, pop_size=30.0)
+    with pytest.raises(TypeError, match=r"^dim must be an int >= 1, got True \(bool\)$"):
+        optimizers.make("de", dim=True, budget=10, seed=0)
+    assert optimizers.make("de", dim=np.int64(2), budget=np.int64(10), seed=0).budget == 10
+
 def test_box_maps_linear_and_log_and_round_trips():
     box = Box(["a", "b", "c"], [0.0, 1e-3, -2.0], [10.0, 1e3, 2.0], log=[False, True, False])
     u = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.5, 0.5, 0.25]])
