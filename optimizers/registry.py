@@ -2,8 +2,8 @@
 
 Names resolve in this order:
 
-1. registered names (the built-ins, registered on first use of this module's functions, and
-   whatever ``register`` added);
+1. registered names (the built-ins of :mod:`optimizers._builtin`, registered when this
+   module is imported, and whatever ``register`` added);
 2. installed plug-ins: entry points of the group ``quad_att_env.optimizers``
    (:data:`ENTRY_POINT_GROUP`), loaded on first use; one that fails to load is left out of
    ``available()`` and listed by :func:`broken` with its error;
