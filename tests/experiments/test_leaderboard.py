@@ -156,8 +156,14 @@ def test_default_plan_is_a_fixed_definition_whatever_the_machine(monkeypatch):
     assert here.optimizers == [o for o in plan.DEFAULT_OPTIMIZERS if o in optimizers.available()]
     excluded = dict(e.split(": ", 1) for e in here.excluded)
     # every registered optimizer and task is either in the plan or excluded with its reason
-    assert set(excluded) | set(plan.DEFAULT_OPTIMIZERS) | set(plan.DEFAULT_TASKS) == (
-        set(optimizers.available()) | set(T.TASKS))
+    named = set(excluded) | set(plan.DEFAULT_OPTIMIZERS) | set(plan.DEFAULT_TASKS)
+    here_names = set(optimizers.available()) | set(T.TASKS)
+    assert here_names <= named
+    # a name the definition lists that is not registered here: a peer whose library is missing
+    # (the light install); with the peers installed, none
+    peers = all(importlib.util.find_spec(m) for m in ("nevergrad", "optuna"))
+    assert named - here_names == set() if peers else all(
+        n.startswith(("ng:", "optuna:")) for n in named - here_names), named - here_names
     assert all(len(why) > 20 for why in excluded.values())   # each with its reason
     assert not set(excluded) & (set(here.optimizers) | {t.name for t in here.tasks})
     # a machine 1000x slower: the same cells, only a warning that the target is exceeded
