@@ -24,7 +24,8 @@ Layouts (all float64 unless noted)
            three points per step (kind ``icfg[I_GUST]``, node spacing ``cfg[C_GUST_STEP]``).
 ``gidx``   (B,) int64 scenario row of ``gust`` for each episode.
 ``cfg``/``icfg`` scalar configuration, indices ``C_*`` / ``I_*`` below.
-Inside the kernel these eleven arrays travel together as one :data:`Batch`.
+These eleven arrays travel together as one :data:`Batch`, in that order (the episodes' own
+arrays, then those they share), into every entry point and through the kernel.
 
 The true lumped disturbance of eq. (8) is ``f = angle_ddot - b_nom u`` (coupling + gust +
 inertia mismatch), evaluated at each stage.
@@ -36,11 +37,14 @@ numbers are bit-identical to one episode at a time (tests/core/test_lanes.py); a
 (the single env) takes :func:`_advance_one` directly. tanh is :func:`_tanh`, our own
 branch-free arithmetic (libm's is a call, which keeps a loop scalar), in both paths.
 
-Compiled entry points: :func:`advance_range` (lanes and one at a time, traces; the public
-functions :func:`advance`, :func:`advance_serial`, :func:`run_traced` call it from Python,
-``advance`` on a thread pool) and :func:`advance_sequential` (one at a time, the env's step).
-Numba re-optimizes every compiled entry point with all it calls, so the lanes are reached
-through one entry point only.
+Entry points, each taking a :data:`Batch` first: :func:`advance` (on a thread pool),
+:func:`advance_serial`, :func:`run_traced` and :func:`advance_sequential` (one at a time, the
+baseline of the lanes). They call two compiled functions, :func:`advance_range` (lanes and one
+at a time, traces) and :func:`sequential_range` (one at a time, also the env's step), which
+take the batch as a plain tuple in :data:`Batch`'s order: numba types a tuple of arrays in
+its C dispatcher, a namedtuple through Python (about 0.8 us more a call). Numba re-optimizes
+every compiled entry point with all it calls, so the lanes are reached through one entry
+point only.
 """
 from __future__ import annotations
 
@@ -56,6 +60,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from ._jitcache import CACHE
 from .gusts import GUST_DENSE, GUST_HOLD, HOLD_EPS
 
 NX = 15
@@ -103,9 +108,10 @@ INTEG_RK4, INTEG_EULER = 0, 1
 MODE_CONTINUOUS, MODE_SAMPLED, MODE_TORQUE, MODE_RESIDUAL = 0, 1, 2, 3
 SIG_TANH, SIG_SIGN = 0, 1
 
-_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+_JIT = dict(cache=CACHE, fastmath=False, error_model="numpy", nogil=True)
 
-#: The arrays of a batch as the kernel passes them around (the layouts above).
+#: The arrays of a batch as the kernel passes them around (the layouts above): the episodes'
+#: own rows, then what they share.
 Batch = namedtuple("Batch", ("x", "uh", "acc", "k", "status", "gains", "gidx", "ref", "gust",
                              "cfg", "icfg"))
 
@@ -1021,9 +1027,10 @@ def _group(status, k, b, b1, rows):
 
 
 @njit(**_JIT)
-def advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, b0, b1, rec):
-    """Episodes b0 .. b1 - 1 by up to nsteps steps each; the compiled entry point of
-    :func:`advance`, :func:`advance_serial` and :func:`run_traced`.
+def advance_range(arrays, nsteps, b0, b1, rec):
+    """Episodes b0 .. b1 - 1 of the batch ``arrays`` (a :data:`Batch` as a plain tuple) by up
+    to nsteps steps each; the compiled entry point of :func:`advance`, :func:`advance_serial`
+    and :func:`run_traced`.
 
     Consecutive RUNNING episodes at the same step go in groups of LANES_MIN .. LANES lanes
     (:func:`_advance_lanes`); fewer, and whatever a group hands back (its last LANES_MIN - 1
@@ -1031,7 +1038,8 @@ def advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, ic
     :func:`_advance_one`. The results do not depend on the grouping. ``rec``: a (N + 1, NREC)
     buffer to record episode b0's trace into (b1 = b0 + 1), or (0, NREC) for none.
     """
-    bt = Batch(x, uh, acc, k, status, gains, gidx, ref, gust, cfg, icfg)
+    bt = Batch(*arrays)
+    status, k, icfg = bt.status, bt.k, bt.icfg
     recording = rec.shape[0] > 0
     work = _work()
     rows = np.empty(LANES, dtype=np.int64)
@@ -1053,16 +1061,16 @@ def advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, ic
 
 
 @njit(**_JIT)
-def advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
-    """:func:`advance_serial` without lanes: one episode after another through
-    :func:`_advance_one` (the single env's path, and the baseline the tests and
-    ``quadatt bench`` hold the lanes against)."""
-    bt = Batch(x, uh, acc, k, status, gains, gidx, ref, gust, cfg, icfg)
+def sequential_range(arrays, nsteps):
+    """Every episode of the batch ``arrays`` (a :data:`Batch` as a plain tuple) by up to
+    nsteps steps, one after another through :func:`_advance_one`: the compiled entry point of
+    :func:`advance_sequential` and of the single env's step."""
+    bt = Batch(*arrays)
     rec = np.zeros((0, NREC))
     recording = rec.shape[0] > 0  # False, but not a literal (numba would compile a version)
     work = _work()
-    for b in range(x.shape[0]):
-        if status[b] == RUNNING:
+    for b in range(bt.x.shape[0]):
+        if bt.status[b] == RUNNING:
             _advance_one(bt, b, nsteps, rec, recording, work)
 
 
@@ -1081,10 +1089,9 @@ def _pool(nworkers: int) -> ThreadPoolExecutor:
     return pool
 
 
-def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nchunks,
-            nthreads):
-    """Advance a batch of episodes by nsteps steps each, in ``nchunks`` chunks over
-    ``nthreads`` threads.
+def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
+    """Advance the episodes of the batch ``bt`` by nsteps steps each, in ``nchunks`` chunks
+    over ``nthreads`` threads.
 
     Each chunk is one :func:`advance_range` call (compiled ``nogil``). The calling thread and
     ``nthreads - 1`` pool threads take the chunks one at a time from a shared counter, so a
@@ -1092,14 +1099,14 @@ def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nc
     on the schedule. (Python threads rather than ``numba.prange``: a parallel numba entry
     point would compile the whole kernel once more.)
     """
-    nb = x.shape[0]
+    arrays = tuple(bt)
+    nb = bt.x.shape[0]
     cuts = [(ch * nb) // nchunks for ch in range(nchunks + 1)]
     chunks = iter(range(nchunks))  # next() on it is atomic under the GIL
 
     def work():
         for ch in chunks:
-            advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg,
-                          cuts[ch], cuts[ch + 1], _NO_REC)
+            advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], _NO_REC)
 
     helpers = min(nthreads, nchunks) - 1
     futures = [_pool(helpers).submit(work) for _ in range(helpers)] if helpers > 0 else []
@@ -1108,16 +1115,20 @@ def advance(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, nc
         f.result()
 
 
-def advance_serial(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg):
+def advance_serial(bt: Batch, nsteps: int) -> None:
     """Same as :func:`advance` on the calling thread."""
-    advance_range(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg, 0,
-                  x.shape[0], _NO_REC)
+    advance_range(tuple(bt), nsteps, 0, bt.x.shape[0], _NO_REC)
 
 
-def run_traced(x, uh, acc, k, status, gains, ref, gust, gidx, cfg, icfg, rec):
-    """Run one episode (row 0) to the end, recording the trace at every grid point into rec."""
-    advance_range(x, uh, acc, k, status, gains, int(icfg[I_N]), ref, gust, gidx, cfg, icfg, 0, 1,
-                  rec)
+def advance_sequential(bt: Batch, nsteps: int) -> None:
+    """:func:`advance_serial` without lanes: one episode after another (the single env's path,
+    and the baseline the tests and ``quadatt bench`` hold the lanes against)."""
+    sequential_range(tuple(bt), nsteps)
+
+
+def run_traced(bt: Batch, rec) -> None:
+    """Run episode 0 of ``bt`` to the end, recording the trace at every grid point into rec."""
+    advance_range(tuple(bt), int(bt.icfg[I_N]), 0, 1, rec)
 
 
 @njit(**_JIT)
@@ -1138,7 +1149,7 @@ def sample_gust(nodes, gi, kind, step, dt, n):
 # A batch run (Task.evaluate, Task.simulate, the leaderboard's cells) reaches only
 # :func:`advance_range`; numba compiles it with its non-inlined callees (_work, _lane_law,
 # _lane_deriv, _advance_one), each cached on its own. The single env's path
-# (:func:`advance_sequential`) is compiled only when an env steps.
+# (:func:`sequential_range`) is compiled only when an env steps.
 def _empty_batch() -> Batch:
     """One finished episode in the layouts of the module docstring, with the dtypes, ranks and
     contiguity every caller passes (nothing runs on it: its status is DONE)."""
@@ -1193,8 +1204,7 @@ def compile_batch_path(before_typing=None) -> None:
     listening = (event.install_listener("numba:run_pass", _Hook())
                  if before_typing is not None else contextlib.nullcontext())
     with listening:
-        advance_serial(bt.x, bt.uh, bt.acc, bt.k, bt.status, bt.gains, 0, bt.ref, bt.gust,
-                       bt.gidx, bt.cfg, bt.icfg)
+        advance_serial(bt, 0)
 
 
 def compile_one_episode() -> None:

@@ -193,6 +193,12 @@ class BatchState:
         """ITSE accrued so far, (B, 3)."""
         return self.acc[:, [K.NA * c + K.A_ITSE for c in range(3)]]
 
+    def batch(self, ref: np.ndarray, cfg: np.ndarray, icfg: np.ndarray) -> K.Batch:
+        """These episodes with the reference and configuration they run under, as the
+        :data:`kernel.Batch` every kernel entry point takes (views, no copies)."""
+        return K.Batch(self.x, self.uh, self.acc, self.k, self.status, self.gains, self.gidx,
+                       ref, self.gust, cfg, icfg)
+
 
 @dataclass
 class EpisodeResult:
@@ -358,12 +364,11 @@ class Simulator:
         nthreads = numba.get_num_threads()
         if parallel is None:
             parallel = b > 1 and nthreads > 1
+        bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
-            K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
-                      st.gust, st.gidx, self.cfg, icfg, n_chunks(b, nthreads), nthreads)
+            K.advance(bt, nsteps, n_chunks(b, nthreads), nthreads)
         else:
-            K.advance_serial(st.x, st.uh, st.acc, st.k, st.status, st.gains, nsteps, self.ref,
-                             st.gust, st.gidx, self.cfg, icfg)
+            K.advance_serial(bt, nsteps)
 
     # --- whole episodes ----------------------------------------------------------------------
     def run_batch(self, gains, seeds, parallel: bool | None = None) -> BatchState:
@@ -376,8 +381,7 @@ class Simulator:
         st = self.reset_batch(gains, [seed])
         n = self.config.n_steps
         rec = np.full((n + 1, K.NREC), np.nan)
-        K.run_traced(st.x, st.uh, st.acc, st.k, st.status, st.gains, self.ref, st.gust, st.gidx,
-                     self.cfg, self.icfg, rec)
+        K.run_traced(st.batch(self.ref, self.cfg, self.icfg), rec)
         kk = int(st.k[0])
         diverged = bool(st.status[0] == K.DIVERGED)
         lost = bool(st.status[0] == K.LOST)

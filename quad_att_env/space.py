@@ -10,9 +10,8 @@ vector is the same float whichever path produced it:
 with ``u`` clipped to [0, 1] first and the value clipped to [lower, upper] after (rounding can
 step one ulp outside). ``to_unit`` / ``to_symmetric`` are the inverses (not clipped).
 
-The map is the optimizers' :mod:`optimizers.box` (a leaf module: numpy and numba, no registry,
-no optimizer), so ``optimizers.Box`` and this space round identically; importing it is the one
-place the core touches the ``optimizers`` package.
+The map is the core's own, :mod:`quad_att_env.boxmap` (``optimizers.Box`` keeps an identical
+copy; a test holds the two to the same floats).
 """
 from __future__ import annotations
 
@@ -20,8 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optimizers.box import unit_to_value, units_to_values, value_to_unit
-
+from .boxmap import unit_to_value, units_to_values, value_to_unit
 from .params import GainLayout
 
 __all__ = ["Space", "unit_to_value"]

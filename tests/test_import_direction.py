@@ -3,9 +3,8 @@
 ``quad_att_env`` (the model, kernel, tasks and envs) imports neither ``optimizers`` nor
 ``experiments``; ``optimizers`` imports neither ``quad_att_env`` nor ``experiments``. Checked
 statically (every import statement of every module) and at run time (what importing the
-package and making the env actually loads). One exception, :data:`ALLOWED`: the core's
-``space.py`` uses the optimizers' leaf module ``optimizers.box`` (the one unit-cube map), which
-loads no registry and no optimizer.
+package and making the env actually loads). No exceptions: the core owns its unit-cube map
+(``quad_att_env.boxmap``; tests/test_box_maps.py holds it to ``optimizers.box``'s).
 """
 from __future__ import annotations
 
@@ -19,7 +18,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FORBIDDEN = {"quad_att_env": {"optimizers", "experiments"},
              "optimizers": {"quad_att_env", "experiments"}}
-ALLOWED = {("quad_att_env/space.py", "optimizers.box")}
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _imports(path: pathlib.Path):
@@ -47,18 +46,35 @@ def test_the_static_check_sees_a_wrong_import(tmp_path):
         "optimizers.base"]
 
 
-def test_importing_the_core_and_making_the_env_loads_neither():
-    code = ("import sys, gymnasium as gym, numpy as np, quad_att_env\n"
-            "t = quad_att_env.make_task('paper-step', horizon=0.1)\n"
-            "t.evaluate(t.paper_gains())\n"
-            "env = gym.make('QuadAttitude-v0', horizon=0.1); env.reset(seed=0)\n"
-            "env.step(env.action_space.sample())\n"
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-            "('optimizers', 'experiments')))\n")
+def _loaded_after(code: str) -> list[str]:
+    """The ``optimizers`` and ``experiments`` modules a fresh interpreter holds after ``code``
+    (run from the repository root, so that this checkout's packages are the ones imported)."""
+    code += ("\nimport sys\nprint(sorted(m for m in sys.modules if m.split('.')[0] in "
+             "('optimizers', 'experiments')))\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                       timeout=300)
+                       timeout=600)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "['optimizers', 'optimizers.box']"   # the map only
+    return eval(r.stdout.strip().splitlines()[-1])
+
+
+def test_importing_the_core_and_making_the_env_loads_neither():
+    assert _loaded_after("import gymnasium, quad_att_env\n"
+                         "gymnasium.make('QuadAttitude-v0')") == []
+
+
+def test_running_the_core_loads_neither():
+    """A task evaluated, the env stepped in gains mode (the compiled action map) and the
+    space's maps used: still nothing of the optimizers or experiments."""
+    assert _loaded_after("import gymnasium as gym, quad_att_env\n"
+                         "t = quad_att_env.make_task('paper-step', horizon=0.1)\n"
+                         "t.evaluate(t.paper_gains())\n"
+                         "t.space.to_unit(t.space.from_unit([[0.5] * t.space.dim]))\n"
+                         "env = gym.make('QuadAttitude-v0', horizon=0.1); env.reset(seed=0)\n"
+                         "env.step(env.action_space.sample())") == []
+
+
+def test_the_runtime_check_sees_a_loaded_optimizer():
+    assert _loaded_after("import optimizers.box") == ["optimizers", "optimizers.box"]
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Compiled step helpers of the envs: action writing, observation, one packed single-env step.
 
 No dynamics here (the residual observation's base torque is the kernel's own ``_law``):
-:func:`step_single` calls the kernel's ``advance_sequential`` (the same
+:func:`step_single` calls the kernel's ``sequential_range`` (the same
 compiled ``_advance_one`` as ``task.evaluate``, without the lanes a single episode never uses,
 which keeps their compile time out of the env's) and everything else is read off the kernel's
 state and accumulators through the named offsets of :mod:`quad_att_env.kernel` and
@@ -13,7 +13,8 @@ import numpy as np
 from numba import njit
 
 from .. import kernel as K
-from ..space import unit_to_value
+from .._jitcache import CACHE
+from ..boxmap import unit_to_value
 from .layout import (
     AM_LOG,
     AM_LOWER,
@@ -45,7 +46,7 @@ from .layout import (
 STEP_RUNNING, STEP_HORIZON, STEP_DIVERGED, STEP_NOT_RUNNING = -1, -2, -3, -4
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=CACHE, nogil=True)
 def write_actions(a, rows, torque_mode, amap, gains, uh):
     """Check actions (B', d) against [-1, 1] and write them into the kernel state of ``rows``.
 
@@ -74,7 +75,7 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
     return -1
 
 
-@njit(inline="always", cache=True, nogil=True)
+@njit(inline="always", cache=CACHE, nogil=True)
 def exact_step_reward(paid, total):
     """The reward that moves a return of ``-paid`` to exactly ``-total`` in float64.
 
@@ -94,7 +95,7 @@ def exact_step_reward(paid, total):
     return r
 
 
-@njit(inline="always", cache=True, nogil=True)
+@njit(inline="always", cache=CACHE, nogil=True)
 def _clip_obs(v, lo, hi):
     """NaN (only on a diverged step) is reported as 0; else clipped to [lo, hi]."""
     if v != v:
@@ -106,20 +107,21 @@ def _clip_obs(v, lo, hi):
     return v
 
 
-@njit(cache=True, nogil=True)
-def observe_base_torque(x, k, rows, gains, r0, cfg, icfg, lohi, obs):
+@njit(cache=CACHE, nogil=True)
+def observe_base_torque(bt, rows, r0, lohi, obs):
     """Residual mode: the base law's torque per channel over the limit, into ``OBS_UBASE + c``.
 
     The kernel's own law (:func:`kernel._law`, eq. 25-29 for NFTSMC) at the step start t_k, from
     the observer state, the reference (r, r_dot, r_ddot) and the row's base gains: the torque the
     base controller asks for at the instant the residual action is applied.
     """
-    P = K._consts(cfg)
+    x, k, icfg = bt.x, bt.k, bt.icfg
+    P = K._consts(bt.cfg)
     ctrl, sig, fast = icfg[K.I_CTRL], icfg[K.I_SIG], icfg[K.I_FAST] == 1
     for i in range(rows.shape[0]):
         b = rows[i]
         kb = k[b]
-        G = K._gains(gains[b], P[K.P_GAMMA])
+        G = K._gains(bt.gains[b], P[K.P_GAMMA])
         for c in range(3):
             g = K.NG * c
             z = K.X_Z + 3 * c
@@ -131,15 +133,19 @@ def observe_base_torque(x, k, rows, gains, r0, cfg, icfg, lohi, obs):
             obs[b, o] = _clip_obs(u / P[K.P_LIM + c], lohi[0, o], lohi[1, o])
 
 
-@njit(cache=True, nogil=True)
-def observe(x, acc, k, status, rows, r0, lohi, par, obs, out, gains, cfg, icfg):
-    """Observations (float32) of ``rows`` and their ``out`` entries (layout ``O_*``).
+@njit(cache=CACHE, nogil=True)
+def observe(arrays, rows, r0, lohi, par, obs, out):
+    """Observations (float32) of ``rows`` of the batch ``arrays`` (a ``kernel.Batch`` as a
+    plain tuple, as the kernel's entry points take it) and their ``out`` entries (layout
+    ``O_*``).
 
     The reward is the decrease of the running weighted ITSE since the last call
     (:func:`exact_step_reward`); on a failure it makes the return exactly minus the task's cost
     of the run (:func:`metrics.cost`): 'bounded' rule, LOST: ITSE + tail_w (T^2 - t_loss^2),
     DIVERGED: tail_w T^2; 'rank' rule: ``PENALTY (2 - t_div / T)``.
     """
+    bt = K.Batch(*arrays)
+    x, acc, k, status = bt.x, bt.acc, bt.k, bt.status
     inv_n = par[PAR_INV_N]
     penalty = par[PAR_PENALTY]
     horizon = par[PAR_HORIZON]
@@ -174,24 +180,26 @@ def observe(x, acc, k, status, rows, r0, lohi, par, obs, out, gains, cfg, icfg):
                 cnow = tail_w * horizon * horizon
         out[b, O_REWARD] = exact_step_reward(out[b, O_COST], cnow)
         out[b, O_COST] = cnow
-    if icfg[K.I_MODE] == K.MODE_RESIDUAL:
-        observe_base_torque(x, k, rows, gains, r0, cfg, icfg, lohi, obs)
+    if bt.icfg[K.I_MODE] == K.MODE_RESIDUAL:
+        observe_base_torque(bt, rows, r0, lohi, obs)
 
 
-@njit(cache=True, nogil=True)
-def step_single(a, rows, torque_mode, amap, x, uh, acc, k, status, gains, nsteps, ref, gust,
-                gidx, cfg, icfg, r0, lohi, par, obs, out):
-    """One env step of row 0 in one call: actions, the task's kernel, observation.
+@njit(cache=CACHE, nogil=True)
+def step_single(a, rows, torque_mode, amap, arrays, nsteps, r0, lohi, par, obs, out):
+    """One env step of row 0 of the batch ``arrays`` (a ``kernel.Batch`` as a plain tuple) in
+    one call: actions, the task's kernel, observation.
 
     Returns a ``STEP_*`` code, or the index of the first invalid action value (nothing done).
     """
+    bt = K.Batch(*arrays)
+    status = bt.status
     if status[0] != K.RUNNING:
         return STEP_NOT_RUNNING
-    bad = write_actions(a, rows, torque_mode, amap, gains, uh)
+    bad = write_actions(a, rows, torque_mode, amap, bt.gains, bt.uh)
     if bad >= 0:
         return bad
-    K.advance_sequential(x, uh, acc, k, status, gains, nsteps, ref, gust, gidx, cfg, icfg)
-    observe(x, acc, k, status, rows, r0, lohi, par, obs, out, gains, cfg, icfg)
+    K.sequential_range(arrays, nsteps)
+    observe(arrays, rows, r0, lohi, par, obs, out)
     if status[0] == K.RUNNING:
         return STEP_RUNNING
     return STEP_HORIZON if status[0] == K.DONE else STEP_DIVERGED
@@ -210,13 +218,13 @@ M_TORQUE, M_HOLD, M_AMAP_W, M_NREF, M_OBS_DIM = range(5)
 NMETA = 5
 
 
-@njit(inline="always", cache=True, nogil=True)
+@njit(inline="always", cache=CACHE, nogil=True)
 def _part(buf, meta, i):
     """Flat view of part ``i`` of ``buf`` (offsets and sizes in ``meta``)."""
     return buf[meta[2 * i]: meta[2 * i] + meta[2 * i + 1]]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=CACHE, nogil=True)
 def step_packed(a, F, I, ref, gust, obs):
     """:func:`step_single` on the views of :func:`pack`'s arrays (``a`` is (1, d))."""
     o = I[:I_META]
@@ -237,8 +245,9 @@ def step_packed(a, F, I, ref, gust, obs):
     status = _part(I, o, IP_STATUS)
     gidx = _part(I, o, IP_GIDX)
     icfg = _part(I, o, IP_ICFG)
-    return step_single(a, rows, m[M_TORQUE] == 1, amap, x, uh, acc, k, status, gains,
-                       m[M_HOLD], ref, gust, gidx, cfg, icfg, r0, lohi, par, obs, out)
+    arrays = (x, uh, acc, k, status, gains, gidx, ref, gust, cfg, icfg)  # kernel.Batch order
+    return step_single(a, rows, m[M_TORQUE] == 1, amap, arrays, m[M_HOLD], r0, lohi, par, obs,
+                       out)
 
 
 def pack(s):

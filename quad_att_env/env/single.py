@@ -28,33 +28,21 @@ class QuadAttitudeEnv(gym.Env):
     ## Description
 
     Attitude control of the X450 quadrotor of Ding & Li (2020) under crosswind gusts: the
-    nonlinear rigid-body rotation of eq. (2), the gust torques of eq. (3)-(7), a linear extended
-    state observer (LESO, eq. 12-15) per channel and, in ``gains`` mode, the NFTSMC law of
-    eq. (25)-(29). The env drives the task's compiled kernel (RK4 at ``dt`` = 1 ms by default);
-    one env step is one control period (10 ms by default) of that kernel. The problem is the
-    task's: ``paper-step`` (Case 1, steps of [1, -1, 0.5] rad, cost = ITSE of all three
-    channels) or ``paper-cosine`` (Case 3, eq. (52) on roll, gust x10, cost = roll ITSE).
-
-    Three action modes:
-
-    * ``gains`` (default): the agent outputs the 12 NFTSMC-LESO gains, normalised to [-1, 1].
-      A constant action is a fixed tuning (its return is minus ``task.evaluate`` of those gains);
-      a state-dependent policy is gain scheduling.
-    * ``torque``: the agent outputs the three body torques, normalised to the torque limits; the
-      LESO still runs (bandwidths ``leso_gains``, default: Table 2's w_o) so its estimates can be
-      observed. The NFTSMC law is not used.
-    * ``residual``: the torque is the continuous NFTSMC-LESO law with fixed ``base_gains``
-      (default: ``quad_att_env.tuned.RESIDUAL_BASE``, CMA-ES-tuned on torque-limited Case 1)
-      plus the agent's correction, a fraction ``residual_scale`` of the torque limits, the sum
-      clamped to the limits (kernel ``MODE_RESIDUAL``). A zero action is the base controller
-      exactly: its return is minus ``task.evaluate(base_gains)`` for the same gust, to the last
-      bit. The question "can a learned policy beat the tuned controller?" asked fairly.
+    rigid-body rotation of eq. (2), the gust torques of eq. (3)-(7), a LESO per channel
+    (eq. 12-15) and, in ``gains`` mode, the NFTSMC law of eq. (25)-(29), run by the task's
+    compiled kernel (RK4 at ``dt`` = 1 ms by default). One env step is one control period
+    (10 ms by default). The problem is the task's: ``paper-step`` (Case 1, cost = ITSE of the
+    three channels) or ``paper-cosine`` (Case 3, cost = roll ITSE). ``action_mode``:
+    ``gains`` (the 12 gains; a constant action is a fixed tuning, its return minus
+    ``task.evaluate`` of those gains), ``torque`` (the body torques; the LESO still runs) or
+    ``residual`` (the continuous law with fixed ``base_gains`` plus a correction; a zero
+    action is the base controller, its return minus ``task.evaluate(base_gains)`` to the last
+    bit). Tuning advice, magnitudes and SB3 recipes: docs/env.md.
 
     ## Action Space
 
-    ``gains``: ``Box(-1, 1, (12,), float32)``, mapped onto the task's documented gain bounds by
-    ``task.space.from_symmetric`` (geometric where the bounds span >= 2 decades) and held for
-    one control period. Per channel c in (phi, theta, psi), indices 4c..4c+3:
+    ``gains``: ``Box(-1, 1, (12,), float32)``, mapped onto the task's gain bounds by
+    ``task.space.from_symmetric`` and held for one control period; channel c = phi, theta, psi:
 
     | Num    | Action      | Bounds (a = -1 .. +1)    | Scale | Unit          |
     |--------|-------------|--------------------------|-------|---------------|
@@ -63,23 +51,14 @@ class QuadAttitudeEnv(gym.Env):
     | 4c + 2 | k1          | 1 .. 2000                | log   | 1/s           |
     | 4c + 3 | k2          | 1 .. 2000                | log   | rad^(1-p)/s   |
 
-    (other controllers set with ``controller=`` use their own layout; see ``task.space``.)
-
-    ``torque``: ``Box(-1, 1, (3,), float32)``; torque_c = a_c * limit_c, held for one control
-    period. The limits are the task's; a task without limits (the default, as printed) gets the
-    assumed limits ``params.PAPER_PARAMS.paper_torque_limit`` (docs/model.md #7),
-    applied as the task's own actuator limits (also to the kernel's clipping).
-
-    ``residual``: ``Box(-1, 1, (3,), float32)``; the held correction is
-    ``a_c * residual_scale * limit_c`` (default scale 0.25), the applied torque
-    ``clamp(u_law,c(t) + a_c * residual_scale * limit_c, +-limit_c)`` at every RK4 stage, the law
-    continuous as in ``task.evaluate``. Limits as in torque mode (assumed when the task
-    has none).
+    (other ``controller=`` layouts: ``task.space``). ``torque``: ``Box(-1, 1, (3,), float32)``,
+    torque_c = a_c limit_c. ``residual``: ``Box(-1, 1, (3,), float32)``, applied torque
+    ``clamp(u_law,c + a_c residual_scale limit_c, +-limit_c)`` at every RK4 stage. The limits
+    are the task's, or ``PAPER_PARAMS.paper_torque_limit`` when it has none (docs/model.md #7).
 
     ## Observation Space
 
-    ``Box(13,) float32`` (``residual``: ``Box(16,)``). Per channel c (roll, pitch, yaw), indices
-    4c..4c+3, then time, then (residual mode only) the base law's torque:
+    ``Box(13,) float32`` (``residual``: ``Box(16,)``); channel c = roll, pitch, yaw:
 
     | Num    | Observation                         | Bound +-    | Bound +-, rank | Unit    |
     |--------|-------------------------------------|-------------|----------------|---------|
@@ -90,71 +69,34 @@ class QuadAttitudeEnv(gym.Env):
     | 12     | normalised time t / T               | [0, 1]      | [0, 1]         | -       |
     | 13 + c | residual only: u_law,c(t_k) / lim_c | 1 + scale   | 1 + scale      | -       |
 
-    E, Edot: the loss-of-control bounds (``error_bound`` = pi/2 rad, ``error_rate_bound`` =
-    500 rad/s): a running episode has |e| <= E, and the step that loses control adds about
-    Edot dt (0.5 rad at dt = 1 ms); the rate observed is the LESO's estimate, given 2x room.
-    r_b = max(1, max abs r of the channel in the task's reference table), rd_b = max abs r_dot;
-    scale = ``residual_scale``. Values are clipped to
-    the bounds (only the step that ends an episode can reach them) and NaN is reported as 0.
-    Time is observed because ITSE weights the error by t: without it the reward is not
-    stationary and the problem is not Markov. The residual policy also sees what the base law
-    asks for at the step start (eq. 25-29 on the LESO state, the kernel's own law), over the
-    limit: within +-1 the law is unsaturated; clipped at +-(1 + residual_scale), beyond which
-    no residual can bring the sum back inside the limit (the saturation margin).
+    E, Edot: ``error_bound`` (pi/2 rad) and ``error_rate_bound`` (500 rad/s); r_b = max(1,
+    max abs r of the channel), rd_b = max abs r_dot; scale = ``residual_scale``. Values are
+    clipped to the bounds, NaN is reported as 0.
 
     ## Rewards
 
-    Minus the task-weighted ITSE accrued over the step, ``-(w . (ITSE(t_k+1) - ITSE(t_k)))``,
-    integrated online by the kernel with RK4's own quadrature. The undiscounted return of an
-    episode is minus its task cost (``-task.evaluate`` for a constant ``gains`` action or a zero
-    ``residual`` action and the same gust seed), failures included (``failure`` rule,
-    :mod:`quad_att_env.metrics`, docs/model.md #26): each reward is nudged by at most a few
-    ulps so that the float64 running sum in step order (``ret += r``) is exactly
-    ``-info["episode_cost"]``. The terminating step's reward is ``-(final cost - cost so far)``:
-
-    * ``failure="bounded"`` (the default): losing control at t adds the ITSE the errors would
-      have accrued at their bounds until T, ``sum_c w_c E_c^2 (T^2 - t^2) / 2``, so the return
-      is ``-(ITSE(t) + sum_c w_c E_c^2 (T^2 - t^2) / 2)``, >= -C_max = -sum_c w_c E_c^2 T^2 / 2
-      (-370.1 on paper-step, -123.4 on paper-cosine), and earlier losses return less. The
-      numerical guard returns -C_max.
-    * ``failure="rank"`` (on request): no loss rule; divergence returns
-      ``-1e9 * (2 - t_div / T)``.
-
-    Magnitudes (bounded rule, 20 seeds, default 10 s): paper-step, Table 2's gains 7e-3
-    unlimited and 4.1 (median) under ``torque_limit="paper"``; torque mode at zero or random
-    torque loses control after ~1.2-1.3 s and returns ~-366; non-terminal step rewards are
-    1e-8 .. 5e-2. paper-cosine: Table 2's gains 2e-3; torque mode loses yaw to the x10 gust
-    within 0.4 s (-123). For learning, scale the reward (e.g.
-    ``gymnasium.wrappers.TransformReward(env, lambda r: r / 370.1)`` puts returns in [-1, 0])
-    and normalise observations (SB3 ``VecNormalize``); SB3 on the native vector env:
-    :mod:`quad_att_env.env.sb3`; worked example: ``python -m experiments.rl_demo``.
-
-    ``info`` of every step: ``t`` [s], ``itse`` (3,) running per-channel ITSE, ``me`` (3,)
-    running max abs e [rad], ``cost`` (running weighted ITSE), ``gust_seed``. The last step's
-    ``info`` adds the episode's full metric set ``metrics`` (per channel: itse, rmse, me,
-    mean_e, mae, robustness, max_abs_u, tv_u; :func:`metrics.from_accumulators`),
-    ``episode_cost`` (the task cost, failure price included), ``diverged`` (numerical guard),
-    ``lost_control`` (loss-of-control rule) and ``t_end``.
+    ``-(w . (ITSE(t_k+1) - ITSE(t_k)))``, the task-weighted ITSE accrued over the step (the
+    kernel's online RK4 quadrature). The float64 sum of the rewards in step order is exactly
+    ``-info["episode_cost"]``, the task's cost with its ``failure`` rule: ``"bounded"``
+    (default) prices a loss of control at t as ``sum_c w_c E_c^2 (T^2 - t^2) / 2`` more ITSE,
+    the numerical guard as ``sum_c w_c E_c^2 T^2 / 2`` (370.1 on paper-step); ``"rank"``
+    returns ``-1e9 (2 - t_div / T)`` on divergence. ``info``: ``t``, ``itse`` (3,), ``me``
+    (3,), ``cost``, ``gust_seed``; the last step adds ``metrics``, ``episode_cost``,
+    ``diverged``, ``lost_control`` and ``t_end``.
 
     ## Starting State
 
-    Zero attitude, rates and observer state at t = 0. The gust realisation is drawn per episode:
-    its seed comes from ``self.np_random`` (``integers(0, 2**31 - 1)``, drawn at every reset),
-    unless ``options={"scenario": i}`` selects ``task.seeds[i]`` of the task's gust bank or
-    ``options={"gust_seed": s}`` gives one. ``reset(seed=...)`` seeds ``self.np_random``: the
-    same seed gives the same episode bit for bit.
+    Zero attitude, rates and observer state at t = 0. The gust seed is drawn from
+    ``self.np_random`` at every reset, unless ``options={"scenario": i}`` (``task.seeds[i]``)
+    or ``options={"gust_seed": s}``; the same ``reset(seed=...)`` gives the same episode.
 
     ## Episode End
 
-    * Termination: loss of control, some channel's |e| beyond E = pi/2 rad or |e_dot|
-      beyond Edot = 500 rad/s (checked at every 1 ms kernel step, zero-weight channels
-      included: beyond pi/2 the attitude model itself no longer holds); or the numerical guard
-      (an angle beyond +-100 rad, a rate beyond +-1e4 rad/s, a non-finite state). With
-      ``failure="rank"``: the guard only. Either with the failure return above.
-    * Truncation: the task horizon T (10 s by default), i.e. ``ceil(T / control_period)``
-      steps (1000 by default). The env truncates itself; the registration sets no fixed
-      ``max_episode_steps``, and ``env.spec.max_episode_steps`` reports this env's own episode
-      length, whatever ``horizon`` and ``control_period`` were given to ``gym.make``.
+    * Termination: loss of control (some channel's |e| > E or |e_dot| > Edot, checked at every
+      kernel step) or the numerical guard (an angle beyond 100 rad, a rate beyond 1e4 rad/s, a
+      non-finite state); with ``failure="rank"`` the guard only.
+    * Truncation: the task horizon T, ``ceil(T / control_period)`` steps (1000 by default),
+      which ``env.spec.max_episode_steps`` reports.
 
     ## Arguments
 
@@ -166,32 +108,18 @@ class QuadAttitudeEnv(gym.Env):
 
     * ``task``: ``"paper-step"``, ``"paper-cosine"`` or a :class:`~quad_att_env.tasks.Task`.
     * ``action_mode``: ``"gains"``, ``"torque"`` or ``"residual"``.
-    * ``control_period``: seconds per env step, a whole multiple of the task's ``dt`` (else
-      ``ValueError``). With a task name it is also the task's ``control_period`` (the hold of
-      ``control="sampled"``).
-    * ``render_mode``: ``None`` or ``"rgb_array"`` (attitude and torque traces, matplotlib Agg).
+    * ``control_period``: seconds per env step, a whole multiple of the task's ``dt``.
+    * ``render_mode``: ``None`` or ``"rgb_array"``.
     * ``leso_gains``: torque mode only, 1 or 3 LESO bandwidths w_o [rad/s].
-    * ``base_gains``: residual mode only, the base law's gain vector (the task's controller
-      layout, within its documented bounds); default ``tuned.residual_base_gains()``
-      (NFTSMC-LESO; other controllers need explicit gains).
-    * ``residual_scale``: residual mode only, in (0, 2]: the fraction of the torque limits an
-      action of +-1 adds (default 0.25). Residual mode needs ``control="continuous"``.
-    * ``**overrides``: task overrides, i.e. any ``SimConfig`` field (``gust``, ``amplitude``,
-      ``torque_limit``, ``reference``, ``horizon``, ``dt``, ``integrator``, ``control``,
-      ``controller``, ``inertia_scale``, ``failure``, ``error_bound``, ``error_rate_bound``,
-      ...) and ``seed``/``seeds``/``weights``. Unknown names raise ``TypeError``.
-      ``failure="bounded"`` is the default; ``failure="rank"`` gives the earlier rule.
+    * ``base_gains``, ``residual_scale`` (in (0, 2], default 0.25): residual mode only.
+    * ``**overrides``: any ``SimConfig`` field and ``seed``/``seeds``/``weights``; unknown
+      names raise ``TypeError``.
 
     ## Version History
 
-    * v0 (quad-att-env 0.2): the one registered version. Loss-of-control termination
-      (|e| > pi/2 rad or |e_dot| > 500 rad/s) and the bounded ITSE failure return; observation
-      bounds follow the loss bounds; ``info["lost_control"]``; ``action_mode="residual"``;
-      returns summed exactly. The rule of the first release (1e9 divergence penalty, no loss
-      rule, observation bounds of the guard) is ``gym.make("QuadAttitude-v0",
-      failure="rank")``, with ``make_task(..., failure="rank")`` as its tuning objective. (The
-      development id ``QuadAttitude-v1`` of the bounded rule is gone: while it was registered,
-      Gymnasium warned at every ``gym.make("QuadAttitude-v0")`` that v0 was out of date.)
+    * v0 (quad-att-env 0.2): the one registered version; loss-of-control termination and the
+      bounded failure return, ``action_mode="residual"``, returns summed exactly. The first
+      release's rule is ``gym.make("QuadAttitude-v0", failure="rank")``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -307,8 +235,8 @@ class QuadAttitudeEnv(gym.Env):
     # --- internals ----------------------------------------------------------------------------
     def _observe(self) -> None:
         s, st = self._s, self._st
-        observe(st.x, st.acc, st.k, st.status, self._rows, s.r0, s.lohi, s.par, self._obs,
-                self._out, st.gains, s.sim.cfg, s.icfg)
+        observe(tuple(st.batch(s.sim.ref, s.sim.cfg, s.icfg)), self._rows, s.r0, s.lohi, s.par,
+                self._obs, self._out)
 
     def _record(self) -> np.ndarray:
         st, s = self._st, self._s

@@ -64,22 +64,9 @@ class QuadAttitudeVectorEnv(VectorEnv):
                  residual_scale: float | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
                  parallel: bool | None = None, **overrides):
-        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
-                or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if render_mode is not None:
-            raise ValueError(f"QuadAttitudeVectorEnv does not render; render_mode must be None, "
-                             f"got {render_mode!r}")
-        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
-        allowed = [m.value for m in modes]
-        if not (isinstance(autoreset_mode, AutoresetMode) or autoreset_mode in allowed) or \
-                AutoresetMode(autoreset_mode) not in modes:
-            raise ValueError(f"autoreset_mode must be one of {allowed} (or AutoresetMode."
-                             f"NEXT_STEP / SAME_STEP), got {autoreset_mode!r}")
-        if not (parallel is None or isinstance(parallel, bool)):
-            raise ValueError(f"parallel must be None, True or False, got {parallel!r}")
+        self.autoreset_mode = _check_vector_args(num_envs, render_mode, autoreset_mode,
+                                                 parallel)
         self.parallel = parallel
-        self.autoreset_mode = AutoresetMode(autoreset_mode)
         self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self._s = s = EnvSetup(task, action_mode, control_period, leso_gains, overrides,
@@ -100,15 +87,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self.single_observation_space = s.observation_space
         self.action_space = batch_space(s.action_space, n)
         self.observation_space = batch_space(s.observation_space, n)
-        sim = s.sim
-        self._st = BatchState(
-            x=np.zeros((n, K.NX)), uh=np.zeros((n, 3)), acc=np.zeros((n, K.NACC)),
-            k=np.zeros(n, dtype=np.int64), status=np.full(n, K.DONE, dtype=np.int64),
-            gains=np.repeat(s.g0_kernel[None], n, axis=0), gidx=np.arange(n, dtype=np.int64),
-            gust=np.zeros((n,) + sim.gust_for(0).shape))
-        if not sim.gust_seeded:  # one realization for every seed (sine, none): one shared row
-            self._st.gust = sim.gust_for(0)[None]
-            self._st.gidx[:] = 0
+        self._st = _batch_state(s, n)
         self._obs = np.zeros((n, s.obs_dim), dtype=np.float32)
         self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
         self._steps = np.zeros(n, dtype=np.int64)
@@ -116,7 +95,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._gust_seeds = np.zeros(n, dtype=np.int64)
         self._rngs: list[np.random.Generator] | None = None
         self._all = np.arange(n, dtype=np.int64)
-        self._sim = sim
+        self._sim = s.sim
         self._started = False
 
     # --- gymnasium API ------------------------------------------------------------------------
@@ -197,8 +176,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
             if run is not None:  # ended envs must not move (they are reset after this)
                 st.status[~run] = K.DONE
             self._sim.run(st, s.hold, s.icfg, self.parallel)
-            observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs,
-                    self._out, st.gains, self._sim.cfg, s.icfg)
+            observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0,
+                    s.lohi, s.par, self._obs, self._out)
         self._steps[rows] += 1
 
     def _step_infos(self, resetting: np.ndarray) -> dict[str, Any]:
@@ -285,5 +264,38 @@ class QuadAttitudeVectorEnv(VectorEnv):
         st.gains[rows] = s.g0_kernel
         self._out[rows] = 0.0
         self._steps[rows] = 0
-        observe(st.x, st.acc, st.k, st.status, rows, s.r0, s.lohi, s.par, self._obs, self._out,
-                st.gains, self._sim.cfg, s.icfg)
+        observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0, s.lohi,
+                s.par, self._obs, self._out)
+
+
+def _check_vector_args(num_envs, render_mode, autoreset_mode, parallel) -> AutoresetMode:
+    """ValueError for a bad argument of :class:`QuadAttitudeVectorEnv`; the autoreset mode."""
+    if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
+            or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if render_mode is not None:
+        raise ValueError(f"QuadAttitudeVectorEnv does not render; render_mode must be None, "
+                         f"got {render_mode!r}")
+    modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    allowed = [m.value for m in modes]
+    if not (isinstance(autoreset_mode, AutoresetMode) or autoreset_mode in allowed) or \
+            AutoresetMode(autoreset_mode) not in modes:
+        raise ValueError(f"autoreset_mode must be one of {allowed} (or AutoresetMode."
+                         f"NEXT_STEP / SAME_STEP), got {autoreset_mode!r}")
+    if not (parallel is None or isinstance(parallel, bool)):
+        raise ValueError(f"parallel must be None, True or False, got {parallel!r}")
+    return AutoresetMode(autoreset_mode)
+
+
+def _batch_state(s: EnvSetup, n: int) -> BatchState:
+    """The kernel state of n envs before their first reset (all DONE)."""
+    sim = s.sim
+    st = BatchState(
+        x=np.zeros((n, K.NX)), uh=np.zeros((n, 3)), acc=np.zeros((n, K.NACC)),
+        k=np.zeros(n, dtype=np.int64), status=np.full(n, K.DONE, dtype=np.int64),
+        gains=np.repeat(s.g0_kernel[None], n, axis=0), gidx=np.arange(n, dtype=np.int64),
+        gust=np.zeros((n,) + sim.gust_for(0).shape))
+    if not sim.gust_seeded:  # one realization for every seed (sine, none): one shared row
+        st.gust = sim.gust_for(0)[None]
+        st.gidx[:] = 0
+    return st

@@ -52,8 +52,7 @@ def _run(sim, gains, seeds, fn, chunks=(None,), icfg=None, torque=None):
     icfg = sim.icfg if icfg is None else icfg
     for n in chunks:
         n = sim.config.n_steps if n is None else n
-        fn(st.x, st.uh, st.acc, st.k, st.status, st.gains, n, sim.ref, st.gust, st.gidx,
-           sim.cfg, icfg)
+        fn(st.batch(sim.ref, sim.cfg, icfg), n)
     return st
 
 
@@ -121,8 +120,7 @@ def test_parallel_chunks_equal_serial():
     one = _run(sim, gains, seeds, K.advance_sequential)
     for nchunks, nthreads in ((1, 2), (3, 2), (8, 2), (8, 3), (5, 1)):
         st = sim.reset_batch(gains, seeds)
-        K.advance(st.x, st.uh, st.acc, st.k, st.status, st.gains, sim.config.n_steps, sim.ref,
-                  st.gust, st.gidx, sim.cfg, sim.icfg, nchunks, nthreads)
+        K.advance(st.batch(sim.ref, sim.cfg, sim.icfg), sim.config.n_steps, nchunks, nthreads)
         _assert_same(st, one)
 
 
@@ -137,8 +135,7 @@ def test_traced_run_is_the_batch_run():
     for b in [0, 1, 2, *ended]:
         st = sim.reset_batch(gains[b:b + 1], [b])
         rec = np.full((sim.config.n_steps + 1, K.NREC), np.nan)
-        K.run_traced(st.x, st.uh, st.acc, st.k, st.status, st.gains, sim.ref, st.gust, st.gidx,
-                     sim.cfg, sim.icfg, rec)
+        K.run_traced(st.batch(sim.ref, sim.cfg, sim.icfg), rec)
         for f in FIELDS:
             np.testing.assert_array_equal(getattr(st, f)[0], getattr(one, f)[b], err_msg=f)
         kb = int(st.k[0])
