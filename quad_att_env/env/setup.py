@@ -53,20 +53,10 @@ class EnvSetup:
 
     def __init__(self, task, action_mode, control_period, leso_gains, overrides,
                  base_gains=None, residual_scale=None):
-        if action_mode not in ACTION_MODES:
-            raise ValueError(f"unknown action_mode {action_mode!r}; "
-                             f"allowed: {list(ACTION_MODES)}")
-        if not (isinstance(control_period, (int, float)) and not isinstance(control_period, bool)
-                and math.isfinite(control_period) and control_period > 0):
-            raise ValueError(f"control_period must be a finite number > 0 s, "
-                             f"got {control_period!r}")
+        check_mode_and_period(action_mode, control_period)
         self.residual_scale = check_residual_args(action_mode, base_gains, residual_scale)
-        task = resolve_task(task, overrides, action_mode, control_period)
+        task, hold = resolve_hold(task, overrides, action_mode, control_period)
         cfg = task.config
-        hold = round(control_period / cfg.dt)
-        if hold < 1 or abs(hold * cfg.dt - control_period) > 1e-9 * control_period:
-            raise ValueError(f"control_period = {control_period!r} s must be a whole multiple of "
-                             f"the task step dt = {cfg.dt!r} s")
         self.task = task
         self.sim = sim = task.simulator
         self.action_mode = action_mode
@@ -80,25 +70,36 @@ class EnvSetup:
         self.layout = sim.layout
         self.space = task.space
         self.pc = sim.layout.per_channel
-
         # the kernel's gains before the first action (torque mode: the LESO bandwidths; residual
         # mode: the base law's gains, held for the whole episode)
         self.g0 = self._initial_gains(task, leso_gains, base_gains)
         self.g0_kernel = self.layout.to_kernel(self.g0[None, :])[0]
-
         self.torque_limit = cfg.torque_limits()
-        if action_mode == "gains":
+        self._actions()
+        self.failure = cfg.failure
+        self.error_bound = np.broadcast_to(np.asarray(cfg.error_bound, dtype=float), (3,))
+        self.par = self._task_constants()
+        self.r0 = self._control_instants(sim.ref)
+        self.obs_names = RESIDUAL_OBS_NAMES if self.residual else OBS_NAMES
+        self.obs_dim = len(self.obs_names)
+        self._observation_space(cfg, sim.ref)
+
+    def _actions(self) -> None:
+        """The action space, the kernel flags its actions run under and the action map
+        ``amap`` (rows ``AM_*``) the compiled writer reads."""
+        sim = self.sim
+        if self.action_mode == "gains":
             self.action_space = spaces.Box(-1.0, 1.0, (self.space.dim,), dtype=np.float32)
             self.icfg = sim.icfg
         else:
             self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
             # residual: the continuous law plus the held torque uh, clamped (kernel.MODE_RESIDUAL)
-            self.icfg = sim.icfg_torque if action_mode == "torque" else sim.icfg_residual
+            self.icfg = sim.icfg_torque if self.action_mode == "torque" else sim.icfg_residual
             assert np.all(np.isfinite(self.torque_limit))
         self.adim = self.action_space.shape[0]
         self.ashape = (self.adim,)
-        self.residual = action_mode == "residual"
-        self.torque_mode = action_mode != "gains"  # the action is a held torque uh
+        self.residual = self.action_mode == "residual"
+        self.torque_mode = self.action_mode != "gains"  # the action is a held torque uh
         amap = np.zeros((NAMAP, max(self.adim, self.space.dim)))
         amap[AM_LOWER, : self.space.dim] = self.space.lower
         amap[AM_UPPER, : self.space.dim] = self.space.upper
@@ -107,26 +108,25 @@ class EnvSetup:
             amap[AM_TORQUE, :3] = self.torque_limit * (self.residual_scale if self.residual
                                                        else 1.0)
         self.amap = amap
+
+    def _task_constants(self) -> np.ndarray:
+        """The task's scalars the compiled observation reads (offsets ``PAR_*``)."""
         par = np.empty(NPAR)
         par[PAR_INV_N] = 1.0 / self.n
         par[PAR_PENALTY] = self.penalty
         par[PAR_HORIZON] = self.horizon
         par[PAR_W: PAR_W + 3] = self.weights
-        self.failure = cfg.failure
-        self.error_bound = np.broadcast_to(np.asarray(cfg.error_bound, dtype=float), (3,))
-        par[PAR_BOUNDED] = float(cfg.failure == "bounded")
+        par[PAR_BOUNDED] = float(self.failure == "bounded")
         par[PAR_TAIL_W] = M.tail_weight(self.weights, self.error_bound)
-        self.par = par
+        return par
 
-        # reference at every control instant: step start (right limit), t_N as the left limit
-        ref = sim.ref
+    def _control_instants(self, ref: np.ndarray) -> np.ndarray:
+        """The reference at every control instant: step start (right limit), t_N as the left
+        limit."""
         r0 = np.empty((self.n + 1, 3, NR0))
         r0[: self.n] = ref[:, 0, :, :NR0]  # (r, r_dot, r_ddot) = R0_R, R0_RD, R0_RDD
         r0[self.n] = ref[self.n - 1, 2, :, :NR0]
-        self.r0 = r0
-        self.obs_names = RESIDUAL_OBS_NAMES if self.residual else OBS_NAMES
-        self.obs_dim = len(self.obs_names)
-        self._observation_space(cfg, ref)
+        return r0
 
     def _initial_gains(self, task, leso_gains, base_gains) -> np.ndarray:
         if self.action_mode == "residual":
@@ -251,6 +251,26 @@ def check_residual_args(action_mode: str, base_gains, residual_scale) -> float:
                          f"fraction of the torque limits an action of 1 adds), got "
                          f"{residual_scale!r}")
     return float(residual_scale)
+
+
+def check_mode_and_period(action_mode, control_period) -> None:
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"unknown action_mode {action_mode!r}; allowed: {list(ACTION_MODES)}")
+    if not (isinstance(control_period, (int, float)) and not isinstance(control_period, bool)
+            and math.isfinite(control_period) and control_period > 0):
+        raise ValueError(f"control_period must be a finite number > 0 s, "
+                         f"got {control_period!r}")
+
+
+def resolve_hold(task, overrides: dict, action_mode: str, control_period) -> tuple[Task, int]:
+    """The env's task (:func:`resolve_task`) and its control period in kernel steps."""
+    task = resolve_task(task, overrides, action_mode, control_period)
+    dt = task.config.dt
+    hold = round(control_period / dt)
+    if hold < 1 or abs(hold * dt - control_period) > 1e-9 * control_period:
+        raise ValueError(f"control_period = {control_period!r} s must be a whole multiple of "
+                         f"the task step dt = {dt!r} s")
+    return task, int(hold)
 
 
 def resolve_task(task, overrides: dict, action_mode: str, control_period: float) -> Task:

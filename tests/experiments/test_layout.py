@@ -59,6 +59,13 @@ def test_rule_holds_outside_the_pending_files(rule, check):
         assert check(ROOT / f), f"{f} no longer breaks {rule!r}: remove it from PENDING"
 
 
+def test_the_env_package_keeps_the_ceiling_too():
+    """The 60-line ceiling holds in the core's env package (quad_att_env/env/) as well."""
+    files = sorted((ROOT / "quad_att_env" / "env").glob("*.py"))
+    assert len(files) >= 5
+    assert {f.name: long_functions(f) for f in files if long_functions(f)} == {}
+
+
 def test_the_store_is_where_the_sql_is():
     assert len(sql_in(ROOT / STORE)) >= 10
 
