@@ -99,10 +99,10 @@ def test_lanes_split_by_step_and_torque_mode():
     def staggered(fn):
         st = sim.reset_batch(gains, seeds)
         st.k[10:20] = 0
-        fn(st.x[:10], st.uh[:10], st.acc[:10], st.k[:10], st.status[:10], st.gains[:10], 17,
-           sim.ref, st.gust, st.gidx[:10], sim.cfg, sim.icfg)  # rows 0-9 ahead by 17 steps
-        fn(st.x, st.uh, st.acc, st.k, st.status, st.gains, 400, sim.ref, st.gust, st.gidx,
-           sim.cfg, sim.icfg)
+        fn(K.Batch(st.x[:10], st.uh[:10], st.acc[:10], st.k[:10], st.status[:10],
+                   st.gains[:10], st.gidx[:10], sim.ref, st.gust, sim.cfg, sim.icfg),
+           17)  # rows 0-9 ahead by 17 steps
+        fn(st.batch(sim.ref, sim.cfg, sim.icfg), 400)
         return st
 
     _assert_same(staggered(K.advance_serial), staggered(K.advance_sequential))
