@@ -6,9 +6,10 @@
 with ``u`` clipped to [0, 1] first and the value clipped to [lower, upper] after (rounding can
 step one ulp outside). :func:`value_to_unit` is the inverse (not clipped).
 
-A leaf module (numpy and numba only, nothing else of this package): :class:`Box`, the
-optimizers' ``minimize`` and the core's ``quad_att_env.Space`` and compiled action writer all
-call :func:`unit_to_value`, so a point is the same float whichever path mapped it.
+A leaf module (numpy and numba only, nothing else of this package): :class:`Box` and the
+optimizers' ``minimize`` call :func:`unit_to_value`. The quadrotor core keeps an identical
+copy of this map (it imports nothing from the optimizers); tests/test_box_maps.py holds the
+two to the same floats, bit for bit, so a point is the same float whichever package mapped it.
 """
 
 from __future__ import annotations
