@@ -24,8 +24,9 @@ Layouts (all float64 unless noted)
            three points per step (kind ``icfg[I_GUST]``, node spacing ``cfg[C_GUST_STEP]``).
 ``gidx``   (B,) int64 scenario row of ``gust`` for each episode.
 ``cfg``/``icfg`` scalar configuration, indices ``C_*`` / ``I_*`` below.
-These eleven arrays travel together as one :data:`Batch`, in that order (the episodes' own
-arrays, then those they share), into every entry point and through the kernel.
+These eleven arrays travel together as one :data:`Batch` (x, uh, acc, k, status, gains, gidx:
+the episodes' own rows; then ref, gust, cfg, icfg: what they share), into every entry point
+and through the kernel.
 
 The true lumped disturbance of eq. (8) is ``f = angle_ddot - b_nom u`` (coupling + gust +
 inertia mismatch), evaluated at each stage.
