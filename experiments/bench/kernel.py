@@ -103,8 +103,7 @@ class KernelBench:
 
         def run():
             st = sim.reset_batch(self.g64, list(range(64)))
-            fn(st.x, st.uh, st.acc, st.k, st.status, st.gains, self.n, sim.ref, st.gust,
-               st.gidx, sim.cfg, sim.icfg)
+            fn(st.batch(sim.ref, sim.cfg, sim.icfg), self.n)
             return st
         return Timed(run, per=64)
 

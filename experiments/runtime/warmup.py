@@ -16,8 +16,9 @@ class KernelLoad:
 
     A compile runs on three processes: this one compiles :func:`kernel.advance_range` in a
     thread while :data:`kernel.COMPILE_HELPERS` compile its two big callees in helper
-    processes (it loads them from the cache when it comes to them). The unit-cube map of
-    ``optimizers.box`` is compiled here too (both signatures the workers call it with).
+    processes (it loads them from the cache when it comes to them). The core's unit-cube map
+    (:mod:`quad_att_env.boxmap`) is compiled here too (both signatures the workers call it
+    with).
     Meanwhile the :class:`~.progress.Progress` heartbeat says how far it is; the compile's
     wall time is kept beside numba's cache files, so the next compile on this machine (a new
     version, a new numba) announces how long it takes."""
@@ -121,25 +122,12 @@ class KernelLoad:
 
 
 def _compile_box() -> None:
-    """``optimizers.box``'s unit-cube map, for the writable and the read-only points the
-    workers pass it (an optimizer's asked array may be read-only)."""
+    """The core's unit-cube map (:mod:`quad_att_env.boxmap`, through which every worker maps
+    asked points to gains), for the writable and the read-only points the workers pass it (an
+    optimizer's asked array may be read-only)."""
     import numpy as np
 
-    from optimizers.box import units_to_values
-
-    lo, hi, log = np.ones(2), np.full(2, 2.0), np.zeros(2, dtype=bool)
-    u = np.full((1, 2), 0.5)
-    units_to_values(u, lo, hi, log)
-    u.setflags(write=False)
-    units_to_values(u, lo, hi, log)
-
-
-def _compile_box() -> None:
-    """``optimizers.box``'s unit-cube map, for the writable and the read-only points the
-    workers pass it (an optimizer's asked array may be read-only)."""
-    import numpy as np
-
-    from optimizers.box import units_to_values
+    from quad_att_env.boxmap import units_to_values
 
     lo, hi, log = np.ones(2), np.full(2, 2.0), np.zeros(2, dtype=bool)
     u = np.full((1, 2), 0.5)
