@@ -11,7 +11,7 @@ from quad_att_env.references import REFERENCES
 from quad_att_env.sim import INTEGRATORS, OBSERVERS
 from quad_att_env.tasks import make_task
 
-from . import cliargs as A
+from . import cliargs
 
 PROG = "quadatt simulate"
 
@@ -21,7 +21,7 @@ def gains_arg(text: str):
     if text == "paper":
         return text
     try:
-        return A.float_list(text)
+        return cliargs.float_list(text)
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"must be 'paper' or a JSON list of numbers, got "
                                          f"{text!r}") from None
@@ -49,7 +49,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--gust", choices=GUST_LAWS, default="zoh")
     p.add_argument("--amplitude", type=float, default=None,
                    help="gust torque scale (default: 1 for paper-step, 10 for paper-cosine)")
-    p.add_argument("--seed", type=A.nonnegative_int, default=0, help="gust seed")
+    p.add_argument("--seed", type=cliargs.nonnegative_int, default=0, help="gust seed")
     p.add_argument("--dt", type=float, default=1e-3, help="integration step [s]")
     p.add_argument("--horizon", type=float, default=10.0, help="[s]")
     p.add_argument("--integrator", choices=INTEGRATORS, default="rk4")
@@ -77,7 +77,7 @@ def run(args) -> int:
         task = make_task(args.reference, **overrides)
         task.simulator.layout.validate(gains)
     except ValueError as exc:
-        return A.fail(PROG, str(exc))
+        return cliargs.fail(PROG, str(exc))
     result = task.simulate(gains)
     if args.plot:
         from quad_att_env.plots import save_episode_figure

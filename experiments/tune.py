@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from . import cliargs as A
+from . import cliargs
 
 PROG = "quadatt tune"
 
@@ -70,12 +70,12 @@ def add_parser(sub):
     p = sub.add_parser("tune", help="tune a controller's gains with one optimizer")
     p.add_argument("--task", default="paper-step", choices=available_tasks())
     p.add_argument("--controller", default="nftsmc-leso", choices=CONTROLLERS)
-    p.add_argument("--optimizer", default="cmaes", type=A.name_in(optimizers.available,
+    p.add_argument("--optimizer", default="cmaes", type=cliargs.name_in(optimizers.available,
                                                                    "optimizer"),
                    help="a name from `optimizers.available()`")
-    p.add_argument("--budget", type=A.positive_int, default=500, help="evaluations")
-    p.add_argument("--seed", type=A.nonnegative_int, default=0, help="optimizer seed")
-    p.add_argument("--gust-seeds", type=A.seed_list, default="0",
+    p.add_argument("--budget", type=cliargs.positive_int, default=500, help="evaluations")
+    p.add_argument("--seed", type=cliargs.nonnegative_int, default=0, help="optimizer seed")
+    p.add_argument("--gust-seeds", type=cliargs.seed_list, default="0",
                    help="comma-separated gust seeds to average over")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -88,7 +88,7 @@ def run(args) -> int:
         out = tune(args.task, args.optimizer, args.budget, args.seed, args.controller,
                    args.gust_seeds, progress=not args.quiet)
     except ValueError as exc:
-        return A.fail(PROG, str(exc))
+        return cliargs.fail(PROG, str(exc))
     if args.json:
         print(json.dumps(out))
         return 0

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernel as K
+from . import kernel
 from .params import CHANNELS
 
 PENALTY = 1e9
@@ -80,21 +80,21 @@ def _pearson(n, sf, sfh, sff, sfhfh, sffh):
 def from_accumulators(acc: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
     """Per-channel metric arrays (B,) from the kernel's accumulators (B, NACC)."""
     acc = np.atleast_2d(acc)
-    T = acc[:, K.A_TDIV]
+    T = acc[:, kernel.A_TDIV]
     Ts = np.where(T > 0, T, 1.0)
     out = {}
     for c, name in enumerate(CHANNELS):
-        a = acc[:, K.NA * c: K.NA * (c + 1)]
+        a = acc[:, kernel.NA * c: kernel.NA * (c + 1)]
         out[name] = {
-            "itse": a[:, K.A_ITSE],
-            "rmse": np.sqrt(np.maximum(a[:, K.A_ISE], 0.0) / Ts),
-            "me": a[:, K.A_ME],
-            "mean_e": a[:, K.A_IE] / Ts,
-            "mae": a[:, K.A_IAE] / Ts,
-            "robustness": _pearson(Ts, a[:, K.A_SF], a[:, K.A_SFH], a[:, K.A_SFF],
-                                   a[:, K.A_SFHFH], a[:, K.A_SFFH]),
-            "max_abs_u": a[:, K.A_MAXU],
-            "tv_u": a[:, K.A_TVU],
+            "itse": a[:, kernel.A_ITSE],
+            "rmse": np.sqrt(np.maximum(a[:, kernel.A_ISE], 0.0) / Ts),
+            "me": a[:, kernel.A_ME],
+            "mean_e": a[:, kernel.A_IE] / Ts,
+            "mae": a[:, kernel.A_IAE] / Ts,
+            "robustness": _pearson(Ts, a[:, kernel.A_SF], a[:, kernel.A_SFH], a[:, kernel.A_SFF],
+                                   a[:, kernel.A_SFHFH], a[:, kernel.A_SFFH]),
+            "max_abs_u": a[:, kernel.A_MAXU],
+            "tv_u": a[:, kernel.A_TVU],
         }
     return out
 
@@ -110,17 +110,17 @@ def cost(acc: np.ndarray, status: np.ndarray, weights, horizon: float, failure: 
     acc = np.atleast_2d(acc)
     status = np.asarray(status)
     w = np.asarray(weights, dtype=float)
-    itse = acc[:, [K.NA * c + K.A_ITSE for c in range(3)]] @ w
-    t_end = acc[:, K.A_TDIV]
-    failed = (status == K.DIVERGED) | (status == K.LOST)
+    itse = acc[:, [kernel.NA * c + kernel.A_ITSE for c in range(3)]] @ w
+    t_end = acc[:, kernel.A_TDIV]
+    failed = (status == kernel.DIVERGED) | (status == kernel.LOST)
     if failure == "rank":
         return np.where(failed, PENALTY * (2.0 - t_end / horizon), itse)
     if failure != "bounded":
         raise ValueError(f"unknown failure rule {failure!r}; allowed: {list(FAILURE_RULES)}")
     tail_w = tail_weight(weights, error_bound)
     lost = itse + tail_w * (horizon * horizon - t_end * t_end)
-    return np.where(status == K.DIVERGED, tail_w * horizon * horizon,
-                    np.where(status == K.LOST, lost, itse))
+    return np.where(status == kernel.DIVERGED, tail_w * horizon * horizon,
+                    np.where(status == kernel.LOST, lost, itse))
 
 
 def tail_weight(weights, error_bound=ERROR_BOUND) -> float:

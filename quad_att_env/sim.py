@@ -16,8 +16,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from . import kernel as K
-from . import metrics as M
+from . import kernel, metrics
 from .gusts import GUST_LAWS, GustSpec, gust_nodes, gust_sampling, gust_seeded
 from .params import CHANNELS, CONTROLLER_CODE, PAPER_PARAMS, QuadParams, gain_layout
 from .references import make_reference, reference_table
@@ -84,8 +83,8 @@ class SimConfig:
     eso_alpha2: float = 0.25
     eso_delta: float = 0.01
     failure: str = "bounded"
-    error_bound: Any = M.ERROR_BOUND
-    error_rate_bound: Any = M.ERROR_RATE_BOUND
+    error_bound: Any = metrics.ERROR_BOUND
+    error_rate_bound: Any = metrics.ERROR_RATE_BOUND
     params: QuadParams = field(default=PAPER_PARAMS)
 
     def __post_init__(self) -> None:
@@ -108,8 +107,8 @@ class SimConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0 s, got {v!r}")
-        if self.horizon > M.HORIZON_MAX:
-            raise ValueError(f"horizon must be <= {M.HORIZON_MAX} s, got {self.horizon!r}")
+        if self.horizon > metrics.HORIZON_MAX:
+            raise ValueError(f"horizon must be <= {metrics.HORIZON_MAX} s, got {self.horizon!r}")
         n = round(self.horizon / self.dt)
         if n < 1 or abs(n * self.dt - self.horizon) > 1e-9 * self.horizon:
             raise ValueError(f"dt = {self.dt!r} s must divide the horizon {self.horizon!r} s "
@@ -129,7 +128,7 @@ class SimConfig:
                              f"alpha2={self.eso_alpha2!r}")
         self.torque_limits()
         _vec3("inertia_scale", self.inertia_scale)
-        _choice("failure rule", self.failure, M.FAILURE_RULES)
+        _choice("failure rule", self.failure, metrics.FAILURE_RULES)
         self.loss_bounds()
 
     # --- derived -----------------------------------------------------------------------------
@@ -191,12 +190,12 @@ class BatchState:
     @property
     def itse(self) -> np.ndarray:
         """ITSE accrued so far, (B, 3)."""
-        return self.acc[:, [K.NA * c + K.A_ITSE for c in range(3)]]
+        return self.acc[:, [kernel.NA * c + kernel.A_ITSE for c in range(3)]]
 
-    def batch(self, ref: np.ndarray, cfg: np.ndarray, icfg: np.ndarray) -> K.Batch:
+    def batch(self, ref: np.ndarray, cfg: np.ndarray, icfg: np.ndarray) -> kernel.Batch:
         """These episodes with the reference and configuration they run under, as the
         :data:`kernel.Batch` every kernel entry point takes (views, no copies)."""
-        return K.Batch(self.x, self.uh, self.acc, self.k, self.status, self.gains, self.gidx,
+        return kernel.Batch(self.x, self.uh, self.acc, self.k, self.status, self.gains, self.gidx,
                        ref, self.gust, cfg, icfg)
 
 
@@ -215,7 +214,7 @@ class EpisodeResult:
     def to_json(self) -> dict:
         def clean(v):
             return None if not np.isfinite(v) else float(v)
-        return {"metrics": {ch: {k: clean(self.metrics[ch][k]) for k in M.METRIC_NAMES}
+        return {"metrics": {ch: {k: clean(self.metrics[ch][k]) for k in metrics.METRIC_NAMES}
                             for ch in CHANNELS},
                 "cost": float(self.cost), "diverged": bool(self.diverged),
                 "lost": bool(self.lost), "t_div": self.t_div}
@@ -236,23 +235,23 @@ class Simulator:
         self._gust_cache: dict[int, np.ndarray] = {}
         self._bank_key: tuple | None = None
         self._bank = None
-        cfg = np.zeros(K.NCFG)
-        cfg[K.C_DT] = dt
-        cfg[K.C_B0:K.C_B0 + 3] = config.params.b
+        cfg = np.zeros(kernel.NCFG)
+        cfg[kernel.C_DT] = dt
+        cfg[kernel.C_B0:kernel.C_B0 + 3] = config.params.b
         scale = _vec3("inertia_scale", config.inertia_scale)
-        cfg[K.C_I0:K.C_I0 + 3] = config.params.inertia * scale
-        cfg[K.C_LIM0:K.C_LIM0 + 3] = config.torque_limits()
-        cfg[K.C_GAMMA] = config.gamma
-        cfg[K.C_P] = config.p
-        cfg[K.C_ALPHA1] = config.eso_alpha1
-        cfg[K.C_ALPHA2] = config.eso_alpha2
-        cfg[K.C_DELTA] = config.eso_delta
-        cfg[K.C_ANGLE_MAX] = M.ANGLE_MAX
-        cfg[K.C_RATE_MAX] = M.RATE_MAX
-        cfg[K.C_GUST_STEP] = self.gust_step
+        cfg[kernel.C_I0:kernel.C_I0 + 3] = config.params.inertia * scale
+        cfg[kernel.C_LIM0:kernel.C_LIM0 + 3] = config.torque_limits()
+        cfg[kernel.C_GAMMA] = config.gamma
+        cfg[kernel.C_P] = config.p
+        cfg[kernel.C_ALPHA1] = config.eso_alpha1
+        cfg[kernel.C_ALPHA2] = config.eso_alpha2
+        cfg[kernel.C_DELTA] = config.eso_delta
+        cfg[kernel.C_ANGLE_MAX] = metrics.ANGLE_MAX
+        cfg[kernel.C_RATE_MAX] = metrics.RATE_MAX
+        cfg[kernel.C_GUST_STEP] = self.gust_step
         e_max, edot_max = config.loss_bounds()
-        cfg[K.C_E_MAX:K.C_E_MAX + 3] = e_max
-        cfg[K.C_EDOT_MAX:K.C_EDOT_MAX + 3] = edot_max
+        cfg[kernel.C_E_MAX:kernel.C_E_MAX + 3] = e_max
+        cfg[kernel.C_EDOT_MAX:kernel.C_EDOT_MAX + 3] = edot_max
         # a reference jump (the start from rest included) as large as E loses control at once
         jump = np.abs(np.concatenate([self.ref[:1, 0, :, 0],
                                       self.ref[1:, 0, :, 0] - self.ref[:-1, 2, :, 0]])).max(0)
@@ -261,23 +260,23 @@ class Simulator:
                              f"{e_max.tolist()} rad: the run would lose control at once; "
                              f"give a larger error_bound or failure='rank'")
         self.cfg = cfg
-        self.icfg = self._icfg(K.MODE_CONTINUOUS if config.control == "continuous"
-                               else K.MODE_SAMPLED)
-        self.icfg_torque = self._icfg(K.MODE_TORQUE)
-        self.icfg_residual = self._icfg(K.MODE_RESIDUAL)  # continuous law + held uh
+        self.icfg = self._icfg(kernel.MODE_CONTINUOUS if config.control == "continuous"
+                               else kernel.MODE_SAMPLED)
+        self.icfg_torque = self._icfg(kernel.MODE_TORQUE)
+        self.icfg_residual = self._icfg(kernel.MODE_RESIDUAL)  # continuous law + held uh
 
     def _icfg(self, mode: int) -> np.ndarray:
         c = self.config
-        ic = np.zeros(K.NICFG, dtype=np.int64)
-        ic[K.I_N] = c.n_steps
-        ic[K.I_CTRL] = CONTROLLER_CODE[c.controller]
-        ic[K.I_OBS] = OBSERVERS.index(c.observer)
-        ic[K.I_INTEG] = INTEGRATORS.index(c.integrator)
-        ic[K.I_MODE] = mode
-        ic[K.I_SIG] = SIG_MODES.index(c.sig)
-        ic[K.I_FAST] = int(c.gamma == 1.5 and c.p == 0.5)
-        ic[K.I_HOLD] = c.hold_steps
-        ic[K.I_GUST] = self.gust_kind
+        ic = np.zeros(kernel.NICFG, dtype=np.int64)
+        ic[kernel.I_N] = c.n_steps
+        ic[kernel.I_CTRL] = CONTROLLER_CODE[c.controller]
+        ic[kernel.I_OBS] = OBSERVERS.index(c.observer)
+        ic[kernel.I_INTEG] = INTEGRATORS.index(c.integrator)
+        ic[kernel.I_MODE] = mode
+        ic[kernel.I_SIG] = SIG_MODES.index(c.sig)
+        ic[kernel.I_FAST] = int(c.gamma == 1.5 and c.p == 0.5)
+        ic[kernel.I_HOLD] = c.hold_steps
+        ic[kernel.I_GUST] = self.gust_kind
         return ic
 
     # --- gusts -------------------------------------------------------------------------------
@@ -301,7 +300,7 @@ class Simulator:
         """The gust torques (N, 3 points, 3 channels) the kernel samples for one seed (for
         baselines and plots; the kernel itself never builds this table)."""
         nodes = self.gust_for(seed)[None]
-        return K.sample_gust(nodes, 0, self.gust_kind, self.gust_step, self.config.dt,
+        return kernel.sample_gust(nodes, 0, self.gust_kind, self.gust_step, self.config.dt,
                              self.config.n_steps)
 
     def gust_bank(self, seeds) -> np.ndarray:
@@ -325,7 +324,8 @@ class Simulator:
         pos = {s: i for i, s in enumerate(uniq)}
         gust = self.gust_bank(uniq)
         b = len(seeds)
-        return BatchState(x=np.zeros((b, K.NX)), uh=np.zeros((b, 3)), acc=np.zeros((b, K.NACC)),
+        return BatchState(x=np.zeros((b, kernel.NX)), uh=np.zeros((b, 3)),
+                          acc=np.zeros((b, kernel.NACC)),
                           k=np.zeros(b, dtype=np.int64), status=np.zeros(b, dtype=np.int64),
                           gains=self.layout.to_kernel(g),
                           gidx=np.array([pos[s] for s in seeds], dtype=np.int64),
@@ -366,9 +366,9 @@ class Simulator:
             parallel = b > 1 and nthreads > 1
         bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
-            K.advance(bt, nsteps, n_chunks(b, nthreads), nthreads)
+            kernel.advance(bt, nsteps, n_chunks(b, nthreads), nthreads)
         else:
-            K.advance_serial(bt, nsteps)
+            kernel.advance_serial(bt, nsteps)
 
     # --- whole episodes ----------------------------------------------------------------------
     def run_batch(self, gains, seeds, parallel: bool | None = None) -> BatchState:
@@ -380,27 +380,27 @@ class Simulator:
         """One episode with traces at every grid point t_0 .. t_N."""
         st = self.reset_batch(gains, [seed])
         n = self.config.n_steps
-        rec = np.full((n + 1, K.NREC), np.nan)
-        K.run_traced(st.batch(self.ref, self.cfg, self.icfg), rec)
+        rec = np.full((n + 1, kernel.NREC), np.nan)
+        kernel.run_traced(st.batch(self.ref, self.cfg, self.icfg), rec)
         kk = int(st.k[0])
-        diverged = bool(st.status[0] == K.DIVERGED)
-        lost = bool(st.status[0] == K.LOST)
+        diverged = bool(st.status[0] == kernel.DIVERGED)
+        lost = bool(st.status[0] == kernel.LOST)
         rec = rec[: kk + 1] if not (diverged or lost) else rec[:kk]
         traces = {
             "t": rec[:, 0], "reference": rec[:, 1:4], "angle": rec[:, 4:7],
             "rate": rec[:, 7:10], "observer": rec[:, 10:19].reshape(-1, 3, 3),
             "disturbance": rec[:, 19:22], "torque": rec[:, 22:25],
         }
-        mets = M.from_accumulators(st.acc)
-        metrics = {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS}
+        mets = metrics.from_accumulators(st.acc)
+        per_channel = {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS}
         c = float(self.cost(st.acc, st.status, weights)[0])
-        return EpisodeResult(traces, metrics, c, diverged,
-                             float(st.acc[0, K.A_TDIV]) if diverged or lost else None, lost)
+        return EpisodeResult(traces, per_channel, c, diverged,
+                             float(st.acc[0, kernel.A_TDIV]) if diverged or lost else None, lost)
 
     def cost(self, acc, status, weights) -> np.ndarray:
         """:func:`metrics.cost` of runs of this configuration (its failure rule and bounds)."""
         c = self.config
-        return M.cost(acc, status, weights, c.horizon, c.failure, _vec3("error_bound",
+        return metrics.cost(acc, status, weights, c.horizon, c.failure, _vec3("error_bound",
                                                                         c.error_bound))
 
 
@@ -413,8 +413,8 @@ def n_chunks(b: int, nthreads: int) -> int:
     with another process takes fewer of them. Fewer episodes: up to 4 chunks per thread.
     Results never depend on the chunking.
     """
-    if b >= K.LANES_MIN * nthreads:
-        return nthreads * max(1, min(4, b // (K.LANES * nthreads)))
+    if b >= kernel.LANES_MIN * nthreads:
+        return nthreads * max(1, min(4, b // (kernel.LANES * nthreads)))
     return max(1, min(b, 4 * nthreads))
 
 

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernel as K
-from . import metrics as M
+from . import kernel, metrics
 from .params import paper_gains
 from .sim import EpisodeResult, SimConfig, Simulator, check_seed
 from .space import Space
@@ -56,7 +55,7 @@ class Task:
         self.weights = w
         self.simulator = Simulator(config)
         self.space = Space.from_layout(self.simulator.layout)
-        self.penalty = M.PENALTY
+        self.penalty = metrics.PENALTY
 
     def __repr__(self) -> str:
         return (f"Task({self.name!r}, controller={self.config.controller!r}, "
@@ -103,8 +102,8 @@ class Task:
         :meth:`episodes`, in its order (``n_seeds`` default: the task's bank)."""
         s = len(self.seeds) if n_seeds is None else int(n_seeds)
         c = self.simulator.cost(acc, status, self.weights).reshape(-1, s)
-        div = (np.asarray(status) == K.DIVERGED).reshape(-1, s)
-        t_end = np.atleast_2d(acc)[:, K.A_TDIV].reshape(-1, s)
+        div = (np.asarray(status) == kernel.DIVERGED).reshape(-1, s)
+        t_end = np.atleast_2d(acc)[:, kernel.A_TDIV].reshape(-1, s)
         return self.bank_cost(c, div, t_end)
 
     def bank_cost(self, cost, diverged, t_end) -> np.ndarray:
@@ -115,7 +114,7 @@ class Task:
         cost = np.asarray(cost, dtype=float)
         if self.config.failure == "bounded":
             return cost.mean(axis=-1)
-        pen = M.PENALTY * (2.0 - np.asarray(t_end).mean(axis=-1) / self.horizon)
+        pen = metrics.PENALTY * (2.0 - np.asarray(t_end).mean(axis=-1) / self.horizon)
         return np.where(np.asarray(diverged).any(axis=-1), pen, cost.mean(axis=-1))
 
     def simulate(self, gains, seed: int | None = None) -> EpisodeResult:

@@ -21,8 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_att_env import kernel as K
-from quad_att_env import pyref
+from quad_att_env import kernel, pyref
 from quad_att_env.sim import SimConfig, Simulator
 
 C_SOURCE = Path(__file__).resolve().parent / "loop.c"
@@ -32,9 +31,9 @@ C_SOURCE = Path(__file__).resolve().parent / "loop.c"
 C_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-shared", "-fPIC")
 OWN_TANH = ("-DQUAD_OWN_TANH",)  # the kernel's tanh instead of libm's
 
-_ITSE = [K.NA * c + K.A_ITSE for c in range(3)]
-_ME = [K.NA * c + K.A_ME for c in range(3)]
-_MAXU = [K.NA * c + K.A_MAXU for c in range(3)]
+_ITSE = [kernel.NA * c + kernel.A_ITSE for c in range(3)]
+_ME = [kernel.NA * c + kernel.A_ME for c in range(3)]
+_MAXU = [kernel.NA * c + kernel.A_MAXU for c in range(3)]
 
 
 class CLoop:
@@ -77,18 +76,18 @@ class CLoop:
         cfg = sim.cfg
         dp = ctypes.POINTER(ctypes.c_double)
         keep = dict(ref=np.ascontiguousarray(sim.ref, dtype=np.float64),
-                    b=np.ascontiguousarray(cfg[K.C_B0:K.C_B0 + 3]),
-                    inertia=np.ascontiguousarray(cfg[K.C_I0:K.C_I0 + 3]),
-                    x=np.zeros(K.NX), acc=np.zeros(K.NACC))
+                    b=np.ascontiguousarray(cfg[kernel.C_B0:kernel.C_B0 + 3]),
+                    inertia=np.ascontiguousarray(cfg[kernel.C_I0:kernel.C_I0 + 3]),
+                    x=np.zeros(kernel.NX), acc=np.zeros(kernel.NACC))
         tables = {s: np.ascontiguousarray(sim.gust_table(s), dtype=np.float64)
                   for s in set(seeds)}
         kg = [np.ascontiguousarray(row, dtype=np.float64) for row in sim.layout.to_kernel(g)]
         p = {k: v.ctypes.data_as(dp) for k, v in keep.items()}
         kout = ctypes.c_long(0)
         n = sim.config.n_steps
-        head = (n, 0, n, float(cfg[K.C_DT]), p["ref"])
-        tail = (p["b"], p["inertia"], float(cfg[K.C_GAMMA]), float(cfg[K.C_ANGLE_MAX]),
-                float(cfg[K.C_RATE_MAX]), p["x"], p["acc"], ctypes.byref(kout))
+        head = (n, 0, n, float(cfg[kernel.C_DT]), p["ref"])
+        tail = (p["b"], p["inertia"], float(cfg[kernel.C_GAMMA]), float(cfg[kernel.C_ANGLE_MAX]),
+                float(cfg[kernel.C_RATE_MAX]), p["x"], p["acc"], ctypes.byref(kout))
         calls = [head + (tables[s].ctypes.data_as(dp), gr.ctypes.data_as(dp)) + tail
                  for s, gr in zip(seeds, kg)]
         fn, x, acc = self._fn, keep["x"], keep["acc"]

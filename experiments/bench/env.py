@@ -24,7 +24,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from quad_att_env import kernel as K
+from quad_att_env import kernel
 
 from .timer import Case, Static, Timed, measure
 
@@ -80,11 +80,11 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
             for _ in range(steps):
                 venv.step(a)
 
-        def kernel():
+        def batch():
             st = sim.run_batch(gains, seeds)
-            assert st.k.max() == sim.config.n_steps or np.any(st.status == K.DIVERGED)
+            assert st.k.max() == sim.config.n_steps or np.any(st.status == kernel.DIVERGED)
         per = num_envs * steps
-        return Timed(episode, per=per), Timed(kernel, per=per)
+        return Timed(episode, per=per), Timed(batch, per=per)
     return Case("vector_env", f"vector env, {num_envs} envs: cost per env step vs batch kernel "
                 f"(ratio = env / kernel, target <= {VECTOR_TARGET:g})", "s/env step", setup,
                 kind="cost", target=VECTOR_TARGET)

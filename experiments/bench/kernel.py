@@ -26,8 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numba
 import numpy as np
 
-from quad_att_env import kernel as K
-from quad_att_env import pyref
+from quad_att_env import kernel, pyref
 from quad_att_env.params import paper_gains
 from quad_att_env.sim import SimConfig, Simulator
 
@@ -108,7 +107,7 @@ class KernelBench:
         return Timed(run, per=64)
 
     def lanes_check(self) -> Static:
-        a, b = self.b64(K.advance_serial).fn(), self.b64(K.advance_sequential).fn()
+        a, b = self.b64(kernel.advance_serial).fn(), self.b64(kernel.advance_sequential).fn()
         assert np.all(b.k == self.n), "the batch of 64 must run to the end"  # fair per episode
         return Static(max(float(np.max(np.abs(getattr(a, f) - getattr(b, f))))
                           for f in ("x", "uh", "acc", "k", "status")))
@@ -192,15 +191,15 @@ def kernel_cases(quick: bool = False) -> list:
                 needs=("b20", "spin")),
         Derived("b64_seq", "kernel: batch 64, calling thread, one episode at a time",
                 "ms/episode", lambda m: m["lanes"].baseline(), needs=("lanes",)),
-        Case("lanes", f"kernel: batch 64, calling thread, in lanes of up to {K.LANES} (ratio = "
-             "vs one at a time)", "ms/episode",
-             lambda: (kb.b64(K.advance_serial), kb.b64(K.advance_sequential)),
+        Case("lanes", f"kernel: batch 64, calling thread, in lanes of up to {kernel.LANES} "
+             "(ratio = vs one at a time)", "ms/episode",
+             lambda: (kb.b64(kernel.advance_serial), kb.b64(kernel.advance_sequential)),
              target=LANES_TARGET),
         Case("lanes_check", "check: lanes vs one at a time, batch 64 (max abs. diff, state and "
              "accumulators)", "abs", kb.lanes_check, kind="static", limit=0.0),
         Case("lanes_c", "kernel: batch 64 in lanes, 1 thread, vs the scalar C -O3 loop "
              "(libm tanh) on the same 64", "ms/episode",
-             lambda: (kb.b64(K.advance_serial), kb.c_b64()), target=LANES_C_TARGET),
+             lambda: (kb.b64(kernel.advance_serial), kb.c_b64()), target=LANES_C_TARGET),
         Case("b1000", f"kernel: batch 1000 (20 seeds), {nt} threads (ratio = vs 1 episode)",
              "ms/episode", lambda: (kb.batch(1000, nseeds=20), kb.episode()), quick=False),
         Derived("b1000_cpu", f"  batch 1000, {nt} threads: process CPU time / wall time",

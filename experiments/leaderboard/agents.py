@@ -4,10 +4,10 @@ An agent is ``sb3:ALGO`` (a stable-baselines3 class, trained here on ``QuadAttit
 loaded with ``--load``) or ``module:attr`` (an object with ``predict(obs)`` returning an action
 or ``(action, state)``, or a plain callable ``obs -> action``; a class is instantiated with no
 arguments). Its deterministic policy is run
-on every held-out scenario of the task (the bank of :func:`.tasks.heldout_scenarios`, the same
+on every held-out scenario of the task (the bank of :func:`.specs.heldout_scenarios`, the same
 derivation as the leaderboard's), one ``QuadAttitude-v0`` episode per (inertia variant, gust
 seed), and the episode costs are combined exactly as :meth:`quad_att_env.Task.evaluate` and
-:func:`.tasks.combine` combine them, so a constant-gain policy scores what the leaderboard's
+:func:`.specs.combine` combine them, so a constant-gain policy scores what the leaderboard's
 objective says.
 
 Training uses gust seeds from the agent's own stream (even seeds, so never a held-out one) and,
@@ -22,10 +22,11 @@ import numpy as np
 from optimizers import RNGSandbox
 from quad_att_env.env import ACTION_MODES
 
-from . import stats as S
-from . import tasks as T
+from . import (
+    specs,  #: the env's action modes an agent may use (``residual``: on the tuned base gains of
+    stats,
+)
 
-#: the env's action modes an agent may use (``residual``: on the tuned base gains of
 #: ``quad_att_env.tuned``, which the row's paired test compares the policy with)
 MODES = ACTION_MODES
 
@@ -89,16 +90,16 @@ def _make_env(task, mode):
     return gym.make("QuadAttitude-v0", task=task, action_mode=mode)
 
 
-def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):
+def _training_env(spec: specs.TaskSpec, mode: str, plan_seed: int, seed: int):
     """An env that draws, at every reset, a training gust seed (even) and, for tasks with
     inertia errors, an inertia variant from the agent's own stream; counts episodes."""
     import gymnasium as gym
 
-    seq = np.random.SeedSequence(plan_seed, spawn_key=(T.STREAM_AGENT, spec.key, seed))
+    seq = np.random.SeedSequence(plan_seed, spawn_key=(specs.STREAM_AGENT, spec.key, seed))
     rng = np.random.default_rng(seq)
-    variants = T.Scenarios((0,), None if not spec.train_inertia else tuple(
-        tuple(float(x) for x in v) for v in rng.uniform(*T.INERTIA_RANGE, (8, 3))))
-    envs = [_make_env(t, mode) for t in T.Objective(spec, variants).tasks]
+    variants = specs.Scenarios((0,), None if not spec.train_inertia else tuple(
+        tuple(float(x) for x in v) for v in rng.uniform(*specs.INERTIA_RANGE, (8, 3))))
+    envs = [_make_env(t, mode) for t in specs.Objective(spec, variants).tasks]
 
     class TrainingEnv(gym.Env):
         observation_space = envs[0].observation_space
@@ -112,7 +113,7 @@ def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):
             super().reset(seed=seed)
             self.env = envs[int(rng.integers(len(envs)))]
             self.episodes += 1
-            return self.env.reset(options={"gust_seed": 2 * int(rng.integers(T.SEED_HALF))})
+            return self.env.reset(options={"gust_seed": 2 * int(rng.integers(specs.SEED_HALF))})
 
         def step(self, action):
             self.steps += 1
@@ -121,14 +122,14 @@ def _training_env(spec: T.TaskSpec, mode: str, plan_seed: int, seed: int):
     return TrainingEnv()
 
 
-def heldout_episodes(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> dict:
+def heldout_episodes(agent, spec: specs.TaskSpec, plan_seed: int, mode: str) -> dict:
     """The agent's deterministic policy on every held-out episode of the task (rows: inertia
     variants, columns: the bank's gust seeds): ``cost``, ``t_end``, ``lost``, ``diverged``
     (K, G) and ``peak_torque`` (K, G, 3; max |u| of the applied torque per channel [N m])."""
     from quad_att_env.params import CHANNELS
 
-    held = T.heldout_scenarios(spec, plan_seed)
-    obj = T.Objective(spec, held)
+    held = specs.heldout_scenarios(spec, plan_seed)
+    obj = specs.Objective(spec, held)
     shape = (len(obj.tasks), len(held.gusts))
     out = {k: np.zeros(shape) for k in ("cost", "t_end")}
     out |= {k: np.zeros(shape, dtype=bool) for k in ("lost", "diverged")}
@@ -148,15 +149,15 @@ def heldout_episodes(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> dict
     return _with_bank(out, obj.tasks)
 
 
-def base_episodes(spec: T.TaskSpec, plan_seed: int) -> dict:
+def base_episodes(spec: specs.TaskSpec, plan_seed: int) -> dict:
     """:func:`heldout_episodes` of the residual mode's base controller (the zero residual,
     :func:`zero_residual`): each inertia variant's bank in one
     :func:`quad_att_env.env.score.score_policy` call (the vector env: same kernel, same
     results bit for bit as the single env's episodes)."""
     from quad_att_env.env.score import score_policy
 
-    held = T.heldout_scenarios(spec, plan_seed)
-    tasks = T.Objective(spec, held).tasks
+    held = specs.heldout_scenarios(spec, plan_seed)
+    tasks = specs.Objective(spec, held).tasks
     runs = [score_policy(lambda o: np.zeros((len(o), 3)), held.gusts, task=t,
                          action_mode="residual") for t in tasks]
     out = {k: np.stack([getattr(r, k) for r in runs])
@@ -175,13 +176,13 @@ def _with_bank(ep: dict, tasks) -> dict:
 def combined_cost(ep: dict) -> float:
     """The held-out cost of :func:`heldout_episodes`' results, combined exactly as
     :meth:`quad_att_env.Task.evaluate` (per variant: :meth:`~quad_att_env.Task.bank_cost`)
-    and :func:`.tasks.combine` (over variants) combine them."""
+    and :func:`.specs.combine` (over variants) combine them."""
     from quad_att_env.metrics import PENALTY
 
-    return float(T.combine(ep["bank"][:, None], PENALTY)[0])
+    return float(specs.combine(ep["bank"][:, None], PENALTY)[0])
 
 
-def heldout_cost(agent, spec: T.TaskSpec, plan_seed: int, mode: str) -> tuple[float, int]:
+def heldout_cost(agent, spec: specs.TaskSpec, plan_seed: int, mode: str) -> tuple[float, int]:
     """(cost, episodes) of the agent's deterministic policy on the task's held-out bank."""
     ep = heldout_episodes(agent, spec, plan_seed, mode)
     return combined_cost(ep), int(ep["cost"].size)
@@ -209,7 +210,7 @@ def episode_summary(ep: dict, base: dict | None = None) -> dict:
         row |= {"base_heldout_cost": combined_cost(base),
                 "base_heldout_median": float(np.median(b)),
                 "base_lost_share": float(base["lost"].mean()),
-                "wilcoxon_p": None if np.array_equal(c, b) else S.wilcoxon_test(c, b)["p"],
+                "wilcoxon_p": None if np.array_equal(c, b) else stats.wilcoxon_test(c, b)["p"],
                 "wins": int(np.sum(c < b))}
     return row
 
@@ -272,7 +273,7 @@ def _check(agent, task, mode, timesteps, plan, load, save):
 
     from .plan import PLANS
 
-    spec = T.get_spec(task)
+    spec = specs.get_spec(task)
     if plan not in PLANS:
         raise ValueError(f"unknown plan {plan!r}; allowed: {list(PLANS)}")
     if mode not in MODES:
@@ -297,13 +298,13 @@ def _policy_row(agent, kind, spec, mode, timesteps, seed, plan_seed, load) -> di
 
     prov = provenance()
     row = {"agent": agent, "mode": mode, "task": spec.name, "task_hash": spec.hash,
-           "heldout_hash": T.heldout_scenarios(spec, plan_seed).hash, "plan_seed": plan_seed,
+           "heldout_hash": specs.heldout_scenarios(spec, plan_seed).hash, "plan_seed": plan_seed,
            "seed": seed, "loaded_from": load,
            "timesteps": 0 if (load or kind != "sb3") else timesteps,
            "version": prov["version"], "git_commit": prov["git_commit"],
            "git_dirty": prov["git_dirty"], "sb3": prov["sb3"],
            "started": datetime.now(timezone.utc).isoformat(timespec="milliseconds")}
-    row["policy_id"] = T.digest({k: row[k] for k in ("agent", "mode", "task_hash",
+    row["policy_id"] = specs.digest({k: row[k] for k in ("agent", "mode", "task_hash",
                                                     "heldout_hash", "seed", "loaded_from",
                                                     "timesteps", "version")})
     return row

@@ -27,8 +27,8 @@ import numpy as np
 
 from experiments.runtime.store import PolicyRow
 
-from . import stats as S
-from .tasks import TaskSpec
+from . import stats
+from .specs import TaskSpec
 
 PAPER_ENTRY = "paper gains"
 REFERENCE = "random"
@@ -83,7 +83,7 @@ class Family:
 
     @property
     def can_reject(self) -> bool:
-        return self.floor < S.ALPHA
+        return self.floor < stats.ALPHA
 
 
 @dataclass(frozen=True)
@@ -103,7 +103,7 @@ class Omnibus:
 
     @property
     def rejects(self) -> bool:
-        return self.p_decides < S.ALPHA
+        return self.p_decides < stats.ALPHA
 
 
 @dataclass(frozen=True)
@@ -219,7 +219,7 @@ def _poi_matrix(M) -> np.ndarray:
         for i in range(k):
             for j in range(k):
                 if i != j:
-                    poi[i, j] = S.prob_improvement(M[:, i], M[:, j])
+                    poi[i, j] = stats.prob_improvement(M[:, i], M[:, j])
     return poi
 
 
@@ -228,7 +228,7 @@ def _tests(rows, a_vals, cols) -> tuple[PairTest, ...]:
     out = []
     for w in rows:
         a, b = a_vals(w["a"]), cols(w["b"])
-        p, lo, hi = S.poi_ci(a, b, seed=0)
+        p, lo, hi = stats.poi_ci(a, b, seed=0)
         out.append(PairTest(**w, poi=p, poi_ci=(lo, hi)))
     return tuple(out)
 
@@ -250,45 +250,46 @@ def families(names, M, ranks, entries=(), controls=()) -> tuple[Family, ...]:
         controls.append(("against random search", REFERENCE))
     controls += [(label, c) for label, c in extra if c in names and c != best]
     for label, c in controls:
-        rows = S.wilcoxon_control(list(names), M, c)
-        out.append(Family(label, c, k - 1, S.family_floor(k - 1, n), _tests(rows, pick, pick)))
+        rows = stats.wilcoxon_control(list(names), M, c)
+        out.append(Family(label, c, k - 1, stats.family_floor(k - 1, n), _tests(rows, pick, pick)))
     for e in entries:
-        rows = S.wilcoxon_control(list(names), M, e.name, ref=e.costs)
-        out.append(Family(f"against {e.label or e.name}", e.name, k, S.family_floor(k, n),
+        rows = stats.wilcoxon_control(list(names), M, e.name, ref=e.costs)
+        out.append(Family(f"against {e.label or e.name}", e.name, k, stats.family_floor(k, n),
                           _tests(rows, pick, pick)))
     m = k * (k - 1) // 2
-    floor = S.family_floor(m, n)
-    tests = _tests(S.wilcoxon_pairs(list(names), M), pick, pick) if floor < S.ALPHA else ()
+    floor = stats.family_floor(m, n)
+    tests = _tests(stats.wilcoxon_pairs(list(names), M), pick, pick) if floor < stats.ALPHA else ()
     out.append(Family("all pairs", None, m, floor, tests))
     return tuple(out)
 
 
 def omnibus(M) -> Omnibus | None:
     n, k = M.shape
-    fr = S.friedman(M)
+    fr = stats.friedman(M)
     if fr is None:
         return None
-    F, pF = S.iman_davenport(fr[0], n, k)
-    return Omnibus(fr[0], fr[1], F, pF, S.friedman_floor(n, k))
+    F, pF = stats.iman_davenport(fr[0], n, k)
+    return Omnibus(fr[0], fr[1], F, pF, stats.friedman_floor(n, k))
 
 
 def comparison(names, M, entries=(), controls=()) -> dict:
     """Ranks, P(improvement) and, with 2 blocks and 2 optimizers, the tests of a block table."""
     k, n = len(names), M.shape[0]
-    out = {"ranks": _frozen(S.mean_ranks(M)) if M.size else None, "poi": _frozen(_poi_matrix(M)),
-           "omnibus": None, "cd": None, "groups": (), "families": ()}
+    out = {"ranks": _frozen(stats.mean_ranks(M)) if M.size else None,
+           "poi": _frozen(_poi_matrix(M)), "omnibus": None, "cd": None, "groups": (),
+           "families": ()}
     if n >= 2 and k >= 2:
-        cd = S.nemenyi_cd(k, n)
+        cd = stats.nemenyi_cd(k, n)
         out.update(omnibus=omnibus(M), cd=cd,
-                   groups=tuple(tuple(g) for g in S.cd_groups(names, out["ranks"], cd)),
+                   groups=tuple(tuple(g) for g in stats.cd_groups(names, out["ranks"], cd)),
                    families=families(names, M, out["ranks"], entries, controls))
     return out
 
 
 def _curves(d, grid, targets) -> Curves:
-    best = np.array([S.best_so_far(r.history, grid) for r in d])            # (runs, grid)
+    best = np.array([stats.best_so_far(r.history, grid) for r in d])            # (runs, grid)
     reached = best[:, None, :] <= np.array([v for _, v in targets])[None, :, None]
-    m, lo, hi = S.ecdf_band(reached, seed=0)
+    m, lo, hi = stats.ecdf_band(reached, seed=0)
     return Curves(best=_frozen(best),
                   heldout_x=_frozen([p[0] for p in d[0].heldout_curve], None),
                   heldout=_frozen([[p[1] for p in r.heldout_curve] for r in d]),
@@ -298,7 +299,7 @@ def _curves(d, grid, targets) -> Curves:
 def _to_target(d, targets) -> tuple[tuple[float, float | None], ...]:
     out = []
     for _, v in targets:
-        hits = [e for e in (S.evals_to_target(r.history, v) for r in d) if e is not None]
+        hits = [e for e in (stats.evals_to_target(r.history, v) for r in d) if e is not None]
         out.append((len(hits) / len(d), float(np.median(hits)) if hits else None))
     return tuple(out)
 
@@ -308,11 +309,12 @@ def optimizer_stats(opt, d, failed, paper, rank, grid, targets) -> OptimizerStat
     ``failed`` how many of its runs failed (counted as +inf)."""
     fin = _frozen([r.final_cost for r in d])
     held = _frozen([r.heldout_cost for r in d])
-    fails = [S.FAILED] * failed
+    fails = [stats.FAILED] * failed
     fin_all, held_all = np.r_[fin, fails], np.r_[held, fails]
-    base = dict(median_final=float(np.median(fin_all)), iqr_final=S.iqr(fin_all),
-                median_heldout=float(np.median(held_all)), iqr_heldout=S.iqr(held_all),
-                iqm_heldout=S.iqm(held_all), iqm_ci=S.iqm_ci(held_all, seed=0), mean_rank=rank,
+    base = dict(median_final=float(np.median(fin_all)), iqr_final=stats.iqr(fin_all),
+                median_heldout=float(np.median(held_all)), iqr_heldout=stats.iqr(held_all),
+                iqm_heldout=stats.iqm(held_all), iqm_ci=stats.iqm_ci(held_all, seed=0),
+                mean_rank=rank,
                 success_rate=None if paper is None else float(np.mean(held_all < paper)))
     if not d:
         return OptimizerStats(opt, 0, failed, fin, held, **base)
@@ -333,7 +335,7 @@ def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
     failed alike. ``paper_ref``: the paper gains' held-out cost (None: unknown)."""
     rows = [r for r in rows if r.status in ("done", "failed")]
     done = [r for r in rows if r.status == "done"]
-    names, runs, M, incomplete = (S.block_table(rows) if rows
+    names, runs, M, incomplete = (stats.block_table(rows) if rows
                                   else ([], [], np.zeros((0, 0)), []))
     entries = (() if paper_ref is None or not runs
                else (Entry(PAPER_ENTRY, "reference", _frozen([paper_ref] * len(runs)),
@@ -374,9 +376,9 @@ class Overall:
     aggregate: dict = field(default_factory=dict)   # name -> (IQM, low, high) of cost / paper
 
 
-def overall_stats(stats: list[TaskStats]) -> Overall | None:
+def overall_stats(tables: list[TaskStats]) -> Overall | None:
     """The across-task ranking of the tasks with comparisons (None below 2 such tasks)."""
-    use = [st for st in stats if st.compared]
+    use = [st for st in tables if st.compared]
     if len(use) < 2:
         return None
     names = sorted(set.intersection(*(set(st.names) for st in use)))
@@ -388,20 +390,20 @@ def overall_stats(stats: list[TaskStats]) -> Overall | None:
     M = np.vstack([st.M[:, [st.names.index(o) for o in names]] / (st.paper if rel else 1.0)
                    for st in use])
     n, k = M.shape
-    ranks = _frozen(S.mean_ranks(M))
-    cd = S.nemenyi_cd(k, n)
+    ranks = _frozen(stats.mean_ranks(M))
+    cd = stats.nemenyi_cd(k, n)
     best = names[int(np.argmin(ranks))]
-    rows = S.wilcoxon_control(names, M, best)
+    rows = stats.wilcoxon_control(names, M, best)
     col = {o: M[:, i] for i, o in enumerate(names)}
     fam = Family(f"against the best by mean rank ({best})", best, k - 1,
-                 S.family_floor(k - 1, n), _tests(rows, col.get, col.get))
+                 stats.family_floor(k - 1, n), _tests(rows, col.get, col.get))
     agg = {}
     if rel:
         for o in names:
-            agg[o] = S.stratified_iqm_ci(
+            agg[o] = stats.stratified_iqm_ci(
                 [st.M[:, st.names.index(o)] / st.paper for st in use], seed=0)
     return Overall(tuple(st.task for st in use), tuple(names), n, ranks, omnibus(M), cd,
-                   tuple(tuple(g) for g in S.cd_groups(names, ranks, cd)), fam, agg)
+                   tuple(tuple(g) for g in stats.cd_groups(names, ranks, cd)), fam, agg)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -476,7 +478,7 @@ def policy_board(optimizers, paper: float | None, policies,
         bank = next((p.heldout_hash for p in policies if p.status == "done"), None)
     rows = []
     for o in optimizers:
-        q25, q75 = S.quantiles(np.r_[o.heldout, [S.FAILED] * o.failed], [25, 75])
+        q25, q75 = stats.quantiles(np.r_[o.heldout, [stats.FAILED] * o.failed], [25, 75])
         rows.append(BoardRow(o.optimizer, TUNED, o.median_heldout,
                              heldout_iqr=(float(q25), float(q75)),
                              note="" if o.runs else "every run failed"))

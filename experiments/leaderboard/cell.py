@@ -20,7 +20,7 @@ import numpy as np
 from experiments.runtime.executor import Fault
 
 from .plan import Cell
-from .tasks import Objective
+from .specs import Objective
 
 N_CHECKPOINTS = 8
 

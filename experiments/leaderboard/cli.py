@@ -20,7 +20,7 @@ PROG = "quadatt leaderboard"
 def add_parser(sub):
     from .agents import MODES
     from .plan import PLANS
-    from .tasks import TASKS
+    from .specs import TASKS
 
     p = sub.add_parser("leaderboard", help="run (or resume) a leaderboard plan and report it")
     p.add_argument("--plan", default=None, choices=list(PLANS),
@@ -59,26 +59,30 @@ def add_parser(sub):
                    help="also write the stored runs for other tools: 'ioh DIR' (IOHprofiler "
                         "format, read by IOHanalyzer)")
     p.set_defaults(func=run_leaderboard_cli)
+    _add_agent_parser(sub, PLANS, TASKS, MODES)
+    return p
 
+
+def _add_agent_parser(sub, plans, tasks, modes) -> None:
+    """``quadatt evaluate-agent``."""
     a = sub.add_parser("evaluate-agent", help="score an external policy on the held-out bank")
     a.add_argument("--agent", required=True, help="sb3:PPO|sb3:SAC|sb3:TD3|module:callable")
     a.add_argument("--load", type=cliargs.existing_file,
                    help="an SB3 model .zip to load instead of training")
     a.add_argument("--save", help="write the trained SB3 model to this .zip")
-    a.add_argument("--mode", default="gains", choices=MODES,
+    a.add_argument("--mode", default="gains", choices=modes,
                    help="the env's action_mode (residual: a correction on the tuned base "
                         "gains, tested against them episode by episode)")
     a.add_argument("--timesteps", type=cliargs.positive_int, default=20000,
                    help="env steps of training")
-    a.add_argument("--task", default="paper-step", choices=list(TASKS), help="a leaderboard task")
-    a.add_argument("--plan", default="default", choices=list(PLANS),
+    a.add_argument("--task", default="paper-step", choices=list(tasks), help="a leaderboard task")
+    a.add_argument("--plan", default="default", choices=list(plans),
                    help="plan whose task spec (horizon) is used")
     a.add_argument("--plan-seed", type=cliargs.nonnegative_int, default=0,
                    help="the leaderboard's --seed")
     a.add_argument("--store", default="leaderboard.db", help="SQLite store")
     a.add_argument("--seed", type=cliargs.nonnegative_int, default=0, help="the agent's seed")
     a.set_defaults(func=run_agent_cli)
-    return p
 
 
 # ------------------------------------------------------------------------------------------------

@@ -49,8 +49,8 @@ import os
 import re
 from collections import defaultdict
 
-from . import tasks as T
 from .ioh import function_id, task_attributes
+from .specs import TaskSpec
 
 __all__ = ["export_ioh"]
 
@@ -66,10 +66,10 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._+-]+", "_", name)
 
 
-def _spec(row) -> T.TaskSpec:
+def _spec(row) -> TaskSpec:
     d = dict(row.task_spec)
     d["overrides"] = tuple(tuple(kv) for kv in d["overrides"])
-    return T.TaskSpec(**d)
+    return TaskSpec(**d)
 
 
 def _functions(rows) -> dict:

@@ -20,7 +20,7 @@ import numpy as np
 from quad_att_env.sim import EpisodeResult
 
 from .analysis import TaskStats
-from .tasks import Objective, Scenarios, heldout_scenarios
+from .specs import Objective, Scenarios, heldout_scenarios
 
 DPI = 150   # at least 150 dpi: a reader zooms into the panels
 

@@ -27,21 +27,21 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import tasks as T
+from . import specs
 
 __all__ = ["task_problem", "attach_analyzer", "function_id"]
 
 _EXTRA = "the IOH wrapper needs the ioh package: pip install 'quad-att-env[ioh]'"
 
 
-def function_id(spec: T.TaskSpec, heldout: bool = False) -> int:
+def function_id(spec: specs.TaskSpec, heldout: bool = False) -> int:
     """Stable IOH function id of a task spec: 1..30000 from its hash (held-out scores of the
     export: the same + 30000), so ids agree across exports and with :func:`task_problem`."""
     base = 1 + int(spec.hash, 16) % 30000
     return base + 30000 if heldout else base
 
 
-def task_attributes(spec: T.TaskSpec) -> dict:
+def task_attributes(spec: specs.TaskSpec) -> dict:
     """The spec as scalar IOH experiment attributes (ioh 0.4's Analyzer writes attribute
     strings into its JSON unescaped, so no JSON-with-quotes goes there)."""
     return {"task": spec.name, "task_hash": spec.hash, "horizon": spec.horizon,
@@ -67,8 +67,8 @@ def _problem_class():
         def __init__(self, spec, plan_seed, run, coordinates):
             self.spec, self.plan_seed, self.run = spec, plan_seed, run
             self.coordinates = coordinates
-            self.train_scenarios = T.train_scenarios(spec, plan_seed, run)
-            self.objective = T.Objective(spec, self.train_scenarios)
+            self.train_scenarios = specs.train_scenarios(spec, plan_seed, run)
+            self.objective = specs.Objective(spec, self.train_scenarios)
             self._heldout = None
             sp = self.objective.space
             lo, hi = ((np.zeros(sp.dim), np.ones(sp.dim)) if coordinates == "unit"
@@ -91,7 +91,7 @@ def _problem_class():
         def heldout(self, x) -> float:
             """Held-out cost of ``x`` on the task's held-out bank (the leaderboard's score)."""
             if self._heldout is None:
-                self._heldout = T.Objective(self.spec, T.heldout_scenarios(self.spec,
+                self._heldout = specs.Objective(self.spec, specs.heldout_scenarios(self.spec,
                                                                            self.plan_seed))
             return float(self._heldout(self.gains(np.asarray(x, dtype=float)[None]))[0])
 
@@ -108,14 +108,15 @@ def _problem_class():
     return TaskProblem
 
 
-def task_problem(task: str | T.TaskSpec, run: int = 0, plan_seed: int = 0, *,
+def task_problem(task: str | specs.TaskSpec, run: int = 0, plan_seed: int = 0, *,
                  horizon: float | None = None, coordinates: str = "unit"):
     """Run ``run`` of the leaderboard task ``task`` (a name of :data:`tasks.TASKS` or a
     :class:`~.tasks.TaskSpec`) as an ``ioh.problem.RealSingleObjective``; ``horizon`` overrides
     the task's (the quick plan's 2 s, say). ValueError for bad input."""
-    spec = T.get_spec(task) if isinstance(task, str) else task
-    if not isinstance(spec, T.TaskSpec):
-        raise ValueError(f"task must be a task name {list(T.TASKS)} or a TaskSpec, got {task!r}")
+    spec = specs.get_spec(task) if isinstance(task, str) else task
+    if not isinstance(spec, specs.TaskSpec):
+        raise ValueError(f"task must be a task name {list(specs.TASKS)} or a TaskSpec, got "
+                         f"{task!r}")
     if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or run < 0:
         raise ValueError(f"run must be an int >= 0, got {run!r}")
     if coordinates not in ("unit", "gains"):

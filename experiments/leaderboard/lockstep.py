@@ -7,7 +7,7 @@ lane group on its own, so its runs are grouped: :func:`jobs` turns the cells to 
 a :class:`Group` for the cells the rule below picks and the plain :class:`.plan.Cell` for the
 others, and :func:`run_group` steps a group's runs together. Each round every unfinished run
 is asked (:meth:`.cell.CellRun.ask`), the union of the points goes to one kernel call
-(:func:`.tasks.evaluate_together`: each episode with its own run's training seeds, so common
+(:func:`.specs.evaluate_together`: each episode with its own run's training seeds, so common
 random numbers and every stored number are those of :func:`.cell.run_cell`), and the costs
 are split back and told to each run. Held-out scoring, evaluation counts and history are the
 per-cell code (:class:`.cell.CellRun`); a run whose optimizer raises is a ``failed`` result
@@ -37,9 +37,9 @@ import numpy as np
 from experiments.runtime.coordinator import Resubmit, Stage, results
 from experiments.runtime.executor import Executor, as_limit
 
-from . import cell as C
+from . import cell
 from .plan import Cell
-from .tasks import Objective, digest, evaluate_together
+from .specs import Objective, digest, evaluate_together
 
 #: a cell whose asks hold fewer episodes than this is grouped: the kernel's lanes need
 #: LANES_MIN (4) to run at all and are near their best per-episode cost from 8 on
@@ -105,10 +105,10 @@ def plugin(optimizer: str) -> bool:
         return True
 
 
-def grouped(cell: Cell) -> bool:
+def grouped(c: Cell) -> bool:
     """The rule: no inertia variants, fewer than SMALL_ASK episodes per ask, not a plug-in."""
-    return (cell.train.inertia is None and 0 < ask_episodes(cell.optimizer, cell.task) < SMALL_ASK
-            and not plugin(cell.optimizer))
+    return (c.train.inertia is None and 0 < ask_episodes(c.optimizer, c.task) < SMALL_ASK
+            and not plugin(c.optimizer))
 
 
 def jobs(cells) -> list:
@@ -138,15 +138,15 @@ def run_group(group: Group) -> list[dict]:
     ``started``: the group's start; ``ended``: when the cell's run ended; ``wall_s``: the
     cell's share of the group's time (its own asks, tells and held-out scoring, plus the
     kernel calls in proportion to its episodes)."""
-    outs = [C.cell_header(c) for c in group.cells]
-    runs: dict[int, C.CellRun] = {}
+    outs = [cell.cell_header(c) for c in group.cells]
+    runs: dict[int, cell.CellRun] = {}
     spent = [0.0] * len(group.cells)
     for i, c in enumerate(group.cells):
         t0 = time.perf_counter()
         try:
-            runs[i] = C.CellRun(c)
+            runs[i] = cell.CellRun(c)
         except Exception as exc:
-            _end(outs[i], C.failure(exc), time.perf_counter() - t0)
+            _end(outs[i], cell.failure(exc), time.perf_counter() - t0)
         spent[i] += time.perf_counter() - t0
     try:
         while runs:
@@ -171,7 +171,7 @@ def _round(runs: dict, outs: list, spent: list) -> None:
             else:
                 asked[i] = (U, r.train.from_unit(U))
         except Exception as exc:
-            _finish(runs, outs, i, C.failure(exc), spent, t0)
+            _finish(runs, outs, i, cell.failure(exc), spent, t0)
         spent[i] += time.perf_counter() - t0
     if not asked:
         return
@@ -189,7 +189,7 @@ def _round(runs: dict, outs: list, spent: list) -> None:
         try:
             runs[i].tell(U, c)
         except Exception as exc:
-            _finish(runs, outs, i, C.failure(exc), spent, t1)
+            _finish(runs, outs, i, cell.failure(exc), spent, t1)
         spent[i] += time.perf_counter() - t1
 
 
@@ -198,7 +198,7 @@ def _alone(runs, outs, i, gains, spent) -> np.ndarray | None:
     try:
         return runs[i].train(gains)
     except Exception as exc:
-        _finish(runs, outs, i, C.failure(exc), spent, t0)
+        _finish(runs, outs, i, cell.failure(exc), spent, t0)
         return None
 
 
@@ -209,13 +209,13 @@ def _finish(runs, outs, i, fields: dict, spent, t0: float) -> None:
     try:
         runs.pop(i).close()
     except Exception as exc:
-        fields = C.failure(exc)
+        fields = cell.failure(exc)
     _end(outs[i], fields, spent[i] + time.perf_counter() - t0)
 
 
 def _end(out: dict, fields: dict, spent: float) -> None:
     out.update(fields)
-    out["ended"] = C.now()
+    out["ended"] = cell.now()
     out["wall_s"] = spent
 
 
@@ -224,11 +224,11 @@ def _end(out: dict, fields: dict, spent: float) -> None:
 # ------------------------------------------------------------------------------------------------
 def run_job(job) -> list[dict] | dict:
     """A worker's job of :func:`jobs`: :func:`run_group` or :func:`.cell.run_cell`."""
-    return run_group(job) if isinstance(job, Group) else C.run_cell(job)
+    return run_group(job) if isinstance(job, Group) else cell.run_cell(job)
 
 
 def job_key(job) -> str:
-    return job.key if isinstance(job, Group) else C.cell_key(job)
+    return job.key if isinstance(job, Group) else cell.cell_key(job)
 
 
 def cell_stage(pending, time_limit=None, lockstep: bool = True, seconds=None,
@@ -258,12 +258,12 @@ def _put_result():
     """``store.put_result`` with this coordinator's provenance (read at the first commit)."""
     prov = {}
 
-    def put(store, cell, result) -> None:
+    def put(store, c, result) -> None:
         if not prov:
             from experiments.runtime.provenance import provenance
 
             prov.update(provenance())
-        store.put_result(cell, result, prov)
+        store.put_result(c, result, prov)
 
     return put
 
@@ -279,7 +279,7 @@ def _on_fault(job, fault):
     if isinstance(job, Group):
         return Resubmit(job.cells, f"a group of {len(job.cells)} cells was given up "
                                    f"({fault.reason('group')}): its cells rerun one by one")
-    return C.failed_cell(job, fault)
+    return cell.failed_cell(job, fault)
 
 
 def _unpack(job, result):

@@ -27,7 +27,7 @@ from experiments.runtime.store import PlanRunRow, PolicyRow, RunRow, Store, usin
 
 from . import cell, lockstep, timemodel
 from .plan import Cell, Plan, pending
-from .tasks import Objective, Scenarios, TaskSpec, heldout_scenarios, train_scenarios
+from .specs import Objective, Scenarios, TaskSpec, heldout_scenarios, train_scenarios
 
 #: what every Dask node must import: where the jobs' functions live (the cells' and the
 #: references')

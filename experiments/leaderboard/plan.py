@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 
-from . import tasks as T
+from . import specs
 
 HELDOUT_SCORES = 9  # ~8 anytime points + the final score (fewer when the incumbent is unchanged)
 
@@ -82,20 +82,20 @@ PLANS = {
 class Cell:
     """One run: ``optimizer`` on ``task`` with run index ``run`` (pure data, picklable)."""
 
-    task: T.TaskSpec
+    task: specs.TaskSpec
     optimizer: str
     params: str              # JSON of the registered parameters
     run: int
     budget: int
     plan_seed: int
     optimizer_seed: int
-    train: T.Scenarios
-    heldout: T.Scenarios
+    train: specs.Scenarios
+    heldout: specs.Scenarios
     version: str
 
     @property
     def id(self) -> str:
-        return T.digest({"task": self.task.hash, "optimizer": self.optimizer,
+        return specs.digest({"task": self.task.hash, "optimizer": self.optimizer,
                          "params": self.params, "budget": self.budget,
                          "train": self.train.to_json(), "heldout": self.heldout.to_json(),
                          "optimizer_seed": self.optimizer_seed, "version": self.version})
@@ -114,7 +114,7 @@ class Plan:
     runs: int
     budget: int
     workers: int                 # the estimate's workers (the contents do not depend on it)
-    tasks: list[T.TaskSpec]
+    tasks: list[specs.TaskSpec]
     optimizers: list[str]
     cells: list[Cell]
     label: str
@@ -125,10 +125,10 @@ class Plan:
     @property
     def key(self) -> str:
         """The plan's identity in the store (a digest of its cells' ids)."""
-        return T.digest(sorted(c.id for c in self.cells))
+        return specs.digest(sorted(c.id for c in self.cells))
 
-    def heldout(self, task: T.TaskSpec) -> T.Scenarios:
-        return T.heldout_scenarios(task, self.seed)
+    def heldout(self, task: specs.TaskSpec) -> specs.Scenarios:
+        return specs.heldout_scenarios(task, self.seed)
 
     def command(self) -> str:
         """The ``quadatt leaderboard`` options that rebuild these cells (store and report
@@ -140,7 +140,7 @@ class Plan:
         tasks = [t.name for t in self.tasks]
         opts = [o for o in (cfg.optimizers or opt_pkg.available()) if o not in skipped]
         parts = ["quadatt leaderboard", f"--plan {self.name}"]
-        if tasks != list(cfg.tasks or T.TASKS):
+        if tasks != list(cfg.tasks or specs.TASKS):
             parts.append("--tasks " + ",".join(tasks))
         if self.optimizers != opts:
             parts.append("--optimizers " + ",".join(self.optimizers))
@@ -201,14 +201,14 @@ def make_cells(tasks, opt_names, runs, budget, seed) -> list[Cell]:
 
     cells = []
     for spec in tasks:
-        heldout = T.heldout_scenarios(spec, seed)
-        train = [T.train_scenarios(spec, seed, r) for r in range(runs)]
-        T.check_disjoint(train, heldout)
+        heldout = specs.heldout_scenarios(spec, seed)
+        train = [specs.train_scenarios(spec, seed, r) for r in range(runs)]
+        specs.check_disjoint(train, heldout)
         for name in opt_names:
             params = optimizer_params(name)
             for r in range(runs):
                 cells.append(Cell(spec, name, params, r, budget, seed,
-                                  T.optimizer_seed(spec, seed, r), train[r], heldout,
+                                  specs.optimizer_seed(spec, seed, r), train[r], heldout,
                                   quad_att_env.__version__))
     return cells
 
@@ -224,7 +224,7 @@ def check_args(name, tasks, optimizers, runs, budget, workers) -> PlanConfig:
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
             raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
     for t in tasks or ():
-        T.get_spec(t)
+        specs.get_spec(t)
     for o in optimizers or ():
         try:
             opt_pkg.spec(o)  # registered, an installed plug-in, ng:<Name> or module:attr
@@ -261,15 +261,15 @@ def build_plan(name: str = "default", *, tasks=None, optimizers=None, runs=None,
     runs = runs or cfg.runs
     budget = budget or cfg.budget
     opt_names, skipped = _optimizers(cfg, optimizers)
-    task_names = list(dict.fromkeys(tasks)) if tasks else list(cfg.tasks or T.TASKS)
-    specs = [T.get_spec(t) for t in task_names]
+    task_names = list(dict.fromkeys(tasks)) if tasks else list(cfg.tasks or specs.TASKS)
+    task_specs = [specs.get_spec(t) for t in task_names]
     if cfg.horizon is not None:
-        specs = [s.with_horizon(cfg.horizon) for s in specs]
+        task_specs = [s.with_horizon(cfg.horizon) for s in task_specs]
     # the definition's exclusions, where its own lists are used (explicit lists replace them)
     excluded = [f"{n}: {why}" for n, why in cfg.excluded
-                if not (tasks if n in T.TASKS else optimizers)]
-    cells = make_cells(specs, opt_names, runs, budget, seed)
-    return Plan(name, seed, runs, budget, workers, specs, opt_names, cells, cfg.label,
+                if not (tasks if n in specs.TASKS else optimizers)]
+    cells = make_cells(task_specs, opt_names, runs, budget, seed)
+    return Plan(name, seed, runs, budget, workers, task_specs, opt_names, cells, cfg.label,
                 excluded, skipped, cfg.time_target_s)
 
 

@@ -14,7 +14,6 @@ import os
 
 import numpy as np
 
-from . import stats as S
 from .analysis import (
     POLICY,
     Family,
@@ -29,7 +28,8 @@ from .analysis import (
 )
 from .figures import FIGURES as _FIGURES
 from .figures import write_figures
-from .tasks import TaskSpec
+from .specs import TaskSpec
+from .stats import ALPHA
 
 __all__ = ["FIGURES", "RUN_FIELDS", "SUMMARY_FIELDS", "eval_grid", "markdown", "power_lines",
            "runs_table", "spec_of", "summarize", "targets_for", "task_groups", "stats_of",
@@ -158,7 +158,7 @@ def power_lines(stats: list[TaskStats]) -> list[str]:
         if st.compared and not st.families[0].can_reject:
             f = st.families[0]
             out.append(f"**{st.task}: {len(st.runs)} paired runs cannot reject at "
-                       f"{S.ALPHA:g}** (Holm over {f.size} comparisons with a control: "
+                       f"{ALPHA:g}** (Holm over {f.size} comparisons with a control: "
                        f"smallest reachable p {f.floor:.3g}); no pairwise verdict on this task "
                        f"is a result.")
     return out
@@ -215,7 +215,7 @@ def _omnibus_md(om, n: int, k: int) -> list[str]:
     word = "rejects" if om.rejects else "does not reject"
     return [f"Omnibus: Friedman chi^2 = {om.chi2:.4g}, p = {om.p:.3g}; Iman-Davenport F("
             f"{k - 1}, {(k - 1) * (n - 1)}) = {_g(om.F)}, p = {_g(om.p_F, '.3g')}: {word} at "
-            f"{S.ALPHA:g} (smallest Friedman p with {n} blocks: {om.floor:.3g}; "
+            f"{ALPHA:g} (smallest Friedman p with {n} blocks: {om.floor:.3g}; "
             f"scipy.stats.friedmanchisquare, f)."]
 
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lockstep
-from . import tasks as T
 from .plan import HELDOUT_SCORES, Cell, Plan
+from .specs import TaskSpec
 
 PROBE_SMALL = 8          # episodes of the small timed kernel batch (the large one: LANES)
 PROBE_REPEATS = 3        # timed batches per task (the median counts)
@@ -51,7 +51,7 @@ class TimeModel:
     lockstep: bool = True
     call_s: dict[str, float] | None = None
 
-    def lane_s(self, task: T.TaskSpec, episodes: int | None = None) -> float:
+    def lane_s(self, task: TaskSpec, episodes: int | None = None) -> float:
         """Seconds per episode in a lanes call of ``episodes`` episodes (None: a large call),
         which runs as groups of at most LANES."""
         if self.call_s is None or episodes is None:
@@ -61,7 +61,7 @@ class TimeModel:
         groups = -(-max(1, episodes) // LANES)
         return self.episode_s[task.hash] + self.call_s[task.hash] * groups / max(1, episodes)
 
-    def run_s(self, task: T.TaskSpec, optimizer: str, budget: int, lanes: bool = True,
+    def run_s(self, task: TaskSpec, optimizer: str, budget: int, lanes: bool = True,
               ask: int | None = None) -> float:
         """One run's seconds; ``ask``: episodes per kernel call of its training (None:
         large calls)."""

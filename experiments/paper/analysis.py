@@ -20,13 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments.leaderboard import analysis as LA
-from experiments.leaderboard import stats as S
-from experiments.leaderboard.tasks import TaskSpec
+from experiments.leaderboard import analysis, stats
+from experiments.leaderboard.specs import TaskSpec
 from quad_att_env.sim import EpisodeResult
 
-from . import cases as C
-from . import verdict as V
+from . import cases, verdict
 from .claims import FIG3, FIG3_RATIOS, METRIC_LABEL, RATIOS3, ROBUST_GAP, TABLE3, Claim, claim
 
 #: the scale-free reading of eq. (48) shown beside the printed AFOA (docs/model.md #27)
@@ -39,7 +37,7 @@ ORIGIN = {"afoa": "paper", "foa": "paper", "iga": "ours (reconstruction of the p
 
 
 def _floor_note(vs) -> str:
-    fl = [v.floor for v in vs if v.verdict == V.UNDERPOWERED]
+    fl = [v.floor for v in vs if v.verdict == verdict.UNDERPOWERED]
     return f"smallest p {min(fl):.2g}" if fl else ""
 
 
@@ -98,13 +96,13 @@ def analyse_case1(rows, paper_train: dict, key: str = "final_cost", form: str = 
     for o, printed in FIG3.items():
         if o in vals:
             x = np.r_[vals[o], np.full(nfail[o], math.nan)]
-            nv = V.number_verdict(printed, x, quantity="cost")
+            nv = verdict.number_verdict(printed, x, quantity="cost")
             claims.append(claim(f"fig3-{o}", f"minimum cost of {DISPLAY[o]} (Fig. 3)", printed,
                                 nv.ours.fmt(), nv.verdict, nv.text()))
     for o, printed in FIG3_RATIOS.items():
         if "afoa" in vals and o in vals and vals["afoa"].size and vals[o].size:
             ratio = 100 * np.median(vals["afoa"]) / np.median(vals[o])
-            nv = V.number_verdict(printed, [ratio], quantity="ratio")
+            nv = verdict.number_verdict(printed, [ratio], quantity="ratio")
             claims.append(claim(f"fig3-ratio-{o}",
                                 f"AFOA's minimum as % of {o.upper()}'s (ratio of medians"
                                 + ("; IGA: our reconstruction)" if o == "iga" else ")"),
@@ -121,17 +119,17 @@ def superiority(rows, key: str = "final_cost", a: str = "afoa",
     """"AFOA is superior to FOA and IGA": paired Wilcoxon ``a`` vs foa and vs iga (a failed
     run is the worst of its pair), Holm over the two."""
     sub = [r for r in rows if r.optimizer in (a, "foa", "iga")]
-    names, runs, M, _ = S.block_table(sub, key)
+    names, runs, M, _ = stats.block_table(sub, key)
     if a not in names or len(runs) < 1 or len(names) < 2:
         return None
     ia = names.index(a)
     others = [o for o in ("foa", "iga") if o in names]
-    fam = V.order_family([(M[:, ia], M[:, names.index(o)]) for o in others], lower=True)
+    fam = verdict.order_family([(M[:, ia], M[:, names.index(o)]) for o in others], lower=True)
     ours = "; ".join(f"vs {o.upper()}: {v.text()}" for o, v in zip(others, fam, strict=True))
-    word = V.combine(fam)
+    word = verdict.combine(fam)
     return claim(cid, f"{DISPLAY[a]} is superior to FOA and IGA (paired Wilcoxon + Holm on "
                  f"{len(runs)} runs)", "AFOA lowest", ours, word,
-                 word + (f" ({_floor_note(fam)})" if word == V.UNDERPOWERED else ""),
+                 word + (f" ({_floor_note(fam)})" if word == verdict.UNDERPOWERED else ""),
                  note=_floor_note(fam))
 
 
@@ -143,11 +141,11 @@ class Case1Row:
     optimizer: str
     reading: str             # "paper", "ours", "ours (reconstruction ...)"
     runs: int
-    final_sum: V.Summary
-    final_mean: V.Summary
-    final_rel: V.Summary
-    heldout: V.Summary
-    heldout_rel: V.Summary
+    final_sum: verdict.Summary
+    final_mean: verdict.Summary
+    final_rel: verdict.Summary
+    heldout: verdict.Summary
+    heldout_rel: verdict.Summary
     wall_s: float            # median run time
     failed: int
 
@@ -163,7 +161,7 @@ def case1_summary(rows, paper_train, paper_heldout) -> tuple[Case1Row, ...]:
         ho = np.r_[[r.heldout_cost for r in rs], fails]
 
         def sm(x):
-            return V.summarize(x, failed_as=math.inf)
+            return verdict.summarize(x, failed_as=math.inf)
 
         out.append(Case1Row(
             o, ORIGIN.get(o, "ours"), len(rs), sm(fc), sm(fc / 3), sm(rel), sm(ho),
@@ -211,7 +209,7 @@ class Case1:
         return tuple(self.variants[0].claims.values())
 
     @property
-    def families(self) -> tuple[LA.Family, ...]:
+    def families(self) -> tuple[analysis.Family, ...]:
         return self.comparison["families"]
 
     @property
@@ -226,7 +224,7 @@ class Case1:
 
 def _best_runs(done) -> tuple[BestRun, ...]:
     out = []
-    for o in list(C.PAPER_OPTIMIZERS) + ["overall"]:
+    for o in list(cases.PAPER_OPTIMIZERS) + ["overall"]:
         rs = [r for r in done if o == "overall" or r.optimizer == o]
         if rs:
             b = min(rs, key=lambda r: r.heldout_cost)
@@ -265,21 +263,21 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
     """Case 1 from the stored runs of every variant (``main`` must have a done run)."""
     main = rows_by["main"]
     done = [r for r in main if r.status == "done"]
-    names, runs, M, _ = S.block_table([r for r in main if r.status in ("done", "failed")],
+    names, runs, M, _ = stats.block_table([r for r in main if r.status in ("done", "failed")],
                                       "final_cost")
     train = refs["main"]["train"]
-    table2 = (LA.Entry("Table 2 gains", "reference", np.array([train[r] for r in runs]),
+    table2 = (analysis.Entry("Table 2 gains", "reference", np.array([train[r] for r in runs]),
                        "the Table 2 gains (on each run's training scenario)"),) if runs else ()
-    cmp = LA.comparison(names, M, table2, controls=(("against AFOA (the paper's claim)",
+    cmp = analysis.comparison(names, M, table2, controls=(("against AFOA (the paper's claim)",
                                                      "afoa"),))
     grid = np.unique(np.round(np.geomspace(1, cfg.budget, 60))).astype(int)
-    curves = {o: np.array([S.best_so_far(r.history, grid) for r in done
+    curves = {o: np.array([stats.best_so_far(r.history, grid) for r in done
                            if r.optimizer == o])
               for o in sorted({r.optimizer for r in done})}
     return Case1(
         spec=specs["main"],
         ours=tuple(n for n in sorted({r.optimizer for r in main})
-                   if n not in C.PAPER_OPTIMIZERS),
+                   if n not in cases.PAPER_OPTIMIZERS),
         summary=case1_summary(main, refs["main"]["train"], refs["main"]["heldout"]),
         names=tuple(names), blocks=len(runs), comparison=cmp, best=_best_runs(done),
         ref_heldout=refs["main"]["heldout"],
@@ -290,7 +288,7 @@ def analyse_case1_runs(rows_by, refs, specs, cfg) -> Case1:
 # ================================================================================================
 # Case 2
 # ================================================================================================
-def _field(setting: C.Setting) -> str:
+def _field(setting: cases.Setting) -> str:
     return "robustness_ps" if setting.robustness == "per-sample" else "robustness"
 
 
@@ -316,11 +314,12 @@ class Case2:
     """Fig. 8 under one setting: pitch robustness of LESO and ESO per gust amplitude."""
 
     amps: tuple[float, ...]
-    leso: tuple[V.Summary, ...]          # per amplitude, over the gust seeds
-    eso: tuple[V.Summary, ...]
-    per: tuple[V.OrderVerdict, ...]      # "ESO > LESO" per amplitude, Holm over the grid
+    leso: tuple[verdict.Summary, ...]          # per amplitude, over the gust seeds
+    eso: tuple[verdict.Summary, ...]
+    per: tuple[verdict.OrderVerdict, ...]      # "ESO > LESO" per amplitude, Holm over the grid
     cross: tuple[float, ...]             # amplitudes where the median curves cross
-    trends: tuple[V.TrendVerdict, V.TrendVerdict]   # LESO, ESO: per-seed rho, then Wilcoxon
+    # LESO, ESO: per-seed rho, then Wilcoxon
+    trends: tuple[verdict.TrendVerdict, verdict.TrendVerdict]
     claims: tuple[Claim, ...]
     n_failed: int                        # failed episodes, both observers
     first_failed: float | None           # the lowest amplitude with a failed episode
@@ -328,24 +327,24 @@ class Case2:
 
 
 def _interval(amps, per, lo, hi, cid, text, paper, ours, fail) -> Claim:
-    word = V.interval_claim(amps, per, lo, hi)
+    word = verdict.interval_claim(amps, per, lo, hi)
     inside = [v for x, v in zip(amps, per, strict=True) if lo * (1 - 1e-9) <= x
               <= hi * (1 + 1e-9)]
-    note = _floor_note(inside) if word == V.UNDERPOWERED else fail if word == V.ALL_FAILED \
-        else ""
+    note = (_floor_note(inside) if word == verdict.UNDERPOWERED
+            else fail if word == verdict.ALL_FAILED else "")
     return claim(cid, text, paper, ours, word, word + (f" ({note})" if note else ""), note)
 
 
 def _trend_claim(trends, fail) -> Claim:
     tl, te = trends
-    word = V.combine([tl.verdict, te.verdict])
-    if word == V.HOLDS_IN_PART:
+    word = verdict.combine([tl.verdict, te.verdict])
+    if word == verdict.HOLDS_IN_PART:
         flat = [f"{t.flat_from:.3g} ({o})" for t, o in ((tl, "LESO"), (te, "ESO"))
                 if t.flat_from is not None]
         shown = f"holds in part: decreasing, flat from {', '.join(flat)}"
-    note = (f"smallest p {min(t.floor for t in trends):.2g}" if word == V.UNDERPOWERED
-            else fail if word == V.ALL_FAILED else "")
-    if word != V.HOLDS_IN_PART:
+    note = (f"smallest p {min(t.floor for t in trends):.2g}" if word == verdict.UNDERPOWERED
+            else fail if word == verdict.ALL_FAILED else "")
+    if word != verdict.HOLDS_IN_PART:
         shown = word + (f" ({note})" if note else "")
     return claim("fig8-decrease", "robustness decreases as the amplitude grows (per-seed "
                  "Spearman rho, Wilcoxon over the seeds)", "decreasing",
@@ -389,15 +388,15 @@ def analyse_case2(payload, setting) -> Case2:
     arr = case2_arrays(payload, setting)
     (le, ld, lf), (ee, ed, ef) = arr["leso"], arr["eso"]
     na = len(amps)
-    lev = V.with_failures(le, ld, worse_high=False)      # robustness: higher is better
-    eev = V.with_failures(ee, ed, worse_high=False)
-    per = V.order_family([(eev[i], lev[i]) for i in range(na)], lower=False)  # ESO > LESO
-    sl = tuple(V.summarize(le[i], ld[i]) for i in range(na))
-    se = tuple(V.summarize(ee[i], ed[i]) for i in range(na))
+    lev = verdict.with_failures(le, ld, worse_high=False)      # robustness: higher is better
+    eev = verdict.with_failures(ee, ed, worse_high=False)
+    per = verdict.order_family([(eev[i], lev[i]) for i in range(na)], lower=False)  # ESO > LESO
+    sl = tuple(verdict.summarize(le[i], ld[i]) for i in range(na))
+    se = tuple(verdict.summarize(ee[i], ed[i]) for i in range(na))
     ml, me = np.array([s.median for s in sl]), np.array([s.median for s in se])
-    cross = V.crossings(amps, ml, me)
+    cross = verdict.crossings(amps, ml, me)
     # Spearman's rho is rank-based: the amplitudes themselves, no log needed
-    trends = (V.trend_verdict(amps, lev), V.trend_verdict(amps, eev))
+    trends = (verdict.trend_verdict(amps, lev), verdict.trend_verdict(amps, eev))
     n_failed = int(ld.sum() + ed.sum())
     any_failed = ld.any(axis=1) | ed.any(axis=1)
     fail = failure_note(lf + ef)
@@ -432,25 +431,26 @@ class Case3:
     @property
     def reproduced(self) -> int:
         """How many of the 12 Table 3 numbers are reproduced."""
-        return sum(v.verdict == V.REPRODUCED for v in self.numbers.values())
+        return sum(v.verdict == verdict.REPRODUCED for v in self.numbers.values())
 
 
 def _table3_numbers(payload, setting, fails) -> tuple[dict, list[Claim]]:
     numbers, claims = {}, []
     for m, printed in TABLE3.items():
         arr = case3_arrays(payload, setting, m)
-        for c, p in zip(C.CONTROLLERS, printed, strict=True):
+        for c, p in zip(cases.CONTROLLERS, printed, strict=True):
             vals, div, _ = arr[c]
-            nv = V.number_verdict(p, vals, div, quantity=m, failure=fails[c])
+            nv = verdict.number_verdict(p, vals, div, quantity=m, failure=fails[c])
             numbers[(m, c)] = nv
             claims.append(claim(f"t3-{m}-{c}", f"Table 3 {METRIC_LABEL[m]}, {c}", p,
                                 nv.ours.fmt(".4g"), nv.verdict, nv.text(),
-                                fails[c] if nv.verdict == V.ALL_FAILED else ""))
+                                fails[c] if nv.verdict == verdict.ALL_FAILED else ""))
     return numbers, claims
 
 
 def _note(word, vs, fail) -> str:
-    return _floor_note(vs) if word == V.UNDERPOWERED else fail if word == V.ALL_FAILED else ""
+    return (_floor_note(vs) if word == verdict.UNDERPOWERED
+            else fail if word == verdict.ALL_FAILED else "")
 
 
 def _table3_orders(payload, setting) -> list[Claim]:
@@ -460,16 +460,16 @@ def _table3_orders(payload, setting) -> list[Claim]:
     for m in ("rmse", "me", "mean_e"):
         arr = case3_arrays(payload, setting, m)
         fx = np.abs if m == "mean_e" else (lambda x: x)
-        n = V.with_failures(fx(arr["nftsmc-leso"][0]), arr["nftsmc-leso"][1])
+        n = verdict.with_failures(fx(arr["nftsmc-leso"][0]), arr["nftsmc-leso"][1])
         for o in ("smc-leso", "ladrc"):
-            pairs.append((n, V.with_failures(fx(arr[o][0]), arr[o][1])))
+            pairs.append((n, verdict.with_failures(fx(arr[o][0]), arr[o][1])))
             labels.append((m, o))
-    by = dict(zip(labels, V.order_family(pairs, lower=True), strict=True))
-    fail = failure_note([r for c in C.CONTROLLERS for r in arr[c][2]])
+    by = dict(zip(labels, verdict.order_family(pairs, lower=True), strict=True))
+    fail = failure_note([r for c in cases.CONTROLLERS for r in arr[c][2]])
     out = []
     for m, lab in (("rmse", "RMSE"), ("me", "ME"), ("mean_e", "|MeanE|")):
         vs = [by[(m, "smc-leso")], by[(m, "ladrc")]]
-        word = V.combine(vs)
+        word = verdict.combine(vs)
         note = _note(word, vs, fail)
         out.append(claim(f"t3-order-{m}", f"NFTSMC-LESO lower {lab} than SMC-LESO and LADRC",
                          "NFTSMC lowest", f"vs SMC: {vs[0].text()}; vs LADRC: {vs[1].text()}",
@@ -484,11 +484,11 @@ def _table3_ratios(payload, setting) -> list[Claim]:
         ok = ~rm["nftsmc-leso"][1] & ~rm[o][1]
         r = 100 * rm["nftsmc-leso"][0][ok] / rm[o][0][ok]
         fail = failure_note(rm["nftsmc-leso"][2] + rm[o][2])
-        nv = V.number_verdict(printed, r if r.size else [math.nan], quantity="ratio",
+        nv = verdict.number_verdict(printed, r if r.size else [math.nan], quantity="ratio",
                               failure=fail)
         out.append(claim(f"t3-ratio-{o}", f"RMSE of NFTSMC-LESO as % of {o}'s", printed + "%",
                          nv.ours.fmt(".4g") + "%", nv.verdict, nv.text(),
-                         fail if nv.verdict == V.ALL_FAILED else ""))
+                         fail if nv.verdict == verdict.ALL_FAILED else ""))
     return out
 
 
@@ -498,26 +498,27 @@ def _table3_robustness(payload, setting) -> list[Claim]:
     tolerance), as two claims."""
     rb = case3_arrays(payload, setting, "robustness")
     (a, fa, ra), (b, fb, rb_) = rb["nftsmc-leso"], rb["ladrc"]
-    ov = V.order_verdict(V.with_failures(a, fa, False), V.with_failures(b, fb, False), True)
+    ov = verdict.order_verdict(verdict.with_failures(a, fa, False),
+                               verdict.with_failures(b, fb, False), True)
     fail = failure_note(ra + rb_)
     note = _note(ov.verdict, [ov], fail)
     both = ~fa & ~fb
-    gap = V.number_verdict(ROBUST_GAP, (b - a)[both] if both.any() else [math.nan],
+    gap = verdict.number_verdict(ROBUST_GAP, (b - a)[both] if both.any() else [math.nan],
                            quantity="robustness", failure=fail)
     return [claim("t3-robust", "robustness of NFTSMC-LESO weaker than LADRC's", "weaker",
                   ov.text(), ov.verdict, ov.verdict + (f" ({note})" if note else ""), note),
             claim("t3-robust-gap", "... and only slightly: LADRC - NFTSMC-LESO robustness "
                   "(Table 3: 99.1008 - 98.5372)", ROBUST_GAP + " pp", gap.ours.fmt(".3g") + " pp",
-                  gap.verdict, gap.text(), fail if gap.verdict == V.ALL_FAILED else "")]
+                  gap.verdict, gap.text(), fail if gap.verdict == verdict.ALL_FAILED else "")]
 
 
 def analyse_case3(payload, setting) -> Case3:
     pay = payload["controllers"]
-    fails = {c: failure_note(_subset(pay[c], setting)) for c in C.CONTROLLERS}
+    fails = {c: failure_note(_subset(pay[c], setting)) for c in cases.CONTROLLERS}
     numbers, claims = _table3_numbers(payload, setting, fails)
     claims += (_table3_orders(payload, setting) + _table3_ratios(payload, setting)
                + _table3_robustness(payload, setting))
-    peaks = {c: V.summarize([r["peak_u"][0] for r in pay[c]]) for c in C.CONTROLLERS}
+    peaks = {c: verdict.summarize([r["peak_u"][0] for r in pay[c]]) for c in cases.CONTROLLERS}
     return Case3(numbers, tuple(claims), peaks, fails)
 
 
@@ -550,7 +551,7 @@ class Episodes:
 def case1_responses(case1: Case1 | None) -> tuple[Response, ...]:
     """The episode of each best run of :attr:`Case1.responses` on the first gust seed of the
     held-out bank (plan seed 0), on the nominal plant of the Case 1 task."""
-    from experiments.leaderboard.tasks import Objective, Scenarios, heldout_scenarios
+    from experiments.leaderboard.specs import Objective, Scenarios, heldout_scenarios
 
     if case1 is None or not case1.responses:
         return ()
@@ -566,7 +567,7 @@ def case3_episodes(seed: int = CASE3_SEED) -> dict:
     import quad_att_env as qa
 
     return {c: qa.make_task("paper-cosine", controller=c).simulate(qa.paper_gains(c), seed=seed)
-            for c in C.CONTROLLERS}
+            for c in cases.CONTROLLERS}
 
 
 def episodes(case1: Case1 | None, with_case3: bool) -> Episodes:
@@ -581,11 +582,11 @@ def episodes(case1: Case1 | None, with_case3: bool) -> Episodes:
 # ================================================================================================
 @dataclass(frozen=True)
 class PaperAnalysis:
-    cfg: C.PaperConfig
+    cfg: cases.PaperConfig
     rows_by: dict                      # Case 1 variant -> its store rows
     n_cells: int                       # Case 1 cells planned
     case1: Case1 | None                # None: no done Case 1 cell
-    settings: tuple[C.Setting, ...]    # of Cases 2-3; the first is the baseline (as printed)
+    settings: tuple[cases.Setting, ...]    # of Cases 2-3; the first is the baseline (as printed)
     case2: dict                        # setting key -> Case2 (the settings in the store)
     case3: dict                        # setting key -> Case3
     missing: tuple[str, ...]           # "case3/<setting>" blocks not in the store
@@ -609,13 +610,13 @@ def analyse_blocks(store, cfg, sets) -> tuple[dict, dict, tuple[str, ...]]:
     read their source's block); and the missing ones."""
     case2, case3, missing = {}, {}, []
     for s in sets:
-        src = C.source_of(s, sets)
+        src = cases.source_of(s, sets)
         for case, base, amps in (("case3", cfg.seeds3, None), ("case2", cfg.seeds2,
                                                                 cfg.amplitudes)):
             if case not in s.cases:
                 continue
-            key, _ = C.eval_key(case, src, src.n_seeds(base), amps)
-            payload = C.get_eval(store, key)
+            key, _ = cases.eval_key(case, src, src.n_seeds(base), amps)
+            payload = cases.get_eval(store, key)
             if payload is None:
                 missing.append(f"{case}/{s.key}")
             elif case == "case3":
@@ -638,9 +639,9 @@ def group_flips(items) -> str:
 def classify(base: Claim, other: Claim) -> str | None:
     """"change" when ``other`` decides and differs from ``base``; "open" when ``base`` is
     decided and ``other`` cannot decide (undecided, underpowered, all failed); else None."""
-    if other.verdict in V.DECIDED and other.verdict != base.verdict:
+    if other.verdict in verdict.DECIDED and other.verdict != base.verdict:
         return "change"
-    if base.verdict in V.DECIDED and other.verdict not in V.DECIDED:
+    if base.verdict in verdict.DECIDED and other.verdict not in verdict.DECIDED:
         return "open"
     return None
 
@@ -677,7 +678,7 @@ def analyse(store, cfg, cells_by, specs, refs) -> PaperAnalysis:
     rows_by = {k: store.runs({c.id for c in cs}) for k, cs in cells_by.items()}
     case1 = (analyse_case1_runs(rows_by, refs, specs, cfg)
              if any(r.status == "done" for r in rows_by["main"]) else None)
-    sets = tuple(C.settings(cfg))
+    sets = tuple(cases.settings(cfg))
     case2, case3, missing = analyse_blocks(store, cfg, sets)
     base = sets[0].key
     summary = ((case1.claims if case1 is not None else ())

@@ -21,8 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from experiments.leaderboard import plan as LP
-from experiments.leaderboard import tasks as LT
+from experiments.leaderboard import plan, specs
 
 PAPER_OPTIMIZERS = ("afoa", "foa", "iga")
 CONTROLLERS = ("nftsmc-leso", "smc-leso", "ladrc")
@@ -92,18 +91,18 @@ def case1_optimizers() -> tuple[list[str], list[str]]:
 MEAN_WEIGHTS = (1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0)
 
 
-def case1_specs(cfg: PaperConfig) -> dict[str, LT.TaskSpec]:
+def case1_specs(cfg: PaperConfig) -> dict[str, specs.TaskSpec]:
     """The Case 1 task (the leaderboard's ``paper-step``) and, in the full plan, two
     sensitivity variants: the channel-mean cost and the assumed torque limits (docs/model.md #7)."""
-    specs = {"main": LT.TASKS["paper-step"]}
+    out = {"main": specs.TASKS["paper-step"]}
     if cfg.case1_extra:
-        specs["mean"] = LT.TaskSpec(
+        out["mean"] = specs.TaskSpec(
             "paper-step-mean", "paper-step", overrides=(("weights", MEAN_WEIGHTS),),
             description="Case 1 with the channel mean of the ITSEs as the cost (weights 1/3)")
-        specs["limited"] = LT.TASKS["paper-step-limited"]
+        out["limited"] = specs.TASKS["paper-step-limited"]
     if cfg.horizon is not None:
-        specs = {k: s.with_horizon(cfg.horizon) for k, s in specs.items()}
-    return specs
+        out = {k: s.with_horizon(cfg.horizon) for k, s in out.items()}
+    return out
 
 
 def case1_cells(cfg: PaperConfig, seed: int = 0) -> dict[str, list]:
@@ -113,7 +112,7 @@ def case1_cells(cfg: PaperConfig, seed: int = 0) -> dict[str, list]:
     out = {}
     for key, spec in case1_specs(cfg).items():
         names = paper + ours if key == "main" else paper
-        out[key] = LP.make_cells([spec], names, cfg.runs, cfg.budget, seed)
+        out[key] = plan.make_cells([spec], names, cfg.runs, cfg.budget, seed)
     return out
 
 
@@ -172,12 +171,12 @@ class Setting:
 
 def limit_assumptions() -> str:
     """How the derived torque limits are obtained, with what is assumed (docs/model.md #6, #7)."""
-    from quad_att_env import PAPER_PARAMS as P
+    from quad_att_env import PAPER_PARAMS
 
-    lim = P.paper_torque_limit
+    lim = PAPER_PARAMS.paper_torque_limit
     return (f"{lim[0]:.3f}, {lim[1]:.3f}, {lim[2]:.3f} N m from Table 1's m and l with an "
-            f"assumed thrust-to-weight ratio {P.thrust_to_weight:g} and an assumed "
-            f"k_M/k_T = {P.yaw_moment_ratio:g} m (Table 1's k_M is unusable)")
+            f"assumed thrust-to-weight ratio {PAPER_PARAMS.thrust_to_weight:g} and an assumed "
+            f"k_M/k_T = {PAPER_PARAMS.yaw_moment_ratio:g} m (Table 1's k_M is unusable)")
 
 
 def _limit_settings(cfg: PaperConfig) -> tuple[list[Setting], tuple]:
@@ -321,7 +320,7 @@ def eval_key(case: str, setting: Setting, n_seeds: int, amplitudes=None) -> tupl
     spec = {"case": case, "sim": setting.sim_json(), "n_seeds": n_seeds,
             "amplitudes": None if amplitudes is None else [float(a) for a in amplitudes],
             "version": quad_att_env.__version__, "record": RECORD_VERSION}
-    return LT.digest(spec), spec
+    return specs.digest(spec), spec
 
 
 def get_eval(store, key: str):

@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from . import cases as C
+from . import cases
 from .analysis import Case1, Case2, PaperAnalysis, Response
 from .claims import FIG3, TABLE3
 
@@ -38,7 +38,7 @@ def fig3_figure(case1: Case1, cfg):
     fig, ax = plt.subplots(figsize=(8.6, 4.4))
     colors = {}
     for o, H in case1.curves.items():
-        ls = "-" if o in C.PAPER_OPTIMIZERS else ":"
+        ls = "-" if o in cases.PAPER_OPTIMIZERS else ":"
         H = H / 3.0
         (line,) = ax.plot(case1.grid, np.nanmedian(H, axis=0), ls, label=o)
         colors[o] = line.get_color()
@@ -172,7 +172,7 @@ def _sweep(ax, an, keys, limits, title) -> None:
     some seeds failed says how many beside its median (of the seeds that finished)."""
     from matplotlib.ticker import NullFormatter
 
-    for i, c in enumerate(C.CONTROLLERS):
+    for i, c in enumerate(cases.CONTROLLERS):
         s = [an.case3[k].numbers[("rmse", c)].ours for k in keys]
         (line,) = ax.plot(limits, [x.median for x in s], "o-", ms=3, label=c)
         ax.fill_between(limits, [x.q25 for x in s], [x.q75 for x in s], alpha=0.2,

@@ -12,8 +12,7 @@ import csv
 import math
 import os
 
-from . import cases as C
-from . import verdict as V
+from . import cases, verdict
 from .analysis import Case1, Case2, Case3, PaperAnalysis, analyse
 from .claims import METRIC_LABEL, TABLE3
 from .figures import limit_sweep, write_figures
@@ -73,9 +72,10 @@ def case1_runs_rows(an: PaperAnalysis) -> list[dict]:
             for rs in an.rows_by.values() for r in rs]
 
 
-def stronger(v: V.OrderVerdict) -> str:
+def stronger(v: verdict.OrderVerdict) -> str:
     """Who is more robust at one amplitude, from the "ESO > LESO" verdict."""
-    return {V.HOLDS: "ESO", V.NOT_HOLDS: "LESO"}.get(v.verdict, f"neither ({v.verdict})")
+    return {verdict.HOLDS: "ESO", verdict.NOT_HOLDS: "LESO"}.get(v.verdict,
+                                                                  f"neither ({v.verdict})")
 
 
 def case2_rows(c2: Case2) -> list[dict]:
@@ -92,7 +92,7 @@ def case3_rows(c3: Case3) -> list[dict]:
              "q25": nv.ours.q25, "q75": nv.ours.q75, "failed": nv.ours.n_div,
              "failures": c3.failures[c], "tolerance": nv.tol, "verdict": nv.verdict,
              "ratio": nv.ratio, "diff": nv.diff}
-            for m in TABLE3 for i, c in enumerate(C.CONTROLLERS)
+            for m in TABLE3 for i, c in enumerate(cases.CONTROLLERS)
             for nv in (c3.numbers[(m, c)],)]
 
 
@@ -120,7 +120,7 @@ def write_csvs(an: PaperAnalysis, out_dir) -> list[str]:
 # ================================================================================================
 def _tolerances() -> str:
     return "; ".join(f"{q}: max({t.rel:.0%} relative, {t.abs:g}{t.unit}, half a printed digit) "
-                     f"({t.why})" for q, t in V.TOLERANCES.items())
+                     f"({t.why})" for q, t in verdict.TOLERANCES.items())
 
 
 RULES = (
@@ -130,15 +130,16 @@ RULES = (
     "tolerance per quantity, with its reason: " + _tolerances() + ". Otherwise the number "
     "*differs*, by the ratio and difference shown. An ordering *holds* when the paired "
     "Wilcoxon signed-rank test with Holm's correction over the claim's family (the "
-    f"leaderboard's `stats.py`) gives p < {V.ALPHA} in the claimed direction and *does not "
-    f"hold* when p < {V.ALPHA} the other way. A test that cannot reach p < {V.ALPHA} with "
+    f"leaderboard's `stats.py`) gives p < {verdict.ALPHA} in the claimed direction and *does not "
+    f"hold* when p < {verdict.ALPHA} the other way. A test that cannot reach p < "
+    f"{verdict.ALPHA} with "
     "this many informative pairs and this family size is *underpowered* (its smallest "
     "reachable p is shown); a comparison where every run of both sides failed is *all "
     "failed* (with the channel that lost control and when); *undecided* is left for a test "
     "that could have decided and did not. A trend is tested per seed: each seed's Spearman "
     "rho over the amplitudes, then a Wilcoxon signed-rank test of the rhos across the seeds "
     "(the amplitudes of one seed are not independent replicates); a decrease followed by a "
-    f"tail in which every seed moves by at most {V.FLAT_TOL:g} pp *holds in part*. A failed "
+    f"tail in which every seed moves by at most {verdict.FLAT_TOL:g} pp *holds in part*. A failed "
     "run or episode is never dropped: it is the worst value of its pair (two failures tie) "
     "and is counted where medians are shown. A sensitivity setting *changes* a verdict only "
     "by deciding it otherwise; a setting that cannot decide is listed apart, in its own words.")
@@ -155,7 +156,7 @@ def summary_intro() -> str:
         "verdict depends on. *changes under*: settings that decide the claim otherwise; *not "
         "decided under*: settings that cannot decide it (details in "
         "[Sensitivity](#sensitivity)). The torque limits named below are "
-        + C.limit_assumptions() + ".")
+        + cases.limit_assumptions() + ".")
 
 
 MODEL_LINKS = [
@@ -294,7 +295,7 @@ def _case1_tests_md(c1: Case1) -> list[str]:
          "ranks last in its run). "
          + (f"Omnibus: Friedman chi^2 = {om.chi2:.4g}, p = {om.p:.2g}; Iman-Davenport F = "
             f"{_g(om.F)}, p = {_g(om.p_F, '.2g')} "
-            f"({'rejects' if om.rejects else 'does not reject'} at {V.ALPHA:g}). "
+            f"({'rejects' if om.rejects else 'does not reject'} at {verdict.ALPHA:g}). "
             if om is not None else "")
          + "Mean ranks: " + ", ".join(f"{o} {r:.2f}" for o, r in sorted(
              zip(c1.names, cmp["ranks"], strict=True), key=lambda t: t[1]))
@@ -395,10 +396,10 @@ def _case3_md(an: PaperAnalysis, figs) -> list[str]:
     L += table(["metric", "controller", "paper (Table 3)", "ours", "tolerance", "verdict"],
                [[METRIC_LABEL[m], c, TABLE3[m][i], nv.ours.fmt(".4g"), f"{nv.tol:.2g}",
                  nv.text()]
-                for m in TABLE3 for i, c in enumerate(C.CONTROLLERS)
+                for m in TABLE3 for i, c in enumerate(cases.CONTROLLERS)
                 for nv in (c3.numbers[(m, c)],)])
     L += ["Peak roll torque (median over seeds): " + ", ".join(
-        f"{c} {c3.peak_roll[c].median:.3g} N m" for c in C.CONTROLLERS)
+        f"{c} {c3.peak_roll[c].median:.3g} N m" for c in cases.CONTROLLERS)
         + f"; the assumed roll limit is {qa.PAPER_PARAMS.paper_torque_limit[0]:.3f} N m "
           "(thrust-to-weight 2 assumed, docs/model.md #7).", ""]
     return L + _fig("fig9-10_case3.png", "Figs. 9-10 rerun", figs)
@@ -408,9 +409,10 @@ def _case3_md(an: PaperAnalysis, figs) -> list[str]:
 # markdown: sensitivity
 # ================================================================================================
 def _short(v: str) -> str:
-    return {V.REPRODUCED: "repr.", V.HOLDS: "holds", V.NOT_HOLDS: "NO",
-            V.UNDECIDED: "undec.", V.UNDERPOWERED: "low power", V.ALL_FAILED: "all failed",
-            V.HOLDS_IN_PART: "in part"}.get(v, v)
+    return {verdict.REPRODUCED: "repr.", verdict.HOLDS: "holds", verdict.NOT_HOLDS: "NO",
+            verdict.UNDECIDED: "undec.", verdict.UNDERPOWERED: "low power",
+            verdict.ALL_FAILED: "all failed",
+            verdict.HOLDS_IN_PART: "in part"}.get(v, v)
 
 
 def _cell1(c) -> str:
@@ -438,26 +440,26 @@ def _sens1_md(c1: Case1) -> list[str]:
          "the paper's three optimizers: the channel-mean cost as the objective (AFOA's "
          "step law eq. (48) depends on the cost's scale, so this is not the same run "
          "divided by 3) and the assumed torque limits (leaderboard task `paper-step-limited`: "
-         + C.limit_assumptions() + ").", ""]
+         + cases.limit_assumptions() + ").", ""]
     return L + table(["variant"] + [v0[k].claim for k in v0],
                      [[v.label] + [_cell1(v.claims[k]) if k in v.claims else "n/a" for k in v0]
                       for v in c1.variants])
 
 
 def _failed3(c3: Case3, rmse) -> str:
-    n = "/".join(str(rmse[c].n_div) for c in C.CONTROLLERS)
-    why = "; ".join(f"{SHORT[c]} {c3.failures[c]}" for c in C.CONTROLLERS if c3.failures[c])
+    n = "/".join(str(rmse[c].n_div) for c in cases.CONTROLLERS)
+    why = "; ".join(f"{SHORT[c]} {c3.failures[c]}" for c in cases.CONTROLLERS if c3.failures[c])
     return n + (f" ({why})" if why else "")
 
 
-def _sens3_row(s: C.Setting, c3: Case3) -> list[str]:
+def _sens3_row(s: cases.Setting, c3: Case3) -> list[str]:
     cl = {c.id: c.verdict for c in c3.claims}
-    rmse = {c: c3.numbers[("rmse", c)].ours for c in C.CONTROLLERS}
-    med = {SHORT[c]: rmse[c].median for c in C.CONTROLLERS}
+    rmse = {c: c3.numbers[("rmse", c)].ours for c in cases.CONTROLLERS}
+    med = {SHORT[c]: rmse[c].median for c in cases.CONTROLLERS}
     rank = (" < ".join(sorted(med, key=lambda k: med[k]))
             if all(math.isfinite(v) for v in med.values()) else "n/a")
     return [f"`{s.key}`: {s.label}", _failed3(c3, rmse),
-            " / ".join(_g(rmse[c].median, ".3g") for c in C.CONTROLLERS), rank,
+            " / ".join(_g(rmse[c].median, ".3g") for c in cases.CONTROLLERS), rank,
             _short(cl["t3-order-rmse"]), _short(cl["t3-order-me"]),
             _short(cl["t3-order-mean_e"]), _short(cl["t3-robust"]),
             f"{_short(cl['t3-ratio-smc-leso'])}, {_short(cl['t3-ratio-ladrc'])}",
@@ -479,7 +481,7 @@ def _sens3_md(an: PaperAnalysis, figs) -> list[str]:
     return L
 
 
-def _sens2_row(s: C.Setting, c2: Case2) -> list[str]:
+def _sens2_row(s: cases.Setting, c2: Case2) -> list[str]:
     cl = {c.id: c.verdict for c in c2.claims}
     nd = (f"{c2.n_failed} (from amplitude {c2.first_failed:.3g}; {c2.failures})"
           if c2.n_failed else "0")

@@ -38,9 +38,9 @@ from typing import Literal
 import numpy as np
 from scipy import stats as ss
 
-from experiments.leaderboard import stats as S
+from experiments.leaderboard import stats
 
-ALPHA = S.ALPHA
+ALPHA = stats.ALPHA
 
 REPRODUCED, DIFFERS, ALL_FAILED = "reproduced", "differs", "all failed"
 HOLDS, NOT_HOLDS, UNDECIDED, UNDERPOWERED = "holds", "does not hold", "undecided", "underpowered"
@@ -84,7 +84,7 @@ def summarize(values, diverged=None, failed_as: float | None = None) -> Summary:
     if ok.size == 0:
         return Summary(math.nan, math.nan, math.nan, 0, n_div)
     pool = ok if failed_as is None else np.r_[ok, np.full(n_div, failed_as)]
-    q25, med, q75 = S.quantiles(pool, [25, 50, 75])
+    q25, med, q75 = stats.quantiles(pool, [25, 50, 75])
     return Summary(float(med), float(q25), float(q75), int(ok.size), n_div)
 
 
@@ -215,7 +215,7 @@ class OrderVerdict:
 def paired_test(a, b) -> dict:
     """The leaderboard's paired Wilcoxon test (:func:`~experiments.leaderboard.stats.
     wilcoxon_test`: p, median of a - b, n informative pairs)."""
-    return S.wilcoxon_test(np.asarray(a, float), np.asarray(b, float))
+    return stats.wilcoxon_test(np.asarray(a, float), np.asarray(b, float))
 
 
 def _word(pa: float, md: float, low: bool, n_eff: int, floor: float) -> OrderWord:
@@ -235,14 +235,14 @@ def order_family(pairs, lower: bool | list[bool] = True) -> list[OrderVerdict]:
     :func:`with_failures`) in ``a`` and ``b``."""
     lows = [lower] * len(pairs) if isinstance(lower, bool) else list(lower)
     raw = [paired_test(a, b) for a, b in pairs]
-    adj = S.holm([w["p"] for w in raw]) if raw else []
+    adj = stats.holm([w["p"] for w in raw]) if raw else []
     m = len(raw)
     n_max = max((w["n"] for w in raw), default=0)
     out = []
     for w, pa, low, (a, _) in zip(raw, adj, lows, pairs, strict=True):
         # the smallest adjusted p this test could reach: Holm multiplies the family's smallest
         # raw p by m, and no p goes below its own test's smallest
-        floor = max(S.family_floor(m, n_max), S.min_wilcoxon_p(w["n"]))
+        floor = max(stats.family_floor(m, n_max), stats.min_wilcoxon_p(w["n"]))
         out.append(OrderVerdict(_word(pa, w["median_diff"], low, w["n"], floor), float(pa),
                                 w["median_diff"], int(np.asarray(a).size), w["n"], floor))
     return out
@@ -355,7 +355,7 @@ def trend_verdict(x, Y, tol: float = FLAT_TOL) -> TrendVerdict:
     Y = np.asarray(Y, dtype=float).reshape(len(x), -1)
     rhos = _seed_rhos(np.asarray(x, float), Y)
     n = rhos.size
-    floor = S.min_wilcoxon_p(int(np.sum(rhos != 0)))
+    floor = stats.min_wilcoxon_p(int(np.sum(rhos != 0)))
     p = 1.0 if np.all(rhos == 0) else float(ss.wilcoxon(rhos).pvalue)
     med = float(np.median(rhos))
     flat = flat_tail(x, Y, tol)

@@ -31,10 +31,9 @@ class KernelLoad:
         self.done = threading.Event()
 
     def start(self) -> "KernelLoad":
-        from quad_att_env import kernel as K
-
+        from quad_att_env import kernel
         self.t0 = time.perf_counter()
-        self.compiling = K.batch_path_cached() is not True
+        self.compiling = kernel.batch_path_cached() is not True
         if self.compiling:
             last = self._last()
             self.say("compiling the kernel: once per install (numba caches it for every later "
@@ -44,7 +43,7 @@ class KernelLoad:
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")
-            self.helpers = [ctx.Process(target=f, daemon=True) for f in K.COMPILE_HELPERS]
+            self.helpers = [ctx.Process(target=f, daemon=True) for f in kernel.COMPILE_HELPERS]
             for p in self.helpers:
                 p.start()
             self.beat.stage = self._progress
@@ -52,10 +51,9 @@ class KernelLoad:
         return self
 
     def _compile(self) -> None:
-        from quad_att_env import kernel as K
-
+        from quad_att_env import kernel
         try:
-            K.compile_batch_path(self._join_helpers if self.helpers else None)
+            kernel.compile_batch_path(self._join_helpers if self.helpers else None)
             self.stage = "the unit-cube map"
             _compile_box()
         except BaseException as exc:  # re-raised by wait()
@@ -94,9 +92,8 @@ class KernelLoad:
     def _path(self):
         import os
 
-        from quad_att_env import kernel as K
-
-        d = K.cache_dir()
+        from quad_att_env import kernel
+        d = kernel.cache_dir()
         return None if d is None else os.path.join(d, self.RECORD)
 
     def _last(self) -> float | None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import kernel as K
+from .. import kernel
 from .._jitcache import CACHE
 from ..boxmap import unit_to_value
 from .layout import (
@@ -116,21 +116,21 @@ def observe_base_torque(bt, rows, r0, lohi, obs):
     base controller asks for at the instant the residual action is applied.
     """
     x, k, icfg = bt.x, bt.k, bt.icfg
-    P = K._consts(bt.cfg)
-    ctrl, sig, fast = icfg[K.I_CTRL], icfg[K.I_SIG], icfg[K.I_FAST] == 1
+    P = kernel._consts(bt.cfg)
+    ctrl, sig, fast = icfg[kernel.I_CTRL], icfg[kernel.I_SIG], icfg[kernel.I_FAST] == 1
     for i in range(rows.shape[0]):
         b = rows[i]
         kb = k[b]
-        G = K._gains(bt.gains[b], P[K.P_GAMMA])
+        G = kernel._gains(bt.gains[b], P[kernel.P_GAMMA])
         for c in range(3):
-            g = K.NG * c
-            z = K.X_Z + 3 * c
-            u = K._law(ctrl, x[b, z], x[b, z + 1], x[b, z + 2], r0[kb, c, R0_R],
-                       r0[kb, c, R0_RD], r0[kb, c, R0_RDD], G[g + K.G_G1], G[g + K.G_G2],
-                       G[g + K.G_G3], G[g + K.G_INV_BG], P[K.P_INV_B + c], P[K.P_GAMMA],
-                       P[K.P_P], sig, fast)
+            g = kernel.NG * c
+            z = kernel.X_Z + 3 * c
+            u = kernel._law(ctrl, x[b, z], x[b, z + 1], x[b, z + 2], r0[kb, c, R0_R],
+                            r0[kb, c, R0_RD], r0[kb, c, R0_RDD], G[g + kernel.G_G1],
+                            G[g + kernel.G_G2], G[g + kernel.G_G3], G[g + kernel.G_INV_BG],
+                            P[kernel.P_INV_B + c], P[kernel.P_GAMMA], P[kernel.P_P], sig, fast)
             o = OBS_UBASE + c
-            obs[b, o] = _clip_obs(u / P[K.P_LIM + c], lohi[0, o], lohi[1, o])
+            obs[b, o] = _clip_obs(u / P[kernel.P_LIM + c], lohi[0, o], lohi[1, o])
 
 
 @njit(cache=CACHE, nogil=True)
@@ -144,7 +144,7 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
     of the run (:func:`metrics.cost`): 'bounded' rule, LOST: ITSE + tail_w (T^2 - t_loss^2),
     DIVERGED: tail_w T^2; 'rank' rule: ``PENALTY (2 - t_div / T)``.
     """
-    bt = K.Batch(*arrays)
+    bt = kernel.Batch(*arrays)
     x, acc, k, status = bt.x, bt.acc, bt.k, bt.status
     inv_n = par[PAR_INV_N]
     penalty = par[PAR_PENALTY]
@@ -156,31 +156,32 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
         kb = k[b]
         for c in range(3):
             r = r0[kb, c, R0_R]
-            z = K.X_Z + 3 * c
-            v0 = r - x[b, K.X_ANGLE + c]  # e
+            z = kernel.X_Z + 3 * c
+            v0 = r - x[b, kernel.X_ANGLE + c]  # e
             v1 = r0[kb, c, R0_RD] - x[b, z + 1]  # r_dot - x2_hat
             v2 = x[b, z + 2]  # x3_hat
             for j in range(OBS_PER_CH):
                 v = v0 if j == 0 else (v1 if j == 1 else (v2 if j == 2 else r))
                 o = OBS_PER_CH * c + j
                 obs[b, o] = _clip_obs(v, lohi[0, o], lohi[1, o])
-            out[b, O_ITSE + c] = acc[b, K.NA * c + K.A_ITSE]
-            out[b, O_ME + c] = acc[b, K.NA * c + K.A_ME]
+            out[b, O_ITSE + c] = acc[b, kernel.NA * c + kernel.A_ITSE]
+            out[b, O_ME + c] = acc[b, kernel.NA * c + kernel.A_ME]
         obs[b, OBS_T] = kb * inv_n
-        cnow = (par[PAR_W] * acc[b, K.A_ITSE] + par[PAR_W + 1] * acc[b, K.NA + K.A_ITSE]
-                + par[PAR_W + 2] * acc[b, 2 * K.NA + K.A_ITSE])
+        cnow = (par[PAR_W] * acc[b, kernel.A_ITSE]
+                + par[PAR_W + 1] * acc[b, kernel.NA + kernel.A_ITSE]
+                + par[PAR_W + 2] * acc[b, 2 * kernel.NA + kernel.A_ITSE])
         st = status[b]
-        if st == K.DIVERGED or st == K.LOST:
-            te = acc[b, K.A_TDIV]
+        if st == kernel.DIVERGED or st == kernel.LOST:
+            te = acc[b, kernel.A_TDIV]
             if not bounded:
                 cnow = penalty * (2.0 - te / horizon)
-            elif st == K.LOST:
+            elif st == kernel.LOST:
                 cnow = cnow + tail_w * (horizon * horizon - te * te)
             else:
                 cnow = tail_w * horizon * horizon
         out[b, O_REWARD] = exact_step_reward(out[b, O_COST], cnow)
         out[b, O_COST] = cnow
-    if bt.icfg[K.I_MODE] == K.MODE_RESIDUAL:
+    if bt.icfg[kernel.I_MODE] == kernel.MODE_RESIDUAL:
         observe_base_torque(bt, rows, r0, lohi, obs)
 
 
@@ -191,18 +192,18 @@ def step_single(a, rows, torque_mode, amap, arrays, nsteps, r0, lohi, par, obs, 
 
     Returns a ``STEP_*`` code, or the index of the first invalid action value (nothing done).
     """
-    bt = K.Batch(*arrays)
+    bt = kernel.Batch(*arrays)
     status = bt.status
-    if status[0] != K.RUNNING:
+    if status[0] != kernel.RUNNING:
         return STEP_NOT_RUNNING
     bad = write_actions(a, rows, torque_mode, amap, bt.gains, bt.uh)
     if bad >= 0:
         return bad
-    K.sequential_range(arrays, nsteps)
+    kernel.sequential_range(arrays, nsteps)
     observe(arrays, rows, r0, lohi, par, obs, out)
-    if status[0] == K.RUNNING:
+    if status[0] == kernel.RUNNING:
         return STEP_RUNNING
-    return STEP_HORIZON if status[0] == K.DONE else STEP_DIVERGED
+    return STEP_HORIZON if status[0] == kernel.DONE else STEP_DIVERGED
 
 
 # The single env's state and constants live in one float and one int array, so that one env
@@ -235,9 +236,9 @@ def step_packed(a, F, I, ref, gust, obs):
     r0 = _part(F, o, FP_R0).reshape(m[M_NREF], 3, NR0)
     lohi = _part(F, o, FP_LOHI).reshape(2, m[M_OBS_DIM])
     par = _part(F, o, FP_PAR)
-    x = _part(F, o, FP_X).reshape(1, K.NX)
+    x = _part(F, o, FP_X).reshape(1, kernel.NX)
     uh = _part(F, o, FP_UH).reshape(1, 3)
-    acc = _part(F, o, FP_ACC).reshape(1, K.NACC)
+    acc = _part(F, o, FP_ACC).reshape(1, kernel.NACC)
     gains = _part(F, o, FP_GAINS).reshape(1, 3, 4)
     out = _part(F, o, FP_OUT).reshape(1, NOUT)
     rows = _part(I, o, IP_ROWS)
@@ -254,7 +255,8 @@ def pack(s):
     """(F, I, views) for an :class:`~quad_att_env.env.setup.EnvSetup` ``s``: one float and one
     int array holding a single env's state and constants, and named views into them."""
     f_init = {"amap": s.amap, "cfg": s.sim.cfg, "r0": s.r0, "lohi": s.lohi, "par": s.par,
-              "x": np.zeros((1, K.NX)), "uh": np.zeros((1, 3)), "acc": np.zeros((1, K.NACC)),
+              "x": np.zeros((1, kernel.NX)), "uh": np.zeros((1, 3)),
+              "acc": np.zeros((1, kernel.NACC)),
               "gains": s.g0_kernel[None].copy(), "out": np.zeros((1, NOUT))}
     i_init = {"rows": np.zeros(1, np.int64), "k": np.zeros(1, np.int64),
               "status": np.zeros(1, np.int64), "gidx": np.zeros(1, np.int64), "icfg": s.icfg}

@@ -11,9 +11,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from .. import kernel as K
-from .. import metrics as M
-from .. import tuned
+from .. import kernel, metrics, tuned
 from ..params import CHANNELS
 from ..sim import BatchState, check_seed
 from ..tasks import TASKS, Task, make_task
@@ -117,7 +115,7 @@ class EnvSetup:
         par[PAR_HORIZON] = self.horizon
         par[PAR_W: PAR_W + 3] = self.weights
         par[PAR_BOUNDED] = float(self.failure == "bounded")
-        par[PAR_TAIL_W] = M.tail_weight(self.weights, self.error_bound)
+        par[PAR_TAIL_W] = metrics.tail_weight(self.weights, self.error_bound)
         return par
 
     def _control_instants(self, ref: np.ndarray) -> np.ndarray:
@@ -169,8 +167,8 @@ class EnvSetup:
                 hi[o + OBS_E] = e_max[c] + edot_max[c] * cfg.dt
                 hi[o + OBS_EDOT] = 2.0 * edot_max[c]
             else:  # 'rank': only the numerical guard bounds the state
-                hi[o + OBS_E] = M.ANGLE_MAX + r_max[c]
-                hi[o + OBS_EDOT] = M.RATE_MAX + rd_max[c]
+                hi[o + OBS_E] = metrics.ANGLE_MAX + r_max[c]
+                hi[o + OBS_EDOT] = metrics.RATE_MAX + rd_max[c]
             hi[o + OBS_FHAT] = F_HAT_MAX
             hi[o + OBS_R] = r_max[c]
         hi[OBS_T] = 1.0
@@ -223,11 +221,11 @@ class EnvSetup:
 
     def final_info(self, acc_row: np.ndarray, status: int) -> dict:
         with np.errstate(all="ignore"):
-            mets = M.from_accumulators(acc_row[None, :])
+            mets = metrics.from_accumulators(acc_row[None, :])
             cost = float(self.cost(acc_row[None, :], np.array([status]))[0])
         return {"metrics": {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS},
-                "episode_cost": cost, "diverged": bool(status == K.DIVERGED),
-                "lost_control": bool(status == K.LOST), "t_end": float(acc_row[K.A_TDIV])}
+                "episode_cost": cost, "diverged": bool(status == kernel.DIVERGED),
+                "lost_control": bool(status == kernel.LOST), "t_end": float(acc_row[kernel.A_TDIV])}
 
     def cost(self, acc: np.ndarray, status: np.ndarray) -> np.ndarray:
         """The task's cost of runs (rows of ``acc``), its failure rule included."""

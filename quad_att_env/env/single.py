@@ -6,7 +6,7 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 
-from .. import kernel as K
+from .. import kernel
 from ..plots import render_history
 from ..sim import BatchState
 from ..tasks import Task
@@ -184,7 +184,7 @@ class QuadAttitudeEnv(gym.Env):
         st.uh[:] = 0.0
         st.acc[:] = 0.0
         st.k[:] = 0
-        st.status[:] = K.RUNNING
+        st.status[:] = kernel.RUNNING
         st.gains[0] = s.g0_kernel
         st.gust = s.sim.gust_for(gs)[None]
         self._out[:] = 0.0
@@ -243,7 +243,7 @@ class QuadAttitudeEnv(gym.Env):
         k = int(st.k[0])
         row = np.empty(10)  # the layout plots.render_history reads: t, angle (3), r (3), u (3)
         row[0] = k * s.task.config.dt
-        row[1:4] = st.x[0, K.X_ANGLE:K.X_ANGLE + 3]
+        row[1:4] = st.x[0, kernel.X_ANGLE:kernel.X_ANGLE + 3]
         row[4:7] = s.r0[k, :, R0_R]
-        row[7:10] = st.acc[0, K.A_UPREV:K.A_UPREV + 3] if k > 0 else 0.0
+        row[7:10] = st.acc[0, kernel.A_UPREV:kernel.A_UPREV + 3] if k > 0 else 0.0
         return row

@@ -8,8 +8,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import kernel as K
-from .. import metrics as M
+from .. import kernel, metrics
 from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
@@ -138,8 +137,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
         any_reset = bool(resetting.any())
         self._advance(a, run if any_reset else None)
         status = st.status
-        terminated = run & ((status == K.DIVERGED) | (status == K.LOST))
-        truncated = run & ~terminated & ((status == K.DONE) |
+        terminated = run & ((status == kernel.DIVERGED) | (status == kernel.LOST))
+        truncated = run & ~terminated & ((status == kernel.DONE) |
                                          (self._steps >= self.max_episode_steps))
         ended = terminated | truncated
         if any_reset:  # envs that ended at the previous step start their next episode now
@@ -174,7 +173,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if rows.size:
             s.apply_actions(st, a if run is None else a[rows], rows)
             if run is not None:  # ended envs must not move (they are reset after this)
-                st.status[~run] = K.DONE
+                st.status[~run] = kernel.DONE
             self._sim.run(st, s.hold, s.icfg, self.parallel)
             observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0,
                     s.lohi, s.par, self._obs, self._out)
@@ -198,15 +197,15 @@ class QuadAttitudeVectorEnv(VectorEnv):
         s, st = self._s, self._st
         status = st.status
         with np.errstate(all="ignore"):
-            mets = M.from_accumulators(st.acc)
+            mets = metrics.from_accumulators(st.acc)
             cost = s.cost(st.acc, status)
         return {
             "metrics": {ch: {k: np.where(ended, v, 0.0) for k, v in mets[ch].items()}
                         for ch in CHANNELS}, "_metrics": ended.copy(),
             "episode_cost": np.where(ended, cost, 0.0), "_episode_cost": ended.copy(),
-            "diverged": run & (status == K.DIVERGED), "_diverged": ended.copy(),
-            "lost_control": run & (status == K.LOST), "_lost_control": ended.copy(),
-            "t_end": np.where(ended, st.acc[:, K.A_TDIV], 0.0), "_t_end": ended.copy()}
+            "diverged": run & (status == kernel.DIVERGED), "_diverged": ended.copy(),
+            "lost_control": run & (status == kernel.LOST), "_lost_control": ended.copy(),
+            "t_end": np.where(ended, st.acc[:, kernel.A_TDIV], 0.0), "_t_end": ended.copy()}
 
     def _reset_same_step(self, ended: np.ndarray, infos: dict, final: dict) -> dict:
         """SAME_STEP: reset the envs that ended now. Their last observation and step infos
@@ -260,7 +259,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         st.uh[rows] = 0.0
         st.acc[rows] = 0.0
         st.k[rows] = 0
-        st.status[rows] = K.RUNNING
+        st.status[rows] = kernel.RUNNING
         st.gains[rows] = s.g0_kernel
         self._out[rows] = 0.0
         self._steps[rows] = 0
@@ -291,8 +290,8 @@ def _batch_state(s: EnvSetup, n: int) -> BatchState:
     """The kernel state of n envs before their first reset (all DONE)."""
     sim = s.sim
     st = BatchState(
-        x=np.zeros((n, K.NX)), uh=np.zeros((n, 3)), acc=np.zeros((n, K.NACC)),
-        k=np.zeros(n, dtype=np.int64), status=np.full(n, K.DONE, dtype=np.int64),
+        x=np.zeros((n, kernel.NX)), uh=np.zeros((n, 3)), acc=np.zeros((n, kernel.NACC)),
+        k=np.zeros(n, dtype=np.int64), status=np.full(n, kernel.DONE, dtype=np.int64),
         gains=np.repeat(s.g0_kernel[None], n, axis=0), gidx=np.arange(n, dtype=np.int64),
         gust=np.zeros((n,) + sim.gust_for(0).shape))
     if not sim.gust_seeded:  # one realization for every seed (sine, none): one shared row

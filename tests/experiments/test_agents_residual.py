@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 
 from experiments.leaderboard import agents
-from experiments.leaderboard import tasks as T
+from experiments.leaderboard import specs as T
 from quad_att_env import tuned
 from quad_att_env.env.score import score_policy
 

@@ -13,7 +13,7 @@ from experiments.leaderboard import agents, plan  # noqa: E402
 from experiments.leaderboard.cell import run_cell  # noqa: E402
 from experiments.leaderboard.export import export_ioh  # noqa: E402
 from experiments.leaderboard.ioh import function_id  # noqa: E402
-from experiments.leaderboard.tasks import TASKS, heldout_scenarios  # noqa: E402
+from experiments.leaderboard.specs import TASKS, heldout_scenarios  # noqa: E402
 from experiments.runtime.store import Store  # noqa: E402
 
 

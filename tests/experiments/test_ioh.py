@@ -10,7 +10,7 @@ import pytest
 
 ioh = pytest.importorskip("ioh")
 
-from experiments.leaderboard import tasks as T  # noqa: E402
+from experiments.leaderboard import specs as T  # noqa: E402
 from experiments.leaderboard.ioh import attach_analyzer, function_id, task_problem  # noqa: E402
 
 

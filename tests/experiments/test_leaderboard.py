@@ -17,8 +17,8 @@ from scipy import stats as ss
 
 from experiments.cli import main
 from experiments.leaderboard import plan, timemodel
+from experiments.leaderboard import specs as T
 from experiments.leaderboard import stats as S
-from experiments.leaderboard import tasks as T
 from experiments.leaderboard.cell import checkpoints
 from tests.experiments.lb_helpers import rows_of, table
 

@@ -9,7 +9,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from experiments.leaderboard import figures as F
-from experiments.leaderboard.tasks import TASKS, heldout_scenarios
+from experiments.leaderboard.specs import TASKS, heldout_scenarios
 from quad_att_env.sim import EpisodeResult, Simulator
 from quad_att_env.tasks import Task, make_task
 

@@ -13,7 +13,7 @@ from experiments import leaderboard as L
 from experiments.leaderboard import cell as cell_run
 from experiments.leaderboard import lockstep as LS
 from experiments.leaderboard import plan as P
-from experiments.leaderboard import tasks as T
+from experiments.leaderboard import specs as T
 from experiments.leaderboard import timemodel
 from experiments.runtime.cluster import connect_dask
 from experiments.runtime.executor import Deadline, Executor

@@ -10,7 +10,7 @@ import pytest
 from experiments.cli import main
 from experiments.leaderboard import lockstep as L
 from experiments.leaderboard import plan, timemodel
-from experiments.leaderboard import tasks as T
+from experiments.leaderboard import specs as T
 from experiments.leaderboard.cell import run_cell
 from experiments.runtime import store
 from experiments.runtime.executor import Executor

@@ -263,7 +263,7 @@ def test_an_ioh_algorithm_sees_ioh_shaped_problem_state():
 def test_a_misbehaving_plugin_is_a_failed_cell_with_the_reason(plugmod):
     from experiments.leaderboard import plan
     from experiments.leaderboard.cell import run_cell
-    from experiments.leaderboard.tasks import TASKS
+    from experiments.leaderboard.specs import TASKS
 
     spec = TASKS["paper-step"].with_horizon(0.2)
     cells = plan.make_cells([spec], [f"{plugmod}:NaNs", f"{plugmod}:good"], runs=1, budget=8,

@@ -13,7 +13,7 @@ from experiments.leaderboard import analysis as A
 from experiments.leaderboard import figures as F
 from experiments.leaderboard import report as R
 from experiments.leaderboard import stats as S
-from experiments.leaderboard.tasks import TASKS
+from experiments.leaderboard.specs import TASKS
 from experiments.runtime.store import RunRow
 
 # held-out costs per (optimizer, run); c's run 3 failed, d failed in every run

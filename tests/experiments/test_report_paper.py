@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from experiments.leaderboard import stats as S
-from experiments.leaderboard.tasks import TASKS
+from experiments.leaderboard.specs import TASKS
 from experiments.paper import analysis as A
 from experiments.paper import cases as C
 from experiments.paper import claims as CL

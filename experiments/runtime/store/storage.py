@@ -21,7 +21,7 @@ import sqlite3
 from contextlib import contextmanager
 from datetime import datetime, timezone
 
-from . import recognize as R
+from . import recognize
 from .errors import StoreError, damaged, write_error
 from .lock import LOCK_SUFFIX, Lock
 from .rows import ROWS, BlockRow, PlanRunRow, PolicyRow, RefRow, RunRow
@@ -64,33 +64,34 @@ def inspect(path: str, check: bool = True) -> str:
     return _state(path, check).kind
 
 
-def _state(path: str, check: bool) -> R.State:
-    if R.precheck(path):
-        return R.State("new")
+def _state(path: str, check: bool) -> recognize.State:
+    if recognize.precheck(path):
+        return recognize.State("new")
     try:   # immutable unless a WAL holds commits the main file does not have yet
-        con = sqlite3.connect(R.ro_uri(path, immutable=not R.wal_pending(path)), uri=True)
+        con = sqlite3.connect(recognize.ro_uri(path, immutable=not recognize.wal_pending(path)),
+                              uri=True)
     except sqlite3.Error as exc:
         raise StoreError(f"store {path!r} cannot be opened as SQLite ({exc}); it was not "
                          f"changed") from None
     try:
-        return R.classify(path, _facts(con, check))
+        return recognize.classify(path, _facts(con, check))
     except sqlite3.DatabaseError as exc:
         raise damaged(path, f"SQLite: {exc}") from None
     finally:
         con.close()
 
 
-def _facts(con: sqlite3.Connection, check: bool) -> R.Facts:
+def _facts(con: sqlite3.Connection, check: bool) -> recognize.Facts:
     qc = tuple(r[0] for r in con.execute("PRAGMA quick_check")) if check else None
     if qc is not None and list(qc) != ["ok"]:
-        return R.Facts(frozenset(), 0, (), (), qc)
+        return recognize.Facts(frozenset(), 0, (), (), qc)
     tables = frozenset(r[0] for r in con.execute(
         "SELECT name FROM sqlite_master WHERE type='table'"))
     app = con.execute("PRAGMA application_id").fetchone()[0]
     cols = tuple(_columns(con, "schema")) if "schema" in tables else ()
     versions = (tuple(r[0] for r in con.execute("SELECT version FROM schema"))
                 if "version" in cols else ())
-    return R.Facts(tables, app, cols, versions, qc)
+    return recognize.Facts(tables, app, cols, versions, qc)
 
 
 class _Operations:
@@ -116,15 +117,16 @@ def _reader(path: str) -> sqlite3.Connection:
     # a writable file: a plain connection (it tidies the WAL up at close); else, as nothing
     # can write it, immutable (no -shm to create beside it)
     try:
-        return (sqlite3.connect(path, timeout=30, isolation_level=None) if R.can_write(path)
-                else sqlite3.connect(R.ro_uri(path, not R.wal_pending(path)), uri=True,
-                                     timeout=30, isolation_level=None))
+        if recognize.can_write(path):
+            return sqlite3.connect(path, timeout=30, isolation_level=None)
+        return sqlite3.connect(recognize.ro_uri(path, not recognize.wal_pending(path)), uri=True,
+                               timeout=30, isolation_level=None)
     except sqlite3.Error as exc:
         raise StoreError(f"store {path!r} cannot be opened for reading ({exc})") from None
 
 
 def _writer(path: str) -> sqlite3.Connection:
-    R.check_writable(path)
+    recognize.check_writable(path)
     try:
         db = sqlite3.connect(path, timeout=30, isolation_level=None)
         db.execute("PRAGMA journal_mode=WAL")
@@ -368,7 +370,7 @@ class Store:
         not blocked). ``dest`` must not exist."""
         if os.path.exists(dest):
             raise StoreError(f"backup {dest!r} exists; give a new file (nothing was changed)")
-        R.check_writable(dest)
+        recognize.check_writable(dest)
         try:
             out = sqlite3.connect(dest)
             try:
