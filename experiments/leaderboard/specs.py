@@ -229,7 +229,8 @@ class Objective:
         return self.tasks[0].paper_gains()
 
     def nominal_task(self):
-        """The first variant's core task (figures simulate it)."""
+        """The first variant's core task (the attitude figure's and Figs. 4-7's episodes are
+        simulated on it)."""
         return self.tasks[0]
 
 

@@ -3,8 +3,8 @@
 each writer returns the file names it wrote.
 
 :func:`write_report` reads the store (through :func:`.analysis.analyse`, ``store.runs``,
-:func:`.cases.get_eval` and ``store.block_stats``), never simulates a training run, and
-simulates one episode per response figure.
+:func:`.cases.get_eval` and ``store.block_stats``) and never simulates: the analysis
+simulated each response figure's episode once (``PaperAnalysis.episodes``).
 """
 from __future__ import annotations
 
@@ -252,7 +252,8 @@ def _case1_intro(c1: Case1, cfg) -> list[str]:
         f"{cfg.runs} paired runs per optimizer at budget {cfg.budget} evaluations (G_s = 20, "
         "T_max = 100 gives 2000), each run trained on one gust seed (common to every optimizer "
         "in that run) and scored on a held-out bank of 32 gust seeds: leaderboard cells "
-        "(`experiments.leaderboard`: plan, engine, store, stats). `afoa` and `foa` are the "
+        "(`experiments.leaderboard` on `experiments.runtime`: plan, cells, store, stats). "
+        "`afoa` and `foa` are the "
         "paper's algorithms in the project's faithful reading: Pan's encoding (docs/model.md "
         "#24) and eq. (48) on the raw cost with a step cap the paper does not print (#27). "
         "`iga` is **our reconstruction** of the paper's IGA, which the paper does not define. "
