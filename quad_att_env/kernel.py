@@ -33,10 +33,11 @@ inertia mismatch), evaluated at each stage.
 
 Batches run in *lanes* (the ``_lane_*`` functions, :data:`LANES_MIN` to :data:`LANES` episodes
 at a time): the episodes at the same step advance in lockstep on one thread, each formula
-applied across them in a loop that LLVM vectorizes. The lanes call the same scalar helpers
-as :func:`_advance_one`, in the same order, so their numbers are bit-identical to one episode at a time (tests/core/test_lanes.py); a lone episode
-(the single env) takes :func:`_advance_one` directly. tanh is :func:`_tanh`, our own
-branch-free arithmetic (libm's is a call, which keeps a loop scalar), in both paths.
+applied across them in a loop that LLVM vectorizes. The lanes call the same scalar helpers as
+:func:`_advance_one`, in the same order, so their numbers are bit-identical to one episode at a
+time (tests/core/test_lanes.py); a lone episode (the single env) takes :func:`_advance_one`
+directly. tanh is :func:`_tanh`, our own branch-free arithmetic (libm's is a call, which keeps a
+loop scalar), in both paths.
 
 Entry points, each taking a :data:`Batch` first: :func:`advance` (on a thread pool),
 :func:`advance_serial`, :func:`run_traced` and :func:`advance_sequential` (one at a time, the
