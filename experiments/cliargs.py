@@ -22,6 +22,20 @@ def fail(prog: str, msg: str) -> int:
     return EXIT_USAGE
 
 
+def check_dask(args) -> None:
+    """The ``--dask`` address rule (:func:`experiments.runtime.cluster.check_address`: TLS with
+    ``--dask-security``, plain tcp:// only on loopback or with ``--dask-insecure``), decided at
+    once on the parsed address, before the kernel loads or anything is contacted; ValueError."""
+    if not getattr(args, "dask", None):
+        return
+    try:
+        from experiments.runtime.cluster import check_address
+        check_address(args.dask, tls=args.dask_security is not None, insecure=args.dask_insecure)
+    except ImportError:
+        raise ValueError(f"--dask {args.dask!r} needs dask.distributed, which is not installed: "
+                         "pip install 'quad-att-env[dist]'") from None
+
+
 def _int(text: str, lowest: int) -> int:
     try:
         v = int(text)

@@ -104,6 +104,8 @@ def run_leaderboard_cli(args, out=None) -> int:
         _check_export(args.export)
         if args.check_store or args.merge or args.backup:
             return _store_op(args, say)
+        if not args.report_only:
+            cliargs.check_dask(args)                 # before the kernel loads
         import_modules(args.preload)                 # plug-ins name optimizers of the plan
         if not args.report_only:
             check_args(args.plan or "default", args.tasks, args.optimizers, args.runs,

@@ -66,6 +66,8 @@ def run_paper_cli(args, out=None) -> int:
     cfg = cases.get_config(args.quick, args.runs)
     voice = Progress(lambda line: print(line, file=out, flush=True), PROG, bar=False)
     try:
+        if not args.report_only:
+            cliargs.check_dask(args)             # before anything loads or is contacted
         import_modules(args.preload)
         store = Store(args.store or os.path.join(args.out, "paper.db"),
                       readonly=args.report_only)
