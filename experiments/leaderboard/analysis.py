@@ -358,12 +358,18 @@ def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
 # ------------------------------------------------------------------------------------------------
 # all tasks together
 # ------------------------------------------------------------------------------------------------
+#: what the across-task tests and IQMs read (the markdown's wording of :func:`task_scores`)
+SCORE = "log10(held-out / the task's median held-out)"
+
+
 @dataclass(frozen=True)
 class Overall:
     """One ranking over the (task, run) blocks of every task, for the optimizers every task
-    has (the tests on the held-out cost relative to each task's paper gains); and each
-    optimizer's aggregate IQM of that relative cost with rliable's stratified bootstrap (runs
-    resampled within each task)."""
+    has. Mean ranks, Friedman and the Nemenyi CD read the held-out costs (ranks within a
+    block are scale-free); the paired tests against the best and each optimizer's aggregate
+    IQM (rliable's stratified bootstrap: runs resampled within each task) read the scale-free
+    score of :func:`task_scores`, so that multiplying one task's costs by a constant changes
+    nothing here."""
 
     tasks: tuple[str, ...]
     names: tuple[str, ...]
@@ -372,8 +378,25 @@ class Overall:
     omnibus: Omnibus | None
     cd: float
     groups: tuple[tuple[str, ...], ...]
-    best_family: Family            # the best by mean rank against the others
-    aggregate: dict = field(default_factory=dict)   # name -> (IQM, low, high) of cost / paper
+    best_family: Family            # the best by mean rank against the others, on the score
+    aggregate: dict = field(default_factory=dict)   # name -> (IQM, low, high) of the score
+
+
+def task_scores(M: np.ndarray) -> np.ndarray:
+    """The scale-free score of one task's (blocks, optimizers) held-out costs:
+    log10(cost / m), m = the median of the table's finite costs (0: a typical run of the task,
+    -1: ten times below it). Multiplying the task's costs by c > 0 multiplies m by c too and
+    leaves the score as it was; a difference of two scores in a block is the log ratio of
+    their costs, whatever the task's units. A failed run (+inf) keeps +inf, as in the
+    per-task tables: last in its block, its difference with a finished run above every
+    finite one, the worst value in an IQM. A table with no finite cost is all +inf."""
+    M = np.asarray(M, dtype=float)
+    fin = M[np.isfinite(M)]
+    if np.any(fin <= 0.0):
+        raise ValueError(f"held-out costs must be > 0 for the log score; got {fin.min()!r}")
+    m = float(np.median(fin)) if fin.size else 1.0
+    with np.errstate(divide="ignore"):
+        return _frozen(np.log10(M / m))
 
 
 def overall_stats(tables: list[TaskStats]) -> Overall | None:
@@ -384,24 +407,20 @@ def overall_stats(tables: list[TaskStats]) -> Overall | None:
     names = sorted(set.intersection(*(set(st.names) for st in use)))
     if len(names) < 2:
         return None
-    # ranks are scale-free; the signed-rank tests compare differences across tasks, so they
-    # read the cost relative to each task's paper gains where every task has them
-    rel = all(st.paper for st in use)
-    M = np.vstack([st.M[:, [st.names.index(o) for o in names]] / (st.paper if rel else 1.0)
-                   for st in use])
+    cols = [st.M[:, [st.names.index(o) for o in names]] for st in use]
+    M = np.vstack(cols)                                 # costs: for the ranks only
+    per_task = [task_scores(c) for c in cols]
+    S = np.vstack(per_task)                             # scores: the tests and the IQMs
     n, k = M.shape
     ranks = _frozen(stats.mean_ranks(M))
     cd = stats.nemenyi_cd(k, n)
     best = names[int(np.argmin(ranks))]
-    rows = stats.wilcoxon_control(names, M, best)
-    col = {o: M[:, i] for i, o in enumerate(names)}
+    rows = stats.wilcoxon_control(names, S, best)
+    col = {o: S[:, i] for i, o in enumerate(names)}
     fam = Family(f"against the best by mean rank ({best})", best, k - 1,
                  stats.family_floor(k - 1, n), _tests(rows, col.get, col.get))
-    agg = {}
-    if rel:
-        for o in names:
-            agg[o] = stats.stratified_iqm_ci(
-                [st.M[:, st.names.index(o)] / st.paper for st in use], seed=0)
+    agg = {o: stats.stratified_iqm_ci([s[:, i] for s in per_task], seed=0)
+           for i, o in enumerate(names)}
     return Overall(tuple(st.task for st in use), tuple(names), n, ranks, omnibus(M), cd,
                    tuple(tuple(g) for g in stats.cd_groups(names, ranks, cd)), fam, agg)
 

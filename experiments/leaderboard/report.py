@@ -16,6 +16,7 @@ import numpy as np
 
 from .analysis import (
     POLICY,
+    SCORE,
     Family,
     OptimizerStats,
     Overall,
@@ -284,24 +285,31 @@ def _gaps_md(st: TaskStats) -> list[str]:
     return L + [""]
 
 
+OVERALL_RULES = (
+    "One ranking over the (task, run) blocks of every task, for the optimizers every task has: "
+    "mean ranks, Friedman and the Nemenyi CD read the held-out costs (ranks within a block do "
+    "not depend on a task's units). The paired tests and the aggregate read a scale-free "
+    f"score, *s* = {SCORE} (the median over the optimizers' runs of that task in this table, "
+    "failures left out: 0 = a typical run of the task, -1 = ten times below it; a failed run "
+    "is +inf, as in the per-task tables), so that differences of one task do not outweigh "
+    "another's: a difference in a block is the log ratio of two costs, and multiplying a "
+    "task's costs by any constant changes nothing here. aggregate = IQM of *s* over all runs, "
+    "95% CI by rliable's stratified bootstrap (runs resampled within each task).")
+
+
 def _overall_md(ov: Overall) -> list[str]:
     n, k = ov.blocks, len(ov.names)
-    L = [f"## all tasks ({n} blocks: {', '.join(ov.tasks)})", "",
-         "One ranking over the (task, run) blocks of every task, for the optimizers every task "
-         "has; the paired tests read the held-out cost relative to each task's paper gains (1 = "
-         "the paper's gains), so that differences of one task do not outweigh another's; "
-         "aggregate = IQM over all runs of that relative cost, 95% CI by rliable's stratified "
-         "bootstrap (runs resampled within each task).", ""]
+    L = [f"## all tasks ({n} blocks: {', '.join(ov.tasks)})", "", OVERALL_RULES, ""]
     L += _omnibus_md(ov.omnibus, n, k)
     L += [f"Nemenyi critical difference (alpha 0.05) = {ov.cd:.3f} mean ranks; groups with no "
           "significant difference: "
           + ("; ".join("{" + ", ".join(g) + "}" for g in ov.groups) or "none") + ".", "",
-          "| optimizer | mean rank | aggregate IQM held-out / paper [95% CI] |",
+          "| optimizer | mean rank | aggregate IQM of s [95% CI] |",
           "|---|---|---|"]
     for i in np.argsort(ov.ranks, kind="stable"):
         o = ov.names[i]
         a = ov.aggregate.get(o)
-        agg = "n/a" if a is None else f"{_g(a[0])} [{_g(a[1])}, {_g(a[2])}]"
+        agg = "n/a" if a is None else f"{_g(a[0], '.3f')} [{_g(a[1], '.3f')}, {_g(a[2], '.3f')}]"
         L.append(f"| {o} | {ov.ranks[i]:.2f} | {agg} |")
     return L + [""] + _family_md(ov.best_family, n, ov.omnibus)
 

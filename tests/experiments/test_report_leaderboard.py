@@ -221,13 +221,16 @@ def test_tasks_together_rank_over_task_run_blocks(spec):
     assert ov.blocks == 8 and ov.names == ("o0", "o1", "o2", "o3")
     np.testing.assert_allclose(ov.ranks, [2.5] * 4)                     # 1 and 4, 2 and 3
     assert ov.best_family.size == 3 and ov.best_family.floor == pytest.approx(3 * 2 / 256)
-    # the tests read cost / paper: o0 - o1 is -1 / 2 on task a, +1 / 4 on task b (4 blocks each)
+    # the tests read the score log10(cost / task median): o0 - o1 is log10(1.0x / 2.0x) on
+    # task a, log10(4.0x / 3.0x) on task b (4 blocks each); the median of the 8 differences is
+    # the mean of a's largest (run 3) and b's smallest (run 3)
     t01 = next(w for w in ov.best_family.tests if {w.a, w.b} == {"o0", "o1"})
-    assert abs(t01.median_diff) == pytest.approx(0.125)
+    assert t01.median_diff == pytest.approx((np.log10(1.03 / 2.03) + np.log10(4.03 / 3.03)) / 2)
     assert ov.cd == pytest.approx(S.nemenyi_cd(4, 8))
-    # aggregate IQM of cost / paper: o0's 1.0x / 2 (task a) and 4.0x / 4 (task b)
+    # aggregate IQM of the score: both tasks' 16 costs have the median (2.03 + 3.0) / 2
+    assert np.median(a.M) == np.median(b.M) == pytest.approx(2.515)
     iqm, lo, hi = ov.aggregate["o0"]
-    assert iqm == pytest.approx(S.iqm(np.r_[a.M[:, 0] / 2.0, b.M[:, 0] / 4.0]))
+    assert iqm == pytest.approx(S.iqm(np.log10(np.r_[a.M[:, 0], b.M[:, 0]] / 2.515)))
     assert lo <= iqm <= hi
     assert A.overall_stats([a]) is None
 
