@@ -288,13 +288,13 @@ def _gaps_md(st: TaskStats) -> list[str]:
 OVERALL_RULES = (
     "One ranking over the (task, run) blocks of every task, for the optimizers every task has: "
     "mean ranks, Friedman and the Nemenyi CD read the held-out costs (ranks within a block do "
-    "not depend on a task's units). The paired tests and the aggregate read a scale-free "
-    f"score, *s* = {SCORE} (the median over the optimizers' runs of that task in this table, "
-    "failures left out: 0 = a typical run of the task, -1 = ten times below it; a failed run "
-    "is +inf, as in the per-task tables), so that differences of one task do not outweigh "
-    "another's: a difference in a block is the log ratio of two costs, and multiplying a "
-    "task's costs by any constant changes nothing here. aggregate = IQM of *s* over all runs, "
-    "95% CI by rliable's stratified bootstrap (runs resampled within each task).")
+    "not depend on a task's units). The paired tests, their P(a < b) and the aggregate read a "
+    f"scale-free score, *s* = {SCORE} (that median over the task's finished runs in this "
+    "table: 0 = a typical run of the task, -1 = ten times below it; a failed run is +inf, as in "
+    "the per-task tables), so that differences of one task do not outweigh another's: a "
+    "difference in a block is the log ratio of two costs, and multiplying a task's costs by "
+    "any constant changes nothing here. aggregate = IQM of *s* over all runs, 95% CI by "
+    "rliable's stratified bootstrap (runs resampled within each task).")
 
 
 def _overall_md(ov: Overall) -> list[str]:
