@@ -382,3 +382,139 @@ def ecdf_band(reached: np.ndarray, seed: int = 0, level: float = 0.95):
     lo = np.where(np.isfinite(res.confidence_interval.low), res.confidence_interval.low, mean)
     hi = np.where(np.isfinite(res.confidence_interval.high), res.confidence_interval.high, mean)
     return mean, lo, hi
+
+
+# ------------------------------------------------------------------------------------------------
+# task diagnostics: what the blocks explain, whether training cost predicts held-out cost
+# ------------------------------------------------------------------------------------------------
+def two_way(Y) -> dict | None:
+    """Two-way decomposition of a (blocks, k) table with one observation per cell (block x
+    optimizer, no interaction term): the shares of the total sum of squares from the blocks
+    (rows), the optimizers (columns) and the residual, each factor's F against the residual
+    mean square with its p (``scipy.stats.f.sf``) and degrees of freedom. None below 2 rows or
+    2 columns. A residual of 0 makes a factor's F infinite (p 0) where it has a spread, NaN
+    where it has none; a constant table has NaN shares."""
+    Y = np.asarray(Y, dtype=float)
+    n, k = Y.shape
+    if n < 2 or k < 2:
+        return None
+    g = Y.mean()
+    ss_b = k * float(np.sum((Y.mean(axis=1) - g) ** 2))
+    ss_o = n * float(np.sum((Y.mean(axis=0) - g) ** 2))
+    ss_t = float(np.sum((Y - g) ** 2))
+    ss_r = max(ss_t - ss_b - ss_o, 0.0)       # rounding can leave -1e-17
+    df_b, df_o, df_r = n - 1, k - 1, (n - 1) * (k - 1)
+    out = {"ss_total": ss_t, "df_block": df_b, "df_optimizer": df_o, "df_residual": df_r}
+    for name, sq, df in (("block", ss_b, df_b), ("optimizer", ss_o, df_o)):
+        if ss_r > 1e-12 * ss_t:
+            F = (sq / df) / (ss_r / df_r)
+        else:
+            F = math.inf if sq > 1e-12 * ss_t else math.nan
+        out[f"share_{name}"] = sq / ss_t if ss_t > 0 else math.nan
+        out[f"F_{name}"] = F
+        out[f"p_{name}"] = float(ss.f.sf(F, df, df_r)) if not math.isnan(F) else math.nan
+    out["share_residual"] = ss_r / ss_t if ss_t > 0 else math.nan
+    return out
+
+
+def spearman(x, y) -> tuple[float, float, int]:
+    """(rho, p, n) of ``scipy.stats.spearmanr`` over the pairs; NaN rho and p below 3 pairs or
+    when either side is constant."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    n = int(x.size)
+    if n < 3 or np.all(x == x[0]) or np.all(y == y[0]):
+        return math.nan, math.nan, n
+    res = ss.spearmanr(x, y)
+    return float(res.statistic), float(res.pvalue), n
+
+
+# ------------------------------------------------------------------------------------------------
+# runs needed: bootstrap power of the paired Wilcoxon test over blocks
+# ------------------------------------------------------------------------------------------------
+def _signed_ranks(D: np.ndarray) -> np.ndarray:
+    """Ranks of |d| among each row's nonzero differences (midranks), signed, zeros 0. Zeros are
+    the smallest |d|, so a nonzero's rank among the nonzero ones is its full rank minus the
+    row's zeros (scipy's ``zero_method='wilcox'`` drops the zeros before ranking)."""
+    zero = D == 0
+    r = ss.rankdata(np.abs(D), axis=1) - zero.sum(axis=1, keepdims=True)
+    return np.where(zero, 0.0, np.sign(D) * r)
+
+
+def _permutation_p(D: np.ndarray) -> np.ndarray:
+    """scipy.stats.wilcoxon's p for rows of n <= 13 differences with ties or zeros: its exact
+    permutation test over the 2^n sign flips (two-sided, the same tolerance), vectorized."""
+    n = D.shape[1]
+    sr = _signed_ranks(D)
+    r_plus = np.sum(np.where(sr > 0, sr, 0.0), axis=1)
+    flips = ((np.arange(2 ** n)[:, None] >> np.arange(n)) & 1).astype(float)  # (2^n, n)
+    # flipping a positive difference takes its rank out of R+, a negative one adds it
+    null = (r_plus[None, :] - flips @ sr.clip(min=0).T + flips @ (-sr).clip(min=0).T).T
+    gamma = np.abs(np.finfo(float).eps * 100 * r_plus)[:, None]
+    less = np.mean(null <= r_plus[:, None] + gamma, axis=1)
+    greater = np.mean(null >= r_plus[:, None] - gamma, axis=1)
+    return np.clip(2 * np.minimum(less, greater), 0.0, 1.0)
+
+
+def wilcoxon_p_rows(D) -> np.ndarray:
+    """The two-sided p of :func:`wilcoxon_test` for each row of ``D`` (rows: paired
+    differences, finite; :func:`_rankable` maps failures), vectorized. scipy picks its method
+    per call (exact without ties or zeros up to 50, a permutation test with them up to 13, the
+    normal approximation otherwise), so the rows are split the same way; 1 for an all-zero
+    row."""
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    n = D.shape[1]
+    p = np.ones(D.shape[0])
+    a = np.sort(np.abs(D), axis=1)
+    plain = ~np.any(a[:, 1:] == a[:, :-1], axis=1) & ~np.any(D == 0, axis=1)
+    some = np.any(D != 0, axis=1)
+    groups = ((some & plain, "exact" if n <= 50 else "asymptotic"),
+              (some & ~plain, "permutation" if n <= 13 else "asymptotic"))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for rows, method in groups:
+            if not rows.any():
+                continue
+            if method == "permutation":
+                p[rows] = _permutation_p(D[rows])
+            else:
+                p[rows] = ss.wilcoxon(D[rows], axis=1, method=method).pvalue
+    return p
+
+
+def runs_grid(n: int, top: int = 1000) -> list[int]:
+    """The paired-run counts the power search tries: n, 2n, 4n, ... below ``top``, then
+    ``top`` (only n when n >= top)."""
+    if n >= top:
+        return [n]
+    out = [n]
+    while 2 * out[-1] < top:
+        out.append(2 * out[-1])
+    return out + [top]
+
+
+def runs_needed(a, b, m: int, seed: int = 0, n_resamples: int = 200, target: float = 0.8,
+                alpha: float = ALPHA, top: int = 1000) -> dict:
+    """The paired runs the Wilcoxon test of a vs b needs for ``target`` power at the observed
+    effect (Colas, Sigaud & Oudeyer 2018): the observed per-block differences are resampled
+    with replacement to size n (``n_resamples`` times, ``numpy.random.default_rng(seed)``), the
+    table's test is run on each (:func:`wilcoxon_p_rows`), and a resample counts when it
+    rejects at ``alpha / m`` (Holm's first step, the strictest: a conservative bound for a
+    family of ``m``) in the observed direction (the sign of R+ - R-). Returns ``n`` (the
+    smallest n of :func:`runs_grid` with power >= ``target``; None: none up to ``top``),
+    ``power`` (at that n, or at ``top``), ``n_obs`` and ``no_effect`` (every observed
+    difference zero: nothing to detect)."""
+    d = _rankable(paired_diffs(a, b))
+    out = {"n": None, "power": 0.0, "n_obs": int(d.size), "no_effect": bool(np.all(d == 0))}
+    if out["no_effect"] or d.size == 0:
+        return out
+    sign = np.sign(_signed_ranks(d[None, :]).sum())
+    rng = np.random.default_rng(seed)
+    for n in runs_grid(d.size, top):
+        D = rng.choice(d, size=(n_resamples, n), replace=True)
+        hit = wilcoxon_p_rows(D) < alpha / m
+        if sign != 0:
+            hit &= np.sign(_signed_ranks(D).sum(axis=1)) == sign
+        out["power"] = float(hit.mean())
+        if out["power"] >= target:
+            out["n"] = n
+            break
+    return out
