@@ -11,11 +11,14 @@ optimizer has no row for are listed as incomplete and left out of the comparison
 
 Tests, in Demsar's (2006) order: the omnibus Friedman test with Iman-Davenport's F; then paired
 Wilcoxon signed-rank families with Holm's correction against a control (the best by mean rank,
-``random`` and the paper's gains, each its own family), and over all pairs only where that
-family's floor (the smallest Holm-adjusted p its size allows) is below 0.05. Each family states
-its floor. The paper's gains are an :class:`Entry`: one held-out cost per block, compared with
-every optimizer. Learned policies (one held-out cost each) are ranked beside the tuned gains by
-:func:`policy_board`, not in the families.
+``random`` and the paper's gains, each its own family; each test with the paired runs it would
+need for 80 % power, :class:`Power`), and over all pairs only where that family's floor (the
+smallest Holm-adjusted p its size allows) is below 0.05. Each family states its floor. Whether
+the task can rank at all (:class:`Diagnostics`): the share of the contenders' variance the
+blocks explain, and how training cost tracks held-out cost. The paper's gains are an
+:class:`Entry`: one held-out cost per block, compared with every optimizer. Learned policies
+(one held-out cost each) are ranked beside the tuned gains by :func:`policy_board`, not in the
+families.
 """
 from __future__ import annotations
 
@@ -32,6 +35,10 @@ from .specs import TaskSpec
 
 PAPER_ENTRY = "paper gains"
 REFERENCE = "random"
+#: contenders: median held-out cost within this factor of the best median
+CONTENDER_RATIO = 1.25
+#: the power search: bootstrap resamples per n, the largest n tried
+POWER_RESAMPLES, POWER_TOP = 200, 1000
 
 
 def _frozen(x, dtype=float) -> np.ndarray:
@@ -56,6 +63,27 @@ def eval_grid(budget: int, n: int = 60) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Power:
+    """The paired runs a Wilcoxon comparison needs for 80 % power at its observed effect
+    (:func:`.stats.runs_needed`: a bootstrap over blocks, Holm bounded by alpha / family)."""
+
+    n_obs: int              # blocks observed
+    n: int | None           # smallest n of the grid with power >= 0.8 (None: none up to top)
+    power: float            # at n, or at top
+    no_effect: bool         # every observed difference zero
+    resamples: int = POWER_RESAMPLES
+    top: int = POWER_TOP
+
+    @property
+    def label(self) -> str:
+        if self.no_effect:
+            return "no effect"
+        if self.n is None:
+            return f"> {self.top} (not separable at this effect)"
+        return f"<= {self.n}" if self.n == self.n_obs else str(self.n)
+
+
+@dataclass(frozen=True)
 class PairTest:
     """Paired Wilcoxon signed-rank test of ``a`` vs ``b`` over the blocks."""
 
@@ -69,6 +97,7 @@ class PairTest:
     n: int = 0              # blocks not lost to two failures
     poi: float = math.nan   # P(a_r < b_r), ties half
     poi_ci: tuple[float, float] = (math.nan, math.nan)   # 95% percentile bootstrap
+    power: Power | None = None  # runs needed (control families; None: not computed)
 
 
 @dataclass(frozen=True)
@@ -163,6 +192,62 @@ class OptimizerStats:
 
 
 @dataclass(frozen=True)
+class Diagnostics:
+    """Can this task rank anything? The *contenders* (median held-out cost, failures +inf,
+    within :data:`CONTENDER_RATIO` of the best median); over their complete blocks without a
+    failure, the two-way decomposition (block x optimizer, one run a cell) of the log held-out
+    cost; Spearman's rho of final training cost vs held-out cost over the finished runs; and
+    the median held-out / final ratio. Shares and F tests are None below 2 contenders or 2
+    such blocks; a rho is NaN below 3 runs or on a constant side."""
+
+    contenders: tuple[str, ...]      # by median held-out cost, best first
+    best_median: float               # the best median held-out cost (+inf: every run failed)
+    blocks: int                      # blocks of the decomposition
+    failed_excluded: int             # contenders' failed runs left out (their blocks dropped)
+    blocks_dropped: int              # complete blocks dropped for those failures
+    share_block: float | None        # of the total sum of squares of log held-out cost
+    share_optimizer: float | None
+    share_residual: float | None
+    F_block: float | None
+    p_block: float | None            # scipy.stats.f.sf
+    F_optimizer: float | None
+    p_optimizer: float | None
+    rho_pooled: tuple[float, float, int]       # (rho, p, runs) over every finished run
+    rho_contenders: tuple[float, float, int]   # over the contenders' finished runs
+    rho_within: tuple[tuple[str, float, float, int], ...]  # (optimizer, rho, p, runs)
+    ratio_median: float | None       # median held-out / final over finished runs
+
+    @property
+    def rho_within_median(self) -> float:
+        """The median of the per-optimizer rhos (NaN ones left out; NaN without one)."""
+        r = [w[1] for w in self.rho_within if not math.isnan(w[1])]
+        return float(np.median(r)) if r else math.nan
+
+    @property
+    def within_methods(self) -> int:
+        return sum(not math.isnan(w[1]) for w in self.rho_within)
+
+    @property
+    def ranks_blocks(self) -> bool:
+        """The blocks explain more than half of the contenders' variance."""
+        return self.share_block is not None and self.share_block > 0.5
+
+    @property
+    def verdict(self) -> str:
+        k = len(self.contenders)
+        if self.share_block is None:
+            if k == 1:
+                return (f"1 contender ({self.contenders[0]}) within {CONTENDER_RATIO:g}x of the "
+                        "best median held-out cost: no decomposition, the others are further")
+            return (f"{k} contenders, {self.blocks} blocks without a failure: too few for a "
+                    "decomposition")
+        head = (f"blocks explain {self.share_block:.0%} of the {k} contenders' variance of log "
+                f"held-out cost (optimizers {self.share_optimizer:.0%}): this task ranks ")
+        return head + ("mostly the training scenarios" if self.ranks_blocks
+                       else "the optimizers")
+
+
+@dataclass(frozen=True)
 class TaskStats:
     """Everything the report says about one task."""
 
@@ -182,6 +267,7 @@ class TaskStats:
     families: tuple[Family, ...]            # controls first, then all pairs
     targets: tuple[tuple[str, float], ...]  # (label, cost) of the evaluations-to-target table
     grid: np.ndarray | None                 # evaluation counts of the best-so-far curves
+    diagnostics: Diagnostics | None = None  # None: no done run
 
     @property
     def task(self) -> str:
@@ -223,19 +309,26 @@ def _poi_matrix(M) -> np.ndarray:
     return poi
 
 
-def _tests(rows, a_vals, cols) -> tuple[PairTest, ...]:
-    """PairTest values of ``rows`` (stats' dicts) with their paired P(a < b) and interval."""
+def _power(a, b, m) -> Power:
+    r = stats.runs_needed(a, b, m, seed=0, n_resamples=POWER_RESAMPLES, top=POWER_TOP)
+    return Power(r["n_obs"], r["n"], r["power"], r["no_effect"])
+
+
+def _tests(rows, a_vals, cols, power: bool = False) -> tuple[PairTest, ...]:
+    """PairTest values of ``rows`` (stats' dicts, one Holm family) with their paired P(a < b)
+    and interval; with ``power``, the runs each needs (:class:`Power`, family size len(rows))."""
     out = []
     for w in rows:
         a, b = a_vals(w["a"]), cols(w["b"])
         p, lo, hi = stats.poi_ci(a, b, seed=0)
-        out.append(PairTest(**w, poi=p, poi_ci=(lo, hi)))
+        pw = _power(a, b, len(rows)) if power else None
+        out.append(PairTest(**w, poi=p, poi_ci=(lo, hi), power=pw))
     return tuple(out)
 
 
 def families(names, M, ranks, entries=(), controls=()) -> tuple[Family, ...]:
     """The control families (best by mean rank, ``random``, the named ``controls`` as
-    (label, column) pairs, each entry) and all pairs."""
+    (label, column) pairs, each entry), each test with the runs it needs, and all pairs."""
     k, n = len(names), M.shape[0]
     col = {o: M[:, i] for i, o in enumerate(names)}
     ent = {e.name: e.costs for e in entries}
@@ -251,11 +344,12 @@ def families(names, M, ranks, entries=(), controls=()) -> tuple[Family, ...]:
     controls += [(label, c) for label, c in extra if c in names and c != best]
     for label, c in controls:
         rows = stats.wilcoxon_control(list(names), M, c)
-        out.append(Family(label, c, k - 1, stats.family_floor(k - 1, n), _tests(rows, pick, pick)))
+        out.append(Family(label, c, k - 1, stats.family_floor(k - 1, n),
+                          _tests(rows, pick, pick, power=True)))
     for e in entries:
         rows = stats.wilcoxon_control(list(names), M, e.name, ref=e.costs)
         out.append(Family(f"against {e.label or e.name}", e.name, k, stats.family_floor(k, n),
-                          _tests(rows, pick, pick)))
+                          _tests(rows, pick, pick, power=True)))
     m = k * (k - 1) // 2
     floor = stats.family_floor(m, n)
     tests = _tests(stats.wilcoxon_pairs(list(names), M), pick, pick) if floor < stats.ALPHA else ()
@@ -330,6 +424,45 @@ def optimizer_stats(opt, d, failed, paper, rank, grid, targets) -> OptimizerStat
         curves=_curves(d, grid, targets))
 
 
+def _decomposition(rows, contenders) -> dict:
+    """The two-way decomposition of log held-out cost over the contenders' complete blocks
+    that hold no failure (log inf is undefined), with what was left out."""
+    mine = [r for r in rows if r.optimizer in contenders]
+    _, runs, M, _ = stats.block_table(mine) if mine else ([], [], np.zeros((0, 0)), [])
+    ok = np.all(np.isfinite(M), axis=1) if M.size else np.zeros(0, dtype=bool)
+    out = {"blocks": int(ok.sum()), "failed_excluded": int(np.sum(np.isinf(M[~ok]))),
+           "blocks_dropped": int(np.sum(~ok))}
+    aov = stats.two_way(np.log(M[ok])) if ok.sum() else None
+    for key in ("share_block", "share_optimizer", "share_residual", "F_block", "p_block",
+                "F_optimizer", "p_optimizer"):
+        out[key] = None if aov is None else aov[key]
+    return out
+
+
+def diagnostics(rows, optimizers) -> Diagnostics | None:
+    """:class:`Diagnostics` of one task from its done and failed ``rows`` and its
+    :class:`OptimizerStats` (None without a done run)."""
+    done = [r for r in rows if r.status == "done"]
+    if not done:
+        return None
+    med = {o.optimizer: o.median_heldout for o in optimizers}
+    best = min(med.values())
+    contenders = tuple(sorted((o for o, v in med.items()
+                               if math.isfinite(best) and v <= CONTENDER_RATIO * best),
+                              key=lambda o: (med[o], o)))
+
+    def rho(rs):
+        return stats.spearman([r.final_cost for r in rs], [r.heldout_cost for r in rs])
+
+    within = tuple((o, *rho([r for r in done if r.optimizer == o]))
+                   for o in sorted({r.optimizer for r in done}))
+    return Diagnostics(
+        contenders=contenders, best_median=float(best), **_decomposition(rows, contenders),
+        rho_pooled=rho(done), rho_contenders=rho([r for r in done if r.optimizer in contenders]),
+        rho_within=within,
+        ratio_median=float(np.median([r.heldout_cost / r.final_cost for r in done])))
+
+
 def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
     """The statistics of one task from its rows (store order: optimizer, run), done and
     failed alike. ``paper_ref``: the paper gains' held-out cost (None: unknown)."""
@@ -352,7 +485,8 @@ def task_stats(spec: TaskSpec, rows, paper_ref: float | None) -> TaskStats:
     return TaskStats(spec=spec, paper=paper_ref, optimizers=opts, names=tuple(names),
                      runs=tuple(runs), M=_frozen(M), incomplete=tuple(incomplete),
                      entries=entries, targets=targets,
-                     grid=None if grid is None else _frozen(grid, None), **cmp)
+                     grid=None if grid is None else _frozen(grid, None),
+                     diagnostics=diagnostics(rows, opts), **cmp)
 
 
 # ------------------------------------------------------------------------------------------------
