@@ -1,4 +1,5 @@
-"""Tables and figures from the store's rows: runs.csv, summary.csv, leaderboard.md, PNGs.
+"""Tables and figures from the store's rows: runs.csv, summary.csv, diagnostics.csv,
+leaderboard.md, PNGs.
 
 Everything here is a function of the rows (and, for the attitude figure, one simulated episode
 per optimizer), so ``--report-only`` rebuilds it all without running a cell. The statistics of
@@ -15,6 +16,7 @@ import os
 import numpy as np
 
 from .analysis import (
+    CONTENDER_RATIO,
     POLICY,
     Family,
     OptimizerStats,
@@ -42,6 +44,12 @@ SUMMARY_FIELDS = ["task", "optimizer", "runs", "failed", "fail_share", "median_f
                   "median_heldout", "iqr_heldout", "iqm_heldout", "iqm_ci_low", "iqm_ci_high",
                   "mean_rank", "success_rate", "paper_heldout", "median_wall_s",
                   "median_episodes"]
+DIAGNOSTICS_FIELDS = ["task", "contenders", "best_median_heldout", "blocks", "failed_excluded",
+                      "blocks_dropped", "share_block", "share_optimizer", "share_residual",
+                      "F_block", "p_block", "F_optimizer", "p_optimizer", "rho_pooled",
+                      "p_rho_pooled", "runs_pooled", "rho_contenders", "p_rho_contenders",
+                      "runs_contenders", "rho_within_median", "within_methods",
+                      "within_p_below_alpha", "heldout_final_ratio", "ranks_blocks", "verdict"]
 #: figure file name -> caption (the figures themselves: :data:`.figures.FIGURES`)
 FIGURES = {name: f.caption for name, f in _FIGURES.items()}
 
@@ -88,6 +96,36 @@ def summarize(rows, refs: dict) -> list[dict]:
     """One summary.csv row per (task, optimizer); ``refs[task]`` = the paper gains' held-out
     cost."""
     return [summary_row(st, o) for st in stats_of(rows, refs) for o in st.optimizers]
+
+
+def _within_below(d) -> int:
+    return sum(w[2] < ALPHA for w in d.rho_within if not math.isnan(w[1]))
+
+
+def diagnostics_row(st: TaskStats) -> dict | None:
+    """One row of diagnostics.csv (None: the task has no done run)."""
+    d = st.diagnostics
+    if d is None:
+        return None
+    return {"task": st.task, "contenders": " ".join(d.contenders),
+            "best_median_heldout": d.best_median, "blocks": d.blocks,
+            "failed_excluded": d.failed_excluded, "blocks_dropped": d.blocks_dropped,
+            "share_block": d.share_block, "share_optimizer": d.share_optimizer,
+            "share_residual": d.share_residual, "F_block": d.F_block, "p_block": d.p_block,
+            "F_optimizer": d.F_optimizer, "p_optimizer": d.p_optimizer,
+            "rho_pooled": d.rho_pooled[0], "p_rho_pooled": d.rho_pooled[1],
+            "runs_pooled": d.rho_pooled[2], "rho_contenders": d.rho_contenders[0],
+            "p_rho_contenders": d.rho_contenders[1], "runs_contenders": d.rho_contenders[2],
+            "rho_within_median": d.rho_within_median, "within_methods": d.within_methods,
+            "within_p_below_alpha": _within_below(d), "heldout_final_ratio": d.ratio_median,
+            "ranks_blocks": d.ranks_blocks, "verdict": d.verdict}
+
+
+def write_diagnostics(path, stats: list[TaskStats]) -> list[dict]:
+    """diagnostics.csv: one row per task with a done run; returns the rows."""
+    rows = [r for r in (diagnostics_row(st) for st in stats) if r is not None]
+    write_csv(path, DIAGNOSTICS_FIELDS, rows)
+    return rows
 
 
 # ------------------------------------------------------------------------------------------------
@@ -175,7 +213,7 @@ def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None,
     L += [ln for p in power_lines(stats) for ln in (p, "")]
     L += [INTRO, "", STATS_RULES, ""]
     for st in stats:
-        L += _summary_md(st)
+        L += _summary_md(st) + _diagnostics_md(st)
         if st.done:
             L += _comparison_md(st) + _targets_md(st) + _gaps_md(st)
     if overall is not None:
@@ -209,6 +247,52 @@ def _summary_md(st: TaskStats) -> list[str]:
     return L + [""]
 
 
+DIAGNOSTICS_CAPTION = (
+    "Can this task rank? *Contenders*: the optimizers whose median held-out cost (failed runs "
+    "+inf) is within {ratio:g}x of the best median. Over their complete blocks without a "
+    "failure, a two-way decomposition (block x optimizer, one run a cell) of log held-out "
+    "cost: the share of its total sum of squares from the blocks (the training scenarios), "
+    "from the optimizers and the residual, each factor's F test (scipy.stats.f). Spearman's "
+    "rho of final training cost vs held-out cost over finished runs (scipy.stats.spearmanr): "
+    "negative, a lower training cost came with a higher held-out cost.")
+
+
+def _rho_md(r) -> str:
+    rho, p, n = r
+    return f"rho = {_g(rho, '+.3f')}, p = {_g(p, '.3g')} ({n} runs)"
+
+
+def _diagnostics_md(st: TaskStats) -> list[str]:
+    """The task's diagnostics: a verdict line, then a short table."""
+    d = st.diagnostics
+    if d is None:
+        return []
+    blocks = f"{d.blocks} blocks x {len(d.contenders)} contenders"
+    if d.failed_excluded:
+        blocks += (f"; {d.failed_excluded} failed runs excluded (log inf is undefined), "
+                   f"{d.blocks_dropped} blocks dropped")
+    if d.share_block is None:
+        aov = "n/a"
+    else:
+        aov = (f"blocks {d.share_block:.3f} (F = {_g(d.F_block, '.3g')}, p = "
+               f"{_g(d.p_block, '.3g')}); optimizers {d.share_optimizer:.3f} (F = "
+               f"{_g(d.F_optimizer, '.3g')}, p = {_g(d.p_optimizer, '.3g')}); residual "
+               f"{d.share_residual:.3f}")
+    within = (f"median rho = {_g(d.rho_within_median, '+.3f')} over {d.within_methods} "
+              f"optimizers (p < {ALPHA:g} in {_within_below(d)})")
+    return ["### diagnostics", "", f"**{st.task}: {d.verdict}.**", "",
+            DIAGNOSTICS_CAPTION.format(ratio=CONTENDER_RATIO), "",
+            "| quantity | value |", "|---|---|",
+            f"| contenders (best median held-out {_g(d.best_median)}) | "
+            f"{', '.join(d.contenders) or 'none'} |",
+            f"| share of the sum of squares of log held-out cost ({blocks}) | {aov} |",
+            f"| Spearman final vs held-out, every finished run | {_rho_md(d.rho_pooled)} |",
+            f"| Spearman final vs held-out, the contenders' finished runs | "
+            f"{_rho_md(d.rho_contenders)} |",
+            f"| Spearman final vs held-out, within each optimizer | {within} |",
+            f"| median held-out / final (finished runs) | {_g(d.ratio_median, '.3g')} |", ""]
+
+
 def _omnibus_md(om, n: int, k: int) -> list[str]:
     if om is None:
         return ["Fewer than 3 optimizers: no omnibus test."]
@@ -231,12 +315,28 @@ def _family_md(f: Family, n: int, om) -> list[str]:
               ""]
     if om is not None and not om.rejects:
         L += ["The omnibus test did not reject: these post-hoc tests are shown, not read.", ""]
-    L += ["| a | b | median(a - b) | p | p Holm | r | P(a < b) [95% CI] |",
-          "|---|---|---|---|---|---|---|"]
+    power = any(w.power is not None for w in f.tests)
+    L += ["| a | b | median(a - b) | p | p Holm | r | P(a < b) [95% CI] |"
+          + (" runs for 80% power |" if power else ""),
+          "|---|---|---|---|---|---|---|" + ("---|" if power else "")]
     L += [f"| {w.a} | {w.b} | {_g(w.median_diff, '.3g')} | {w.p:.3g} | {w.p_holm:.3g} | "
           f"{w.rank_biserial:+.2f} | {_g(w.poi, '.2f')} [{_g(w.poi_ci[0], '.2f')}, "
-          f"{_g(w.poi_ci[1], '.2f')}] |" for w in f.tests]
-    return L + [""]
+          f"{_g(w.poi_ci[1], '.2f')}] |" + (f" {_power_md(w.power)} |" if power else "")
+          for w in f.tests]
+    return L + [""] + (_power_note(f) if power else [])
+
+
+def _power_md(pw) -> str:
+    return "-" if pw is None else pw.label
+
+
+def _power_note(f: Family) -> list[str]:
+    pw = next(w.power for w in f.tests if w.power is not None)
+    return [f"*runs for 80% power*: paired runs at which the test rejects at {ALPHA:g} / "
+            f"{f.size} (Holm's strictest step, a conservative bound) in the observed "
+            f"direction in 80% of {pw.resamples} bootstrap resamples of the observed per-block "
+            f"differences; tried {pw.n_obs}, doubling, up to {pw.top} (`<= {pw.n_obs}`: the "
+            "observed runs suffice; *no effect*: every difference zero).", ""]
 
 
 def _comparison_md(st: TaskStats) -> list[str]:
@@ -372,13 +472,15 @@ def heldout_banks(rows) -> dict[str, str]:
 
 def write_report(rows, refs, out_dir, header_lines, policies=(), plan_seed_of=None,
                  with_figures=True) -> dict:
-    """Write runs.csv, summary.csv, leaderboard.md and the figures into ``out_dir``."""
+    """Write runs.csv, summary.csv, diagnostics.csv, leaderboard.md and the figures into
+    ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, "runs.csv"), RUN_FIELDS, runs_table(rows))
     stats = stats_of(rows, refs)
     overall = overall_stats(stats)
     summary = [summary_row(st, o) for st in stats for o in st.optimizers]
     write_csv(os.path.join(out_dir, "summary.csv"), SUMMARY_FIELDS, summary)
+    write_diagnostics(os.path.join(out_dir, "diagnostics.csv"), stats)
     seeds = plan_seed_of or {r.task: r.plan_seed for r in rows}
     figs = write_figures(stats, out_dir, seeds) if with_figures else []
     md = markdown(stats, header_lines, list(policies), figs, refs, overall, heldout_banks(rows))
