@@ -202,6 +202,12 @@ def power_lines(stats: list[TaskStats]) -> list[str]:
     return out
 
 
+def diagnostics_lines(stats: list[TaskStats]) -> list[str]:
+    """One line per task whose blocks explain more than half of its contenders' variance."""
+    return [f"**{st.task}: {st.diagnostics.verdict}** (its *diagnostics* below)."
+            for st in stats if st.diagnostics is not None and st.diagnostics.ranks_blocks]
+
+
 def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None,
              overall: Overall | None = None, banks=None) -> str:
     """leaderboard.md from the task statistics (``refs``: paper costs of the policies' tasks;
@@ -211,6 +217,7 @@ def markdown(stats: list[TaskStats], header_lines, policies, figures, refs=None,
     L = ["# quad-att-env leaderboard", ""]
     L += [f"- {h}" for h in header_lines] + [""]
     L += [ln for p in power_lines(stats) for ln in (p, "")]
+    L += [ln for p in diagnostics_lines(stats) for ln in (p, "")]
     L += [INTRO, "", STATS_RULES, ""]
     for st in stats:
         L += _summary_md(st) + _diagnostics_md(st)

@@ -395,6 +395,9 @@ def two_way(Y) -> dict | None:
     2 columns. A residual of 0 makes a factor's F infinite (p 0) where it has a spread, NaN
     where it has none; a constant table has NaN shares."""
     Y = np.asarray(Y, dtype=float)
+    if Y.ndim != 2:
+        raise ValueError(f"two_way: a (blocks, optimizers) table, got shape {Y.shape}; "
+                         "allowed: 2-D")
     n, k = Y.shape
     if n < 2 or k < 2:
         return None
@@ -502,6 +505,14 @@ def runs_needed(a, b, m: int, seed: int = 0, n_resamples: int = 200, target: flo
     smallest n of :func:`runs_grid` with power >= ``target``; None: none up to ``top``),
     ``power`` (at that n, or at ``top``), ``n_obs`` and ``no_effect`` (every observed
     difference zero: nothing to detect)."""
+    for name, v, ok, allowed in (
+            ("m", m, m >= 1, "an integer >= 1"),
+            ("n_resamples", n_resamples, n_resamples >= 1, "an integer >= 1"),
+            ("top", top, top >= 1, "an integer >= 1"),
+            ("target", target, 0 < target <= 1, "in (0, 1]"),
+            ("alpha", alpha, 0 < alpha < 1, "in (0, 1)")):
+        if not ok:
+            raise ValueError(f"runs_needed: {name}={v!r}; allowed: {allowed}")
     d = _rankable(paired_diffs(a, b))
     out = {"n": None, "power": 0.0, "n_obs": int(d.size), "no_effect": bool(np.all(d == 0))}
     if out["no_effect"] or d.size == 0:

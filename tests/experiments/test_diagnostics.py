@@ -16,6 +16,7 @@ from experiments.leaderboard import analysis as A
 from experiments.leaderboard import report as R
 from experiments.leaderboard import stats as S
 from experiments.leaderboard.specs import TASKS
+from experiments.runtime.store import RunRow
 
 RUNS_CSV = os.path.join(os.path.dirname(__file__), "..", "..", "docs", "leaderboard-report",
                         "runs.csv")
@@ -272,3 +273,52 @@ def test_report_prints_and_writes_diagnostics(tmp_path):
     assert float(back[0]["share_block"]) == pytest.approx(d.share_block)
     assert back[0]["contenders"].split() == list(d.contenders)
     assert int(back[0]["within_methods"]) == 11 and back[0]["ranks_blocks"] == "True"
+
+
+@pytest.mark.parametrize("kw,word", [({"m": 0}, "m=0"), ({"n_resamples": 0}, "n_resamples=0"),
+                                     ({"target": 1.5}, "target=1.5"), ({"alpha": 0.0}, "alpha"),
+                                     ({"top": 0}, "top=0")])
+def test_runs_needed_bad_input(kw, word):
+    args = {"m": 3, **kw}
+    with pytest.raises(ValueError, match=word):
+        S.runs_needed([1.0, 2.0], [2.0, 3.0], **args)
+
+
+def test_two_way_bad_input():
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        S.two_way([1.0, 2.0, 3.0])
+
+
+def _run_row(spec, opt, run, held, status="done"):
+    ok = status == "done"
+    return RunRow(
+        cell_id=f"{spec.name}/{opt}/{run}", task=spec.name, task_spec=spec.to_json(),
+        optimizer=opt, run=run, status=status, budget=10, plan_seed=0, train_seeds=[run],
+        train_inertia=None, final_cost=held / 2 if ok else None,
+        heldout_cost=held if ok else None, history=[(1, held), (10, held / 2)] if ok else None,
+        heldout_curve=[(10, held)] if ok else None, best_gains=[1.0] * 12 if ok else None,
+        wall_s=1.0, episodes_train=10, episodes_heldout=32,
+        error=None if ok else "RuntimeError: boom")
+
+
+def test_write_report_writes_diagnostics_csv(tmp_path):
+    """write_report puts diagnostics.csv beside summary.csv, and the markdown leads with the
+    verdict of a task the blocks decide."""
+    spec = TASKS["paper-step"].with_horizon(0.2)
+    # block r costs 1 + r for everyone, the optimizers differ by 1 %: the blocks decide
+    rows = [_run_row(spec, o, r, (1.0 + r) * (1 + 0.01 * j) * (1 + 0.003 * ((r * j) % 3)))
+            for j, o in enumerate("abc") for r in range(5)]
+    rows.append(_run_row(spec, "c", 5, 0.0, "failed"))
+    rows += [_run_row(spec, o, 5, 6.0) for o in "ab"]
+    R.write_report(rows, {}, str(tmp_path), ["h"], with_figures=False)
+    with open(tmp_path / "diagnostics.csv", newline="") as fh:
+        back = list(csv.DictReader(fh))
+    assert [r["task"] for r in back] == ["paper-step"] and back[0]["contenders"] == "a b c"
+    assert (back[0]["blocks"], back[0]["failed_excluded"], back[0]["blocks_dropped"]) == (
+        "5", "1", "1")
+    Y = np.log([[(1.0 + r) * (1 + 0.01 * j) * (1 + 0.003 * ((r * j) % 3)) for j in range(3)]
+                for r in range(5)])
+    assert float(back[0]["share_block"]) == pytest.approx(S.two_way(Y)["share_block"])
+    md = (tmp_path / "leaderboard.md").read_text()
+    head = md.split("## paper-step")[0]
+    assert "**paper-step: blocks explain 100% of the 3 contenders' variance" in head
