@@ -270,7 +270,7 @@ def _dry_run(plan, say) -> int:
 def _summary(res, out_dir, files, say) -> None:
     say(f"{res.done} done, {res.failed} failed, {res.missing} missing of "
         f"{len(res.plan.cells)} cells; report in {out_dir}/ (leaderboard.md, runs.csv, "
-        f"summary.csv, {len(files['figures'])} figures)")
+        f"summary.csv, diagnostics.csv, {len(files['figures'])} figures)")
     if res.estimate_s is not None:
         say(f"{res.ran} cells run in {res.wall_s / 60:.1f} min (estimated "
             f"{res.estimate_s / 60:.1f} min)")

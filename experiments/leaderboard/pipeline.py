@@ -139,7 +139,8 @@ class Results:
             "runs recorded with: " + ("; ".join(" ".join(x) for x in stored) or "none")]
 
     def report(self, out_dir: str, with_figures: bool = True) -> dict:
-        """runs.csv, summary.csv, leaderboard.md and the figures in ``out_dir``."""
+        """runs.csv, summary.csv, diagnostics.csv, leaderboard.md and the figures in
+        ``out_dir``."""
         from .report import write_report
 
         self.files = write_report(self.rows, self.refs, out_dir, self.header_lines(),

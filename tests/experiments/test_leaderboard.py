@@ -58,7 +58,7 @@ def test_quick_plan_end_to_end_outputs_agree_with_store(e2e):
     db, out = e2e
     rows = rows_of(db)
     assert len(rows) == 2 * 3 * 2 and all(r.status == "done" for r in rows.values())
-    for f in ["runs.csv", "summary.csv", "leaderboard.md", *S_FIGS]:
+    for f in ["runs.csv", "summary.csv", "diagnostics.csv", "leaderboard.md", *S_FIGS]:
         assert os.path.getsize(os.path.join(out, f)) > 0, f
     csv_rows = read_csv(os.path.join(out, "runs.csv"))
     assert {r["cell_id"] for r in csv_rows} == set(rows)
