@@ -11,8 +11,30 @@ Protocol (strict):
   the budget.
 * ``tell(U, costs)`` takes exactly the rows of the last ask, in order, and finite costs
   ``(k,)``. Anything else raises ``ValueError`` (quoting the value and what is allowed).
-* ``recommend()`` returns the best *evaluated* point and its cost; ``stop()`` returns ``""``
-  while running and a reason (``"budget"``) afterwards.
+* ``best_seen()`` returns the best *evaluated* point and its cost (the base class tracks it,
+  whatever the subclass); ``stop()`` returns ``""`` while running and a reason (``"budget"``)
+  afterwards.
+* ``recommend()`` returns the point the method itself would return, ``(u, cost)`` with ``u`` in
+  the unit cube and ``cost`` the cost told for ``u`` (the mean when told several times) or
+  ``None`` when ``u`` was never evaluated. It costs no evaluation (a method that wants to
+  re-evaluate a point asks it, and that counts against the budget like any evaluation). Per
+  optimizer:
+
+  ==========================  ===============================================================
+  ``cmaes``, ``cmaes-ipop``   the mean of the current distribution (pycma's
+                              ``result.xfavorite``, clipped to the cube; after a restart, the
+                              mean the last distribution ended with, until the next ask)
+  ``ng:<Name>``               Nevergrad's ``provide_recommendation()`` (clipped to the cube)
+  ``optuna:<sampler>``        its best trial: the best seen (every evaluation is a trial; the
+                              cut last batch, which is not told to the study, is counted too)
+  every other built-in        the best seen (``best_seen()``)
+  a plug-in                   the best seen: the guard (:mod:`optimizers.plugins`) inherits
+                              this base method, whatever the plug-in's own ``recommend``
+  ==========================  ===============================================================
+
+  Under a noise-free objective the best seen is what to score; under a noisy one it is the
+  luckiest draw, which is why a method's own recommendation is kept apart. ``minimize``
+  returns (and its callback sees) the best seen.
 
 A truncated last batch only updates the best-so-far: the optimizer's own update
 (``_tell``) needs a full batch and the run is over anyway.
@@ -209,11 +231,24 @@ class Optimizer:
         if self.n_evals >= self.budget:
             self._stop_reason = "budget"
 
-    def recommend(self) -> tuple[np.ndarray, float]:
+    def best_seen(self) -> tuple[np.ndarray, float]:
         """Best evaluated point (unit cube) and its cost."""
         if self._best_u is None:
-            raise RuntimeError("recommend() before any tell(): nothing evaluated yet")
+            raise RuntimeError("best_seen() before any tell(): nothing evaluated yet")
         return self._best_u.copy(), self._best_cost
+
+    def recommend(self) -> tuple[np.ndarray, float | None]:
+        """The point the method would return and its told cost (None: never evaluated); the
+        base class: the best seen. See the module docstring for each optimizer's."""
+        if self._best_u is None:
+            raise RuntimeError("recommend() before any tell(): nothing evaluated yet")
+        return self.best_seen()
+
+    def told_cost(self, u) -> float | None:
+        """The cost told for point ``u`` (the mean when told several times), None if never."""
+        u = np.asarray(u, dtype=float)
+        hits = [c[i] for U, c in self.log for i in np.flatnonzero(np.all(U == u, axis=1))]
+        return float(np.mean(hits)) if hits else None
 
     def stop(self) -> str:
         """"" while running, else the reason ("budget")."""
@@ -303,7 +338,8 @@ def minimize(objective: Callable[[np.ndarray], Any], optimizer: Optimizer,
     Each asked batch is evaluated in ONE call ``objective(X)`` with ``X`` shaped ``(k, d)``
     (box coordinates if the optimizer has a box, else the unit cube), which must return ``k``
     finite costs. ``callback(info)`` runs after each tell; returning ``True`` stops the run
-    (stop reason ``"callback"``).
+    (stop reason ``"callback"``). The result is the best evaluated point (``best_seen()``),
+    not the method's ``recommend()``.
     """
     box = optimizer.box
     history: list[np.ndarray] = []
@@ -330,13 +366,13 @@ def minimize(objective: Callable[[np.ndarray], Any], optimizer: Optimizer,
             history.append(np.minimum.accumulate(np.concatenate(([prev], costs)))[1:])
             optimizer.tell(U, costs)
             if callback is not None:
-                _, best = optimizer.recommend()
+                _, best = optimizer.best_seen()
                 if callback(CallbackInfo(optimizer.n_evals, best, n_calls)) is True:
                     stop = "callback"
                     break
     finally:
         optimizer.close()
-    u, cost = optimizer.recommend()
+    u, cost = optimizer.best_seen()
     x = box.from_unit(u) if box is not None else u
     return Result(x=x, cost=cost, u=u, n_evals=optimizer.n_evals, n_calls=n_calls,
                   history=np.concatenate(history) if history else np.empty(0),

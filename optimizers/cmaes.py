@@ -17,7 +17,11 @@
   ``noeffectaxis``, ``noeffectcoord``, ``tolfacupx``, ``tolxstagnation``). The CMA update itself
   only uses the ranking;
 * the budget is exact: the last batch is cut to the remaining evaluations and not told to
-  pycma (which needs a full population).
+  pycma (which needs a full population);
+* ``recommend()`` is the distribution's mean, pycma's ``result.xfavorite`` (the phenotype of
+  ``es.mean``, in the bounds), clipped to the cube; after a restart, the mean the last
+  distribution ended with until the new one is made at the next ask. Its cost is the told
+  cost if that exact point was evaluated, else None (the usual case).
 """
 
 from __future__ import annotations
@@ -78,6 +82,7 @@ class CMAES(Optimizer):
         self.restarts = 0
         self.es = None
         self._sol = None
+        self._mean = None       # the mean of the last distribution (kept across a restart)
 
     @property
     def batch_size(self):
@@ -120,7 +125,19 @@ class CMAES(Optimizer):
         # ---- restart on pycma's own termination -----------------------------------------
         if self.es.stop():
             self.restarts += 1
+            self._mean = self._favorite()
             self.es = None
             if self.params.incpopsize > 1.0:                  # IPOP, as pycma's fmin2
                 self.popsize = min(int(self.popsize * self.params.incpopsize + 0.5),
                                    self.params.max_popsize)
+
+    def recommend(self):
+        """The distribution's mean (``result.xfavorite``, clipped) and its told cost or None."""
+        if self._best_u is None:
+            raise RuntimeError("recommend() before any tell(): nothing evaluated yet")
+        # after a tell there is a distribution, or the mean the last one ended with
+        u = self._favorite() if self.es is not None else self._mean.copy()
+        return u, self.told_cost(u)
+
+    def _favorite(self) -> np.ndarray:
+        return np.clip(np.array(self.es.result.xfavorite, dtype=float), 0.0, 1.0)

@@ -19,8 +19,9 @@ Common contract, as for every optimizer here:
 * no thread left behind: Nevergrad's recast optimizers (scipy-based members of ``NGOpt``'s
   portfolio) drive their own thread; ``close()`` (called by ``minimize``, a ``with`` block, the
   last tell of the budget and garbage collection) stops and joins every such thread;
-* ``recommend()`` is the best *evaluated* point (the base class tracks it): Nevergrad's
-  ``provide_recommendation`` can return a point that was never evaluated;
+* ``recommend()``: Nevergrad's ``provide_recommendation()`` (clipped to the cube), which can
+  be a point never evaluated (its cost is then None); Optuna's best trial, which is the best
+  seen (the base class's). ``best_seen()`` is the best *evaluated* point for both;
 * costs are finite (the base class refuses NaN/inf, which Nevergrad would clip silently);
 * not picklable (live threads, locks in Optuna's storage): resume with ``optimizers.replay``.
 
@@ -227,6 +228,16 @@ class NevergradOptimizer(_Peer):
             for cand, c in zip(self._pending_cands, costs, strict=True):
                 self.ng.tell(cand, float(c))
         self._pending_cands = []
+
+    def recommend(self):
+        """``provide_recommendation()`` in the cube and its told cost (None: never evaluated)."""
+        if self._best_u is None:
+            raise RuntimeError("recommend() before any tell(): nothing evaluated yet")
+        with self._library_call(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            rec = self.ng.provide_recommendation()
+        u = np.clip(np.array(rec.value, dtype=float).reshape(self.dim), 0.0, 1.0)
+        return u, self.told_cost(u)
 
     def close(self) -> None:
         """Stop and join the threads of Nevergrad's recast optimizers (idempotent)."""

@@ -2,7 +2,17 @@
 
 :func:`run_cell` is the whole job of a worker: build the cell's objective, run the optimizer to
 its budget (one ``evaluate`` call per asked batch and inertia variant), score the incumbent on
-the held-out bank at the anytime checkpoints and at the end, and RETURN a plain dict. Workers
+the held-out bank at the anytime checkpoints and at the end, and RETURN a plain dict.
+
+The scored point. Under the bank protocol it is the best training value seen (the point a
+method's ``recommend()`` returns there is irrelevant: the bank is noise-free per run, and the
+numbers are those stored before protocols). Under the noisy protocol the best seen is the
+luckiest draw, so the scored point is ``opt.recommend()`` (CMA-ES its mean, Nevergrad its
+``provide_recommendation()``, every other its best seen; ``optimizers.base``), asked after
+the tell that passes each checkpoint (a method recommends between batches) and at the end,
+as COCO's bbob-noisy and Nevergrad's benchmarks score recommendations. A noisy row's
+``final_cost`` is the best noisy training value seen (the last of ``history``),
+``heldout_cost`` the recommendation's held-out cost and ``best_gains`` the recommendation. Workers
 never write; the coordinator (:mod:`experiments.runtime.coordinator`) stores it. A run that
 raises returns a ``failed`` result with the traceback; a cell the executor gave up on (its
 worker died, it timed out or ran out of memory) becomes :func:`failed_cell`'s result.
@@ -77,8 +87,9 @@ def _run(cell: Cell) -> dict:
 class CellRun:
     """One cell's run, a step at a time: :meth:`ask` the optimizer (None at its budget), price
     the points on ``train`` (here or, for several runs at once, :mod:`.lockstep`), :meth:`tell`
-    the costs, then :meth:`result`. The incumbent is scored on the held-out bank at the anytime
-    checkpoints as it passes them; history and counts are kept as it goes."""
+    the costs, then :meth:`result`. The scored point (:meth:`scored_point`: the best seen, or
+    under the noisy protocol the optimizer's recommendation) is scored on the held-out bank at
+    the anytime checkpoints as it passes them; history and counts are kept as it goes."""
 
     def __init__(self, cell: Cell):
         import optimizers
@@ -91,6 +102,7 @@ class CellRun:
         self.history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
         self.curve: list[tuple[int, float]] = []     # (evaluation count, held-out incumbent)
         self.best_u, self.best, self.n = None, np.inf, 0
+        self.noisy = cell.task.protocol == "noisy"
         self.opt = optimizers.make(cell.optimizer, dim=self.train.space.dim, budget=cell.budget,
                                    seed=cell.optimizer_seed)
 
@@ -110,19 +122,29 @@ class CellRun:
             if c < self.best:
                 self.best, self.best_u = float(c), np.array(u)
                 self.history.append((self.n, self.best))
-            while self.marks and self.marks[0] <= self.n:
+            while not self.noisy and self.marks and self.marks[0] <= self.n:
                 self.curve.append((self.marks.pop(0), self.score(self.best_u)))
+        while self.noisy and self.marks and self.marks[0] <= self.n:
+            self.curve.append((self.marks.pop(0), self.score(self.scored_point())))
+
+    def scored_point(self) -> np.ndarray:
+        """The point scored on the held-out bank: the best seen (bank) or the optimizer's
+        recommendation (noisy), in the unit cube."""
+        if not self.noisy:
+            return self.best_u
+        u, _ = self.opt.recommend()
+        return np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
 
     def result(self) -> dict:
         cell, opt, best = self.cell, self.opt, self.best
         assert self.n == opt.n_evals == cell.budget, (self.n, opt.n_evals, cell.budget)
-        u_rec, c_rec = opt.recommend()
-        assert c_rec == best, (c_rec, best)
+        assert opt.best_seen()[1] == best, (opt.best_seen()[1], best)
+        u = self.scored_point()
         return {
             "evaluations": self.n, "episodes_train": self.train.episodes,
             "episodes_heldout": self.heldout.episodes, "final_cost": best,
-            "heldout_cost": self.score(self.best_u),
-            "best_gains": [float(g) for g in self.train.from_unit(self.best_u)],
+            "heldout_cost": self.score(u),
+            "best_gains": [float(g) for g in self.train.from_unit(u)],
             "history": self.history, "heldout_curve": self.curve,
         }
 

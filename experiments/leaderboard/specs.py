@@ -8,6 +8,13 @@ run ``r`` sees the same training gusts); :class:`Objective` scores gain vectors 
 set with the core :class:`quad_att_env.Task` (one ``evaluate`` call per batch and inertia
 variant) and counts the episodes it simulated.
 
+Tuning protocols (:attr:`TaskSpec.protocol`). ``"bank"`` (the default): every evaluation of
+run ``r`` is the mean over the run's ``train_gusts`` fixed gust seeds (the same K seeds for
+every evaluation). ``"noisy"``: every evaluation draws a FRESH gust seed, evaluation ``i`` of
+run ``r`` using the ``i``-th seed of the run's own training stream (:func:`noisy_seeds`), the
+same sequence for every optimizer, so runs stay paired; a batch of B points takes B
+consecutive seeds in ask order, so a lockstep group and a lone run price the same episodes.
+
 Seeds. Training gust seeds are even, held-out gust seeds odd (``2 x + 1``), so the banks are
 disjoint by construction (and checked); they come from three separate SeedSequence streams
 keyed by (plan seed, stream, task key[, run]): training scenarios, held-out scenarios and the
@@ -25,6 +32,8 @@ import numpy as np
 STREAM_TRAIN, STREAM_HELDOUT, STREAM_OPTIMIZER, STREAM_AGENT = 1, 2, 3, 4
 SEED_HALF = 2**30  # gust seeds are 2 x or 2 x + 1 with x < 2**30, so < 2**31 - 1
 INERTIA_RANGE = (0.8, 1.2)  # +-20 % plant inertia error of the robust task (per axis)
+#: tuning protocols: a run's K fixed training gusts, or a fresh gust per evaluation
+PROTOCOLS = ("bank", "noisy")
 
 
 @dataclass(frozen=True)
@@ -40,6 +49,10 @@ class TaskSpec:
     heldout_gusts   held-out gust seeds (>= 32)
     heldout_inertia held-out inertia variants (0: nominal only)
     description     one line for the report
+    protocol        ``"bank"`` (each evaluation: the mean over the run's ``train_gusts`` fixed
+                    seeds) or ``"noisy"`` (each evaluation: one fresh seed of the run's stream;
+                    ``train_gusts`` 1, no inertia variants); left out of :meth:`to_json` when
+                    ``"bank"``, so the hash of every bank task is what it was before protocols
     """
 
     name: str
@@ -50,8 +63,15 @@ class TaskSpec:
     heldout_gusts: int = 32
     heldout_inertia: int = 0
     description: str = ""
+    protocol: str = "bank"
 
     def __post_init__(self):
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
+        if self.protocol == "noisy" and (self.train_gusts != 1 or self.train_inertia):
+            raise ValueError(f"protocol 'noisy' draws one fresh gust per evaluation on the "
+                             f"nominal plant: train_gusts must be 1 and train_inertia 0, got "
+                             f"{self.train_gusts!r} and {self.train_inertia!r}")
         if self.heldout_gusts < 32:
             raise ValueError(f"heldout_gusts must be >= 32, got {self.heldout_gusts!r}")
         if self.train_gusts < 1:
@@ -67,7 +87,10 @@ class TaskSpec:
         return float(dict(self.overrides).get("horizon", 10.0))
 
     def to_json(self) -> dict:
-        return {**asdict(self), "overrides": [list(kv) for kv in self.overrides]}
+        out = {**asdict(self), "overrides": [list(kv) for kv in self.overrides]}
+        if self.protocol == "bank":     # the default stays out: bank hashes predate protocols
+            del out["protocol"]
+        return out
 
     @property
     def hash(self) -> str:
@@ -101,6 +124,12 @@ TASKS: dict[str, TaskSpec] = {s.name: s for s in (
              heldout_inertia=4,
              description="torque-limited Case 1, mean over 2 gusts x 2 inertia errors in "
                          "[0.8, 1.2]^3 per run; held out: 32 gusts x 4 inertia errors"),
+    TaskSpec("paper-step-limited-noisy", "paper-step", overrides=_LIMITED, protocol="noisy",
+             description="Case 1 with torque limits, tuned under noise: every evaluation draws "
+                         "a fresh gust; the scored point is each method's recommendation"),
+    TaskSpec("paper-step-limited-bank8", "paper-step", overrides=_LIMITED, train_gusts=8,
+             description="Case 1 with torque limits, each evaluation the mean over the run's "
+                         "8 fixed gusts"),
 )}
 
 
@@ -120,13 +149,22 @@ class Scenarios:
 
     gusts: tuple[int, ...]
     inertia: tuple[tuple[float, float, float], ...] | None = None
+    #: a noisy run's seed stream, ``(plan seed, *spawn key)`` of its SeedSequence (then
+    #: ``gusts`` is empty and each evaluation takes the stream's next seed, :func:`noisy_seeds`)
+    stream: tuple[int, ...] | None = None
 
     def to_json(self) -> dict:
-        return {"gusts": list(self.gusts),
-                "inertia": None if self.inertia is None else [list(v) for v in self.inertia]}
+        out = {"gusts": list(self.gusts),
+               "inertia": None if self.inertia is None else [list(v) for v in self.inertia]}
+        if self.stream is not None:     # absent for a bank: its hash predates streams
+            out["stream"] = list(self.stream)
+        return out
 
     @property
     def n_episodes(self) -> int:
+        """Episodes per evaluation (a noisy stream: one)."""
+        if self.stream is not None:
+            return 1
         return len(self.gusts) * (1 if self.inertia is None else len(self.inertia))
 
     @property
@@ -146,9 +184,24 @@ def _draw(seq: np.random.SeedSequence, n_gusts: int, n_inertia: int, parity: int
 
 
 def train_scenarios(spec: TaskSpec, plan_seed: int, run: int) -> Scenarios:
-    """Training scenarios of run ``run``: the same for every optimizer (paired runs)."""
-    seq = np.random.SeedSequence(plan_seed, spawn_key=(STREAM_TRAIN, spec.key, run))
+    """Training scenarios of run ``run``: the same for every optimizer (paired runs); under
+    the noisy protocol the run's seed stream (no fixed gusts)."""
+    key = (STREAM_TRAIN, spec.key, run)
+    if spec.protocol == "noisy":
+        return Scenarios((), None, stream=(int(plan_seed), *key))
+    seq = np.random.SeedSequence(plan_seed, spawn_key=key)
     return _draw(seq, spec.train_gusts, spec.train_inertia, parity=0)
+
+
+def noisy_seeds(stream: tuple[int, ...], n: int) -> np.ndarray:
+    """The first ``n`` gust seeds of a noisy stream (``Scenarios.stream``): word ``i`` of its
+    SeedSequence's ``generate_state`` (prefix-stable: the first ``n`` words do not depend on
+    how many are drawn) as the even seed ``2 (w >> 2) < 2**31`` (disjoint from the odd
+    held-out seeds)."""
+    plan_seed, *key = stream
+    words = np.random.SeedSequence(plan_seed, spawn_key=tuple(key)).generate_state(
+        n, dtype=np.uint32)
+    return 2 * (words.astype(np.int64) >> 2)
 
 
 def heldout_scenarios(spec: TaskSpec, plan_seed: int) -> Scenarios:
@@ -187,7 +240,9 @@ def combine(costs: np.ndarray, penalty: float) -> np.ndarray:
 class Objective:
     """Scores gains (B, d) on a scenario set: one ``Task.evaluate`` call per inertia variant.
 
-    ``episodes`` counts the simulated episodes (B x scenarios per call).
+    ``episodes`` counts the simulated episodes (B x scenarios per call). On a noisy stream
+    (``scenarios.stream``) point ``j`` of a call is priced on the stream's next seed, in order,
+    so the ``i``-th evaluation of the run uses seed ``i`` however the run is batched.
     """
 
     spec: TaskSpec
@@ -195,9 +250,12 @@ class Objective:
     controller: str = "nftsmc-leso"
     episodes: int = 0
     tasks: list = field(default_factory=list)
+    drawn: int = 0         # noisy: the stream's seeds consumed (the next evaluation's index)
 
     def __post_init__(self):
         import quad_att_env
+
+        self._stream = np.empty(0, dtype=np.int64)
 
         ov = dict(self.spec.overrides)
         ov.setdefault("controller", self.controller)
@@ -212,9 +270,42 @@ class Objective:
 
     def __call__(self, gains) -> np.ndarray:
         g = np.atleast_2d(np.asarray(gains, dtype=float))
+        if self.noisy:
+            eps = self.lanes(g)
+            st = self.tasks[0].simulator.run_batch(*eps)
+            return self.price(st.acc, st.status)
         costs = np.stack([t.evaluate(g) for t in self.tasks])
         self.episodes += g.shape[0] * self.scenarios.n_episodes
         return combine(costs, self.penalty)
+
+    @property
+    def noisy(self) -> bool:
+        """A noisy seed stream (one fresh gust per evaluation), not a fixed bank."""
+        return self.scenarios.stream is not None
+
+    def lanes(self, gains) -> tuple[np.ndarray, list[int]]:
+        """The episodes (gains, seeds) of pricing ``gains`` (B, d) on the one core task: every
+        vector with every bank seed (``Task.episodes``) or, noisy, vector ``j`` with the
+        stream's seed ``drawn + j``. Nothing is consumed until :meth:`price`."""
+        if not self.noisy:
+            return self.tasks[0].episodes(gains)
+        g = self.tasks[0].simulator.layout.validate(gains)
+        end = self.drawn + g.shape[0]
+        if end > len(self._stream):       # prefix-stable: redraw longer, the start is unchanged
+            self._stream = noisy_seeds(self.scenarios.stream, max(end, 2 * len(self._stream)))
+        return g, [int(s) for s in self._stream[self.drawn:end]]
+
+    def price(self, acc, status) -> np.ndarray:
+        """Costs (B,) of the episodes of :meth:`lanes` from their accumulators and statuses
+        (``Task.costs``); counts the episodes and, noisy, consumes the B seeds."""
+        n = len(status)
+        if not self.noisy:
+            c = self.tasks[0].costs(acc, status)
+        else:
+            c = self.tasks[0].costs(acc, status, 1)
+            self.drawn += n
+        self.episodes += n
+        return c          # one core configuration: combine() of one variant is c
 
     @property
     def shares_lanes(self) -> bool:
@@ -237,12 +328,13 @@ class Objective:
 def evaluate_together(objectives: list[Objective], gains: list) -> list[np.ndarray]:
     """``[obj(g) for obj, g in zip(objectives, gains)]`` in ONE kernel call: the union of their
     episodes (each with its own objective's gust seeds) goes to one ``run_batch`` and the
-    results are split back and priced by each objective's task (``Task.episodes`` /
-    ``Task.costs``, the two halves of ``Task.evaluate``). Every episode's result depends only
-    on its gains and seed, so the costs and episode counts are exactly those of the separate
-    calls. The objectives must share one core configuration and weights (``shares_lanes``
-    and the same spec); ValueError otherwise. A gain batch the layout refuses raises before
-    anything runs."""
+    results are split back and priced by each objective's task (:meth:`Objective.lanes` /
+    :meth:`Objective.price`: ``Task.episodes`` / ``Task.costs``, the two halves of
+    ``Task.evaluate``; a noisy objective's lanes take its own stream's next seeds). Every
+    episode's result depends only on its gains and seed, so the costs, episode counts and
+    consumed seeds are exactly those of the separate calls. The objectives must share one
+    core configuration and weights (``shares_lanes`` and the same spec); ValueError otherwise.
+    A gain batch the layout refuses raises before anything runs (and consumes no seed)."""
     if len(objectives) != len(gains) or not objectives:
         raise ValueError(f"{len(objectives)} objectives for {len(gains)} gain batches")
     first = objectives[0]
@@ -252,14 +344,12 @@ def evaluate_together(objectives: list[Objective], gains: list) -> list[np.ndarr
             raise ValueError(f"objective {obj.spec.name!r} ({len(obj.tasks)} variants) does not "
                              f"share the configuration of {first.spec.name!r}; only "
                              f"objectives of one spec with no inertia variants run together")
-    parts = [obj.tasks[0].episodes(g) for obj, g in zip(objectives, gains, strict=True)]
+    parts = [obj.lanes(g) for obj, g in zip(objectives, gains, strict=True)]
     st = lead.simulator.run_batch(np.concatenate([p[0] for p in parts]),
                                   [s for p in parts for s in p[1]])
     out, i = [], 0
     for obj, (_, seeds) in zip(objectives, parts, strict=True):
         n = len(seeds)
-        c = obj.tasks[0].costs(st.acc[i:i + n], st.status[i:i + n])
-        obj.episodes += n
-        out.append(c)          # one core configuration: combine() of one variant is c
+        out.append(obj.price(st.acc[i:i + n], st.status[i:i + n]))
         i += n
     return out

@@ -61,12 +61,12 @@ def shifted_sphere_4(X):
     return np.sum((np.asarray(X) - 0.3) ** 2, axis=1)
 
 
-def test_nevergrad_recommendation_is_the_best_evaluated_point():
+def test_nevergrad_best_seen_is_the_best_evaluated_point():
     pytest.importorskip("nevergrad")
     with optimizers.make("ng:NGOpt", dim=DIM, budget=60, seed=2) as opt:
         asks = run(opt, shifted_sphere)
         allU = np.concatenate(asks)
-        u, c = opt.recommend()
+        u, c = opt.best_seen()
     assert any(np.array_equal(u, r) for r in allU) and c == shifted_sphere(allU).min()
 
 

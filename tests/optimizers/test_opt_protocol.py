@@ -77,7 +77,7 @@ def test_exact_budget_and_points_in_cube(name, fname):
         allU = np.concatenate(asks)
         assert allU.shape == (budget, DIM)
         assert np.all((allU >= 0.0) & (allU <= 1.0))
-        u, c = opt.recommend()
+        u, c = opt.best_seen()
         costs = f(allU)
         assert c == costs.min()                       # the best *evaluated* point
         assert np.array_equal(u, allU[np.argmin(costs)])
