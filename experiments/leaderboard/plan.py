@@ -46,6 +46,8 @@ _SB3 = ("an SB3 baseline: one gradient update per asked batch makes its run 2-3x
         "(docs/leaderboard.md); " + _FULL)
 DEFAULT_EXCLUDED = (
     ("paper-cosine", "Case 2's reference signal; " + _FULL),
+    ("paper-step-limited-noisy", "a tuning protocol under test by the pilot (issue 27); " + _FULL),
+    ("paper-step-limited-bank8", "a tuning protocol under test by the pilot (issue 27); " + _FULL),
     ("robust", "4 episodes per evaluation: with both step tasks it takes the plan past 30 min on "
                "2 cores (docs/leaderboard.md); " + _FULL),
     ("foa-direct", _ABLATION), ("afoa-direct", _ABLATION), ("afoa-direct-scaled", _ABLATION),
