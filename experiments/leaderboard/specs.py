@@ -260,6 +260,8 @@ class Objective:
         ov = dict(self.spec.overrides)
         ov.setdefault("controller", self.controller)
         seeds = self.scenarios.gusts
+        if self.noisy:        # the core task's own bank: the stream's first seed (simulate())
+            seeds = tuple(int(s) for s in noisy_seeds(self.scenarios.stream, 1))
         if self.scenarios.inertia is None:
             self.tasks = [quad_att_env.make_task(self.spec.base, seeds=seeds, **ov)]
         else:
