@@ -8,7 +8,9 @@ reference in :mod:`quad_att_env.pyref`, which the tests hold this kernel against
 Layouts (all float64 unless noted)
 ----------------------------------
 ``x``      (B, NX)   state: angles phi, theta, psi [rad] at ``X_ANGLE + c``; rates [rad/s] at
-                     ``X_RATE + c``; observer z[c, i] (i = 0, 1, 2) at ``X_Z + 3 c + i``.
+                     ``X_RATE + c``; observer z[c, i] (i = 0, 1, 2) at ``X_Z + 3 c + i``; the
+                     applied torque [N m] at ``X_TAU + c`` (a state only with the actuator lag
+                     ``motor_tau`` on, docs/model.md #28; else it stays 0).
 ``uh``     (B, 3)    held torque [N m] (sampled law or external torque modes).
 ``acc``    (B, NACC) online metrics: per channel ``c`` at ``c * NA`` the integrals
                      (ITSE, ISE, IE, IAE, int f, int fhat, int f^2, int fhat^2, int f fhat), then
@@ -65,17 +67,19 @@ from numba.extending import intrinsic
 from ._jitcache import CACHE
 from .gusts import GUST_DENSE, GUST_HOLD, HOLD_EPS
 
-NX = 15
 X_ANGLE, X_RATE, X_Z = 0, 3, 6  # offsets in a state row
+NXP = 15  # the plant's and observers' part of a state row: angles, rates, z
+X_TAU = NXP  # applied torques (actuator lag, docs/model.md #28), integrated only when it is on
+NX = X_TAU + 3
 NA = 12  # per-channel accumulator stride
 A_ITSE, A_ISE, A_IE, A_IAE, A_SF, A_SFH, A_SFF, A_SFHFH, A_SFFH, A_ME, A_MAXU, A_TVU = range(NA)
 A_UPREV = 3 * NA
 A_TDIV = A_UPREV + 3
 NACC = A_TDIV + 1
 NQ = 9  # integrands per channel: laid out as the first NQ accumulators (A_ITSE .. A_SFFH)
-# trace columns: t, r[3], angle[3], rate[3], z[9], f[3], u[3]
-R_T, R_REF, R_ANGLE, R_RATE, R_Z, R_F, R_U = 0, 1, 4, 7, 10, 19, 22
-NREC = 25
+# trace columns: t, r[3], angle[3], rate[3], z[9], f[3], u[3] (commanded), applied torque[3]
+R_T, R_REF, R_ANGLE, R_RATE, R_Z, R_F, R_U, R_TAU = 0, 1, 4, 7, 10, 19, 22, 25
+NREC = 28
 
 # status: DIVERGED is the numerical guard (exploding or non-finite state), LOST the
 # loss-of-control rule (a channel's tracking error or its rate beyond its bound, docs/model.md #26)
@@ -87,21 +91,23 @@ C_DT, C_B0, C_I0, C_LIM0, C_GAMMA, C_P, C_ALPHA1, C_ALPHA2, C_DELTA, C_ANGLE_MAX
     0, 1, 4, 7, 10, 11, 12, 13, 14, 15, 16)
 C_GUST_STEP = 17
 C_E_MAX, C_EDOT_MAX = 18, 21
-NCFG = 24
-# icfg indices
-I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD, I_GUST = range(9)
-NICFG = 9
+C_INV_TAU = 24  # per channel 1 / motor_tau [1/s] (0: no actuator lag, docs/model.md #28)
+NCFG = 27
+# icfg indices; I_LAG: 1 when the actuator lag is on
+I_N, I_CTRL, I_OBS, I_INTEG, I_MODE, I_SIG, I_FAST, I_HOLD, I_GUST, I_LAG = range(10)
+NICFG = 10
 
 # P: per-episode physical constants as one tuple (registers in the hot loop), 3 channels each
-# where plural: b, 1/b, 1/I, I, torque limit; then gamma, p, ESO alpha1, alpha2, delta.
-P_B, P_INV_B, P_INV_I, P_I, P_LIM, P_GAMMA, P_P, P_ALPHA1, P_ALPHA2, P_DELTA = (
-    0, 3, 6, 9, 12, 15, 16, 17, 18, 19)
+# where plural: b, 1/b, 1/I, I, torque limit; then gamma, p, ESO alpha1, alpha2, delta; then
+# 1 / motor_tau (3).
+P_B, P_INV_B, P_INV_I, P_I, P_LIM, P_GAMMA, P_P, P_ALPHA1, P_ALPHA2, P_DELTA, P_INV_TAU = (
+    0, 3, 6, 9, 12, 15, 16, 17, 18, 19, 20)
 # G: per-channel gain tuple of :func:`_gains`, stride NG: w_o, observer gains l1..l3 (eq. 14),
 # the law's gains g1..g3 after w_o, and 1/(g1 gamma).
 G_WO, G_L1, G_L2, G_L3, G_G1, G_G2, G_G3, G_INV_BG = range(8)
 NG = 8
 # F: integer flags tuple
-F_CTRL, F_MODE, F_SIG, F_FAST, F_OBS = range(5)
+F_CTRL, F_MODE, F_SIG, F_FAST, F_OBS, F_LAG = range(6)
 
 CTRL_NFTSMC, CTRL_SMC, CTRL_LADRC = 0, 1, 2
 OBS_LESO, OBS_ESO = 0, 1
@@ -412,20 +418,24 @@ def _consts(cfg):
     i0, i1, i2 = cfg[C_I0], cfg[C_I0 + 1], cfg[C_I0 + 2]
     return (b0, b1, b2, 1.0 / b0, 1.0 / b1, 1.0 / b2, 1.0 / i0, 1.0 / i1, 1.0 / i2, i0, i1, i2,
             cfg[C_LIM0], cfg[C_LIM0 + 1], cfg[C_LIM0 + 2], cfg[C_GAMMA], cfg[C_P],
-            cfg[C_ALPHA1], cfg[C_ALPHA2], cfg[C_DELTA])
+            cfg[C_ALPHA1], cfg[C_ALPHA2], cfg[C_DELTA], cfg[C_INV_TAU], cfg[C_INV_TAU + 1],
+            cfg[C_INV_TAU + 2])
 
 
 @njit(inline="always", **_JIT)
 def _flags(icfg):
     """The F tuple (offsets ``F_*``) of the integer configuration."""
-    return (icfg[I_CTRL], icfg[I_MODE], icfg[I_SIG], icfg[I_FAST], icfg[I_OBS])
+    return (icfg[I_CTRL], icfg[I_MODE], icfg[I_SIG], icfg[I_FAST], icfg[I_OBS], icfg[I_LAG])
 
 
 # --- one episode at a time ---------------------------------------------------------------------
-# work rows of _advance_one: stage s's slope (NX) then integrands (3 NQ) in row s (s < 4), then
+# work rows of _advance_one: stage s's slope of the state's first NXP entries, then the
+# integrands (3 NQ), then the slope of the applied torques (3, at WK_TAU) in row s (s < 4); then
 # the stage state, the stage torques u, the disturbance f and the step's gust torques
 WK_XS, WK_U, WK_F, WK_GV = 4, 5, 6, 7
 NWK = 8
+WK_TAU = NXP + 3 * NQ
+NWKC = WK_TAU + 3  # columns of a work row
 
 
 @njit(inline="always", **_JIT)
@@ -437,13 +447,19 @@ def _stage_h(s, dt):
 @njit(inline="always", **_JIT)
 def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, wk, s, uo, fo):
     """Closed-loop derivative at time t (step kk, point pt) into row s of wk (the slope in
-    columns 0 .. NX - 1, the integrands after them); also u, f.
+    columns 0 .. NXP - 1, the integrands after them, the applied torques' slope at WK_TAU);
+    also u (the commanded torque, clamped) and f.
+
+    With the actuator lag on (``F[F_LAG]``, docs/model.md #28) the plant sees the applied
+    torque, the state x[X_TAU + c], which follows the command: tau_dot = (u - tau) / motor_tau;
+    the observer and f see the command. Off, the command is applied (and the X_TAU entries are
+    neither read nor written).
 
     ``gv``: the step's gust torques, point ``pt`` channel ``c`` at ``3 pt + c`` (_gust_at).
     G: gain tuple of :func:`_gains` (offsets ``NG c + G_*``); P: physical constants (offsets
     ``P_*``); F: integer flags (offsets ``F_*``).
     """
-    ctrl, mode, sig_mode, fast, obs = F
+    ctrl, mode, sig_mode, fast, obs, lag = F
     for c in range(3):
         if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
             g = NG * c
@@ -457,14 +473,20 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, wk, s, uo, fo):
             u = uh[c]
         uo[c] = _clamp(u, P[P_LIM + c])
     gp = 3 * pt
-    a0, a1, a2 = _accel(uo[0], uo[1], uo[2], x[X_RATE], x[X_RATE + 1], x[X_RATE + 2], gv[gp],
+    if lag:
+        for c in range(3):
+            wk[s, WK_TAU + c] = (uo[c] - x[X_TAU + c]) * P[P_INV_TAU + c]  # docs/model.md #28
+        ua0, ua1, ua2 = x[X_TAU], x[X_TAU + 1], x[X_TAU + 2]
+    else:
+        ua0, ua1, ua2 = uo[0], uo[1], uo[2]
+    a0, a1, a2 = _accel(ua0, ua1, ua2, x[X_RATE], x[X_RATE + 1], x[X_RATE + 2], gv[gp],
                         gv[gp + 1], gv[gp + 2], P)
     for c in range(3):
         acc = a0 if c == 0 else (a1 if c == 1 else a2)
         wk[s, X_ANGLE + c] = x[X_RATE + c]
         wk[s, X_RATE + c] = acc
         b = P[P_B + c]
-        f = acc - b * uo[c]  # true lumped disturbance, eq. (8)
+        f = acc - b * uo[c]  # true lumped disturbance, eq. (8) (the lag's share included)
         fo[c] = f
         z = X_Z + 3 * c
         g = NG * c
@@ -478,7 +500,7 @@ def _deriv(x, t, ref, kk, pt, gv, G, P, F, uh, wk, s, uo, fo):
             wk[s, z], wk[s, z + 1], wk[s, z + 2] = _eso(x[X_ANGLE + c], z1, z2, z3, b * uo[c],
                                                         G[g + G_L1], G[g + G_L2], G[g + G_L3],
                                                         P[P_ALPHA1], P[P_ALPHA2], P[P_DELTA])
-        o = NX + NQ * c
+        o = NXP + NQ * c
         (wk[s, o + A_ITSE], wk[s, o + A_ISE], wk[s, o + A_IE], wk[s, o + A_IAE],
          wk[s, o + A_SF], wk[s, o + A_SFH], wk[s, o + A_SFF], wk[s, o + A_SFHFH],
          wk[s, o + A_SFFH]) = _integrands(t, ref[kk, pt, c, 0] - x[X_ANGLE + c], f, z3)
@@ -498,7 +520,7 @@ def _sample(acc, k, uo, e0, e1, e2):
 
 
 @njit(inline="always", **_JIT)
-def _record(rec, k, t, ref, kk, pt, x, fo, uo):
+def _record(rec, k, t, ref, kk, pt, x, fo, uo, lag):
     rec[k, R_T] = t
     for c in range(3):
         rec[k, R_REF + c] = ref[kk, pt, c, 0]
@@ -506,6 +528,7 @@ def _record(rec, k, t, ref, kk, pt, x, fo, uo):
         rec[k, R_RATE + c] = x[X_RATE + c]
         rec[k, R_F + c] = fo[c]
         rec[k, R_U + c] = uo[c]
+        rec[k, R_TAU + c] = x[X_TAU + c] if lag else uo[c]
     for i in range(9):
         rec[k, R_Z + i] = x[X_Z + i]
 
@@ -537,21 +560,31 @@ def _state_status(x, ref, kk, cfg):
 
 
 @njit(inline="always", **_JIT)
-def _one_update(x, acc, wk, stages, dt):
+def _one_update(x, acc, wk, stages, dt, lag):
     """The step's update of the state and of the integrals from the stages' rows of wk:
-    RK4 (:func:`_rk4_sum`, :func:`_rk4_end`) or Euler."""
+    RK4 (:func:`_rk4_sum`, :func:`_rk4_end`) or Euler; the applied torques only with the lag
+    on."""
     w = dt / 6.0
-    for i in range(NX + 3 * NQ):
-        a = i if i < NX else NA * ((i - NX) // NQ) + (i - NX) % NQ  # x, or acc's integral
-        v = x[i] if i < NX else acc[a]
+    for i in range(NXP + 3 * NQ):
+        a = i if i < NXP else NA * ((i - NXP) // NQ) + (i - NXP) % NQ  # x, or acc's integral
+        v = x[i] if i < NXP else acc[a]
         if stages == 4:
             v = _rk4_end(v, _rk4_sum(_rk4_sum(wk[0, i], wk[1, i]), wk[2, i]), wk[3, i], w)
         else:
             v += dt * wk[0, i]
-        if i < NX:
+        if i < NXP:
             x[i] = v
         else:
             acc[a] = v
+    if lag:
+        for c in range(3):
+            i = WK_TAU + c
+            v = x[X_TAU + c]
+            if stages == 4:
+                v = _rk4_end(v, _rk4_sum(_rk4_sum(wk[0, i], wk[1, i]), wk[2, i]), wk[3, i], w)
+            else:
+                v += dt * wk[0, i]
+            x[X_TAU + c] = v
 
 
 @njit(**_JIT)
@@ -564,6 +597,7 @@ def _advance_one(bt, b, nsteps, rec, recording, wk):
     n, hold, mode, gkind = icfg[I_N], icfg[I_HOLD], icfg[I_MODE], icfg[I_GUST]
     dt, gstep = cfg[C_DT], cfg[C_GUST_STEP]
     stages = 4 if icfg[I_INTEG] == INTEG_RK4 else 1
+    lag = icfg[I_LAG] == 1
     # scalar configuration as tuples: constants in registers inside the hot loop
     G, P, F = _gains(bt.gains[b], cfg[C_GAMMA]), _consts(cfg), _flags(icfg)
     xs, uo, fo, gv = wk[WK_XS], wk[WK_U], wk[WK_F], wk[WK_GV]
@@ -578,22 +612,26 @@ def _advance_one(bt, b, nsteps, rec, recording, wk):
             _gust_at(bt.gust, bt.gidx[b], gkind, gstep, dt, kk, pt, gv, 3 * pt)
         for s in range(stages):
             h = _stage_h(s, dt)
-            for i in range(NX):
+            for i in range(NXP):
                 xs[i] = x[i] + h * wk[s - 1, i] if s > 0 else x[i]
+            if lag:
+                for c in range(3):
+                    i = X_TAU + c
+                    xs[i] = x[i] + h * wk[s - 1, WK_TAU + c] if s > 0 else x[i]
             _deriv(xs, k * dt + h, ref, kk, pt0 if s == 0 else (1 if s < 3 else 2), gv, G, P,
                    F, uh, wk, s, uo, fo)
             if s == 0:
                 _sample(acc, k, uo, ref[kk, pt0, 0, 0] - x[X_ANGLE],
                         ref[kk, pt0, 1, 0] - x[X_ANGLE + 1], ref[kk, pt0, 2, 0] - x[X_ANGLE + 2])
                 if recording:
-                    _record(rec, k, k * dt, ref, kk, pt0, x, fo, uo)
+                    _record(rec, k, k * dt, ref, kk, pt0, x, fo, uo, lag)
                 if final:
                     break
         if final:
             acc[A_TDIV] = n * dt
             bt.status[b] = DONE
             break
-        _one_update(x, acc, wk, stages, dt)
+        _one_update(x, acc, wk, stages, dt, lag)
         k += 1
         # numerical guard, then the loss-of-control rule: either ends the run at t_k
         st = _state_status(x, ref, k - 1, cfg)
@@ -606,7 +644,7 @@ def _advance_one(bt, b, nsteps, rec, recording, wk):
 
 @njit(**_JIT)
 def _work():
-    return np.zeros((NWK, NX + 3 * NQ))
+    return np.zeros((NWK, NWKC))
 
 
 # --- episode lanes ---------------------------------------------------------------------------
@@ -625,7 +663,11 @@ LANES = 64  # a multiple of 4 (see _lane_pad)
 # below LANES_MIN lanes a group runs slower than one episode at a time: measured (one thread,
 # batch = group, CPU time) 0.55x at 2 lanes, 0.64x at 3, 1.1-1.2x at 4, 1.9-2.0x at 8
 LANES_MIN = 4
-NXC = 5  # a channel's state in a lane block: angle, rate, z1, z2, z3
+# a channel's state in a lane block: angle, rate, z1, z2, z3 (the first NXCP rows), then the
+# applied torque (row XC_TAU, integrated only with the actuator lag on)
+NXCP = 5
+XC_TAU = NXCP
+NXC = NXCP + 1
 # how a stage's integrands enter the integrals (_lane_integrands)
 FOLD_FIRST, FOLD_MID, FOLD_LAST, FOLD_EULER = 0, 1, 2, 3
 L_X = 0  # the state (NXC rows)
@@ -652,6 +694,8 @@ def _row(c, f):
 @njit(inline="always", **_JIT)
 def _xi(c, i):
     """Index in a state row ``x[b]`` of row ``L_X + i`` of channel c's lane block."""
+    if i == XC_TAU:
+        return X_TAU + c
     return X_ANGLE + c if i == 0 else (X_RATE + c if i == 1 else X_Z + 3 * c + i - 2)
 
 
@@ -686,45 +730,65 @@ def _lane_store(bt, W, ln, b):
 
 
 @njit(inline="always", **_JIT)
-def _lane_copy(W, nl, dst, src):
-    """Rows src .. src + NXC - 1 of every channel block into rows dst .. (a stage's state)."""
+def _lane_copy(W, nl, dst, src, lag):
+    """Rows src .. src + NXC - 1 of every channel block into rows dst .. (a stage's state);
+    the applied torque's row only with the lag on."""
     for c in range(3):
-        for i in range(NXC):
+        for i in range(NXCP):
             d = _row(c, dst + i)
             s = _row(c, src + i)
             for ln in range(nl):
                 W[d + ln] = W[s + ln]
+        if lag:
+            _lane_copy_row(W, nl, _row(c, dst + XC_TAU), _row(c, src + XC_TAU))
 
 
 @njit(inline="always", **_JIT)
-def _lane_stage(W, nl, h, first):
+def _lane_stage(W, nl, h, first, lag):
     """The next stage's state x + h k from the last stage's slope k (as :func:`_advance_one`),
     and the RK4 sum of the slopes: k after the first stage, plus 2 k after a midpoint stage
-    (:func:`_rk4_sum`)."""
+    (:func:`_rk4_sum`); the applied torque's rows only with the lag on."""
     for c in range(3):
-        for i in range(NXC):
-            x, xs = _row(c, L_X + i), _row(c, L_XS + i)
-            ks, ksum = _row(c, L_KS + i), _row(c, L_KSUM + i)
-            for ln in range(nl):
-                k = W[ks + ln]
-                W[xs + ln] = W[x + ln] + h * k
-                W[ksum + ln] = k if first else _rk4_sum(W[ksum + ln], k)
+        for i in range(NXCP):
+            _lane_stage_row(W, nl, h, first, c, i)
+        if lag:
+            _lane_stage_row(W, nl, h, first, c, XC_TAU)
 
 
 @njit(inline="always", **_JIT)
-def _lane_update(W, nl, rk4, dt):
+def _lane_stage_row(W, nl, h, first, c, i):
+    """:func:`_lane_stage` of state row i of channel c."""
+    x, xs = _row(c, L_X + i), _row(c, L_XS + i)
+    ks, ksum = _row(c, L_KS + i), _row(c, L_KSUM + i)
+    for ln in range(nl):
+        k = W[ks + ln]
+        W[xs + ln] = W[x + ln] + h * k
+        W[ksum + ln] = k if first else _rk4_sum(W[ksum + ln], k)
+
+
+@njit(inline="always", **_JIT)
+def _lane_update(W, nl, rk4, dt, lag):
     """The step's update of the state from the last stage's slope and the sum of the others
-    (:func:`_rk4_end`), or Euler's from the one stage."""
-    w = dt / 6.0
+    (:func:`_rk4_end`), or Euler's from the one stage; the applied torque only with the lag
+    on."""
     for c in range(3):
-        for i in range(NXC):
-            x, ks, ksum = _row(c, L_X + i), _row(c, L_KS + i), _row(c, L_KSUM + i)
-            if rk4:
-                for ln in range(nl):
-                    W[x + ln] = _rk4_end(W[x + ln], W[ksum + ln], W[ks + ln], w)
-            else:
-                for ln in range(nl):
-                    W[x + ln] += dt * W[ks + ln]
+        for i in range(NXCP):
+            _lane_update_row(W, nl, rk4, dt, c, i)
+        if lag:
+            _lane_update_row(W, nl, rk4, dt, c, XC_TAU)
+
+
+@njit(inline="always", **_JIT)
+def _lane_update_row(W, nl, rk4, dt, c, i):
+    """:func:`_lane_update` of state row i of channel c."""
+    w = dt / 6.0
+    x, ks, ksum = _row(c, L_X + i), _row(c, L_KS + i), _row(c, L_KSUM + i)
+    if rk4:
+        for ln in range(nl):
+            W[x + ln] = _rk4_end(W[x + ln], W[ksum + ln], W[ks + ln], w)
+    else:
+        for ln in range(nl):
+            W[x + ln] += dt * W[ks + ln]
 
 
 @njit(inline="always", **_JIT)
@@ -798,9 +862,31 @@ def _lane_torque(W, nl, mode, P):
 
 
 @njit(inline="always", **_JIT)
-def _lane_plant(W, nl, P):
-    """The slopes of the angles and rates, eq. (2) (:func:`_accel`)."""
-    u0, u1, u2 = _row(0, L_U), _row(1, L_U), _row(2, L_U)
+def _lane_plant(W, nl, P, lag):
+    """The slopes of the angles and rates, eq. (2) (:func:`_accel`), under the commanded
+    torques (rows L_U), or with the lag on under the applied ones (the stage state's rows
+    XC_TAU), whose slopes (u - tau) / motor_tau it then writes (docs/model.md #28)."""
+    if lag:
+        for c in range(3):
+            u, tau, dtau = _row(c, L_U), _row(c, L_XS + XC_TAU), _row(c, L_KS + XC_TAU)
+            inv = P[P_INV_TAU + c]
+            for ln in range(nl):
+                W[dtau + ln] = (W[u + ln] - W[tau + ln]) * inv
+        _lane_accel(W, nl, P, L_XS + XC_TAU)
+    else:
+        _lane_accel(W, nl, P, L_U)
+    for c in range(3):
+        da = _row(c, L_KS)
+        xr = _row(c, L_XS + 1)
+        for ln in range(nl):
+            W[da + ln] = W[xr + ln]
+
+
+@njit(inline="always", **_JIT)
+def _lane_accel(W, nl, P, fu):
+    """The angular accelerations of eq. (2) (:func:`_accel`) under the torques of rows ``fu``
+    (a block row, the same in every channel) into the slopes' rows."""
+    u0, u1, u2 = _row(0, fu), _row(1, fu), _row(2, fu)
     r0, r1, r2 = _row(0, L_XS + 1), _row(1, L_XS + 1), _row(2, L_XS + 1)
     d0, d1, d2 = _row(0, L_GS), _row(1, L_GS), _row(2, L_GS)
     a0, a1, a2 = _row(0, L_KS + 1), _row(1, L_KS + 1), _row(2, L_KS + 1)
@@ -808,11 +894,6 @@ def _lane_plant(W, nl, P):
         W[a0 + ln], W[a1 + ln], W[a2 + ln] = _accel(
             W[u0 + ln], W[u1 + ln], W[u2 + ln], W[r0 + ln], W[r1 + ln], W[r2 + ln],
             W[d0 + ln], W[d1 + ln], W[d2 + ln], P)
-    for c in range(3):
-        da = _row(c, L_KS)
-        xr = _row(c, L_XS + 1)
-        for ln in range(nl):
-            W[da + ln] = W[xr + ln]
 
 
 @njit(inline="always", **_JIT)
@@ -873,7 +954,7 @@ def _lane_deriv(W, nl, t, refp, P, F, fold, dt):
     if mode == MODE_CONTINUOUS or mode == MODE_RESIDUAL:
         _lane_law(W, nl, refp, P, F)
     _lane_torque(W, nl, mode, P)
-    _lane_plant(W, nl, P)
+    _lane_plant(W, nl, P, F[F_LAG] == 1)
     _lane_observer(W, nl, F[F_OBS], P)
     _lane_integrands(W, nl, t, refp, P, fold, dt)
 
@@ -901,7 +982,8 @@ def _lane_step(W, GI, nl, kk, bt, P, F):
     icfg, dt, gstep, gust, ref = bt.icfg, bt.cfg[C_DT], bt.cfg[C_GUST_STEP], bt.gust, bt.ref
     gkind = icfg[I_GUST]
     stages = 4 if icfg[I_INTEG] == INTEG_RK4 else 1
-    _lane_copy(W, nl, L_XS, L_X)
+    lag = F[F_LAG] == 1
+    _lane_copy(W, nl, L_XS, L_X, lag)
     if F[F_MODE] == MODE_SAMPLED and kk % icfg[I_HOLD] == 0:  # sample and hold
         _lane_law(W, nl, ref[kk, 0], P, F)
         for c in range(3):
@@ -910,7 +992,7 @@ def _lane_step(W, GI, nl, kk, bt, P, F):
         pt = 0 if s == 0 else (1 if s < 3 else 2)
         h = _stage_h(s, dt)
         if s > 0:
-            _lane_stage(W, nl, h, s == 1)
+            _lane_stage(W, nl, h, s == 1, lag)
         if s != 2:  # stages 2 and 3 share the midpoint
             _lane_gust(W, nl, gust, GI, kk, pt, dt, gkind, gstep)
         fold = FOLD_EULER if stages == 1 else (
@@ -918,7 +1000,7 @@ def _lane_step(W, GI, nl, kk, bt, P, F):
         _lane_deriv(W, nl, kk * dt + h, ref[kk, pt], P, F, fold, dt)
         if s == 0:
             _lane_sample(W, nl, kk, ref)
-    _lane_update(W, nl, stages == 4, dt)
+    _lane_update(W, nl, stages == 4, dt, lag)
 
 
 @njit(inline="always", **_JIT)

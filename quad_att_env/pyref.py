@@ -98,6 +98,8 @@ class Reference:
         scale = np.broadcast_to(np.asarray(config.inertia_scale, dtype=float), (3,))
         self.inertia = [float(v) for v in config.params.inertia * scale]
         self.limit = [float(v) for v in config.torque_limits()]
+        taus = config.motor_taus()  # docs/model.md #28: None, the lag is off
+        self.motor_tau = None if taus is None else [float(v) for v in taus]
         g = [float(v) for v in np.asarray(gains, dtype=float)]
         n = sim.layout.per_channel
         self.gains = [g[n * c: n * (c + 1)] for c in range(3)]
@@ -107,7 +109,7 @@ class Reference:
         channel, with the reference's left limits at the step end; never under 'rank'."""
         if self.c.failure == "rank":
             return False
-        angles, rates, _ = state
+        angles, rates = state[0], state[1]
         return any(abs(refs[c][0] - angles[c]) > self.e_max[c]
                    or abs(refs[c][1] - rates[c]) > self.edot_max[c] for c in range(3))
 
@@ -132,14 +134,22 @@ class Reference:
         return ladrc(z, r, self.gains[c], self.b[c])
 
     def derivative(self, state, t, k, point, held):
-        """d/dt of (angles, rates, z[3][3]) and the metric integrands at one stage."""
-        angles, rates, z = state
+        """d/dt of (angles, rates, z[3][3], applied torques) and the metric integrands at one
+        stage. ``torque`` is the commanded torque (clamped): the plant sees it, or with the
+        actuator lag on (docs/model.md #28) the applied torque tau, tau_dot = (u - tau) /
+        motor_tau; the observer and the lumped disturbance f see the command."""
+        angles, rates, z, applied = state
         refs = self.ref[k][point]
         torque = []
         for c in range(3):
             u = self.control(c, z[c], refs[c]) if held is None else held[c]
             torque.append(min(max(u, -self.limit[c]), self.limit[c]))
-        acc = plant(angles, rates, torque, self.gust[k][point], self.inertia)
+        if self.motor_tau is None:
+            d_applied = [0.0] * 3
+            applied = torque
+        else:
+            d_applied = [(torque[c] - applied[c]) / self.motor_tau[c] for c in range(3)]
+        acc = plant(angles, rates, applied, self.gust[k][point], self.inertia)
         dz, integrands, f_true = [], [], []
         for c in range(3):
             wo = self.gains[c][0]
@@ -153,14 +163,14 @@ class Reference:
             fh = z[c][2]
             integrands.append([t * e * e, e * e, e, abs(e), f, fh, f * f, fh * fh, f * fh])
             f_true.append(f)
-        return (list(rates), acc, dz), integrands, torque, f_true
+        return (list(rates), acc, dz, d_applied), integrands, torque, f_true
 
     def run(self):
         """Simulate the whole horizon; returns a dict of metrics, cost and traces."""
         cfg = self.c
         dt, n = cfg.dt, cfg.n_steps
         hold = cfg.hold_steps
-        state = ([0.0] * 3, [0.0] * 3, [[0.0] * 3 for _ in range(3)])
+        state = ([0.0] * 3, [0.0] * 3, [[0.0] * 3 for _ in range(3)], [0.0] * 3)
         integ = [[0.0] * 9 for _ in range(3)]
         me, maxu, tv = [0.0] * 3, [0.0] * 3, [0.0] * 3
         u_prev = None
@@ -170,7 +180,8 @@ class Reference:
         def add(s, d, h):
             return ([a + h * b for a, b in zip(s[0], d[0])],
                     [a + h * b for a, b in zip(s[1], d[1])],
-                    [[a + h * b for a, b in zip(zc, dc)] for zc, dc in zip(s[2], d[2])])
+                    [[a + h * b for a, b in zip(zc, dc)] for zc, dc in zip(s[2], d[2])],
+                    [a + h * b for a, b in zip(s[3], d[3])])
 
         def sample(k_ref, point, s, torque):
             nonlocal u_prev
@@ -243,11 +254,12 @@ class Reference:
 
 
 def _combine(d1, d2, d3, d4):
-    """RK4 weights (1, 2, 2, 1) / 6 applied to the three parts of a derivative."""
+    """RK4 weights (1, 2, 2, 1) / 6 applied to the four parts of a derivative."""
     def mix(a, b, c, d):
         return [(w + 2 * x + 2 * y + z) / 6 for w, x, y, z in zip(a, b, c, d)]
     return (mix(d1[0], d2[0], d3[0], d4[0]), mix(d1[1], d2[1], d3[1], d4[1]),
-            [mix(a, b, c, d) for a, b, c, d in zip(d1[2], d2[2], d3[2], d4[2])])
+            [mix(a, b, c, d) for a, b, c, d in zip(d1[2], d2[2], d3[2], d4[2])],
+            mix(d1[3], d2[3], d3[3], d4[3]))
 
 
 def simulate(config: SimConfig, gains, seed: int = 0, weights=(1.0, 1.0, 1.0)) -> dict:

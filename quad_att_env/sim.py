@@ -62,6 +62,9 @@ class SimConfig:
                    loss-of-control rule applies (:mod:`quad_att_env.metrics`, docs/model.md #26)
     error_bound    E [rad] (1 or 3): a run whose |e| passes it has lost control ('bounded')
     error_rate_bound  Edot [rad/s] (1 or 3): the same for |e_dot| ('bounded')
+    motor_tau      None or 0 (off, the default: the commanded torque is applied), or the time
+                   constant [s] (1 or 3, each >= dt) of a first-order lag from the commanded to
+                   the applied torque, tau_dot = (u_cmd - tau) / motor_tau (docs/model.md #28)
     """
 
     controller: str = "nftsmc-leso"
@@ -85,6 +88,7 @@ class SimConfig:
     failure: str = "bounded"
     error_bound: Any = metrics.ERROR_BOUND
     error_rate_bound: Any = metrics.ERROR_RATE_BOUND
+    motor_tau: Any = None
     params: QuadParams = field(default=PAPER_PARAMS)
 
     def __post_init__(self) -> None:
@@ -130,6 +134,7 @@ class SimConfig:
         _vec3("inertia_scale", self.inertia_scale)
         _choice("failure rule", self.failure, metrics.FAILURE_RULES)
         self.loss_bounds()
+        self.motor_taus()
 
     # --- derived -----------------------------------------------------------------------------
     @property
@@ -157,6 +162,30 @@ class SimConfig:
                 raise ValueError(f"torque_limit must be None, 'paper' or > 0 N m, got {tl!r}")
             return self.params.paper_torque_limit
         return _vec3("torque_limit", tl, allow_inf=True)
+
+    def motor_taus(self) -> np.ndarray | None:
+        """Actuator lag time constants (3,) in s, or None when the lag is off (docs/model.md
+        #28). Each must be finite and at least dt: RK4 is stable on the lag for dt / tau below
+        2.785, and a lag shorter than the step is not resolved by it."""
+        tau = self.motor_tau
+        if tau is None or (np.ndim(tau) == 0 and not isinstance(tau, (bool, np.bool_))
+                           and isinstance(tau, (int, float, np.integer, np.floating))
+                           and tau == 0):
+            return None
+        allowed = (f"allowed: None or 0 (off), or 1 or 3 finite numbers >= dt = {self.dt!r} s "
+                   f"(typical: 0.01-0.05 s)")
+        try:
+            v = np.asarray(tau, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"motor_tau must be a number of seconds, got {tau!r}; "
+                             f"{allowed}") from None
+        if isinstance(tau, (bool, np.bool_, str)) or v.shape not in ((), (3,)):
+            raise ValueError(f"motor_tau must be a number or 3 numbers (roll, pitch, yaw) of "
+                             f"seconds, got {tau!r}; {allowed}")
+        v = np.broadcast_to(v, (3,)).copy()
+        if not (np.all(np.isfinite(v)) and np.all(v >= self.dt)):
+            raise ValueError(f"motor_tau = {tau!r} s is out of range; {allowed}")
+        return v
 
     def loss_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Loss-of-control bounds (E [rad], Edot [rad/s]), (3,) each; inf under 'rank'."""
@@ -252,6 +281,9 @@ class Simulator:
         e_max, edot_max = config.loss_bounds()
         cfg[kernel.C_E_MAX:kernel.C_E_MAX + 3] = e_max
         cfg[kernel.C_EDOT_MAX:kernel.C_EDOT_MAX + 3] = edot_max
+        taus = config.motor_taus()
+        if taus is not None:  # docs/model.md #28; off: 0 and I_LAG 0
+            cfg[kernel.C_INV_TAU:kernel.C_INV_TAU + 3] = 1.0 / taus
         # a reference jump (the start from rest included) as large as E loses control at once
         jump = np.abs(np.concatenate([self.ref[:1, 0, :, 0],
                                       self.ref[1:, 0, :, 0] - self.ref[:-1, 2, :, 0]])).max(0)
@@ -277,6 +309,7 @@ class Simulator:
         ic[kernel.I_FAST] = int(c.gamma == 1.5 and c.p == 0.5)
         ic[kernel.I_HOLD] = c.hold_steps
         ic[kernel.I_GUST] = self.gust_kind
+        ic[kernel.I_LAG] = int(c.motor_taus() is not None)
         return ic
 
     # --- gusts -------------------------------------------------------------------------------
@@ -389,7 +422,9 @@ class Simulator:
         traces = {
             "t": rec[:, 0], "reference": rec[:, 1:4], "angle": rec[:, 4:7],
             "rate": rec[:, 7:10], "observer": rec[:, 10:19].reshape(-1, 3, 3),
-            "disturbance": rec[:, 19:22], "torque": rec[:, 22:25],
+            "disturbance": rec[:, kernel.R_F:kernel.R_F + 3],
+            "torque": rec[:, kernel.R_U:kernel.R_U + 3],  # commanded (clamped)
+            "applied_torque": rec[:, kernel.R_TAU:kernel.R_TAU + 3],  # what the plant sees
         }
         mets = metrics.from_accumulators(st.acc)
         per_channel = {ch: {k: float(v[0]) for k, v in mets[ch].items()} for ch in CHANNELS}
