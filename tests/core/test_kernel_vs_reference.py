@@ -27,6 +27,14 @@ CASES = {
             dict(angle=1e-12, z=1e-8, u=1e-9, metric=1e-10, fragile=1e-8)),
     "sign-sine": (dict(sig="sign", gust="sine"),
                   dict(angle=1e-8, z=1e-6, u=1e-4, metric=1e-7, fragile=1e-5)),
+    # the actuator lag (docs/model.md #28), at taus the paper's gains survive
+    "lag-5ms": (dict(motor_tau=0.005), SMOOTH),
+    "lag-per-channel-limited": (dict(motor_tau=(0.002, 0.004, 0.003), torque_limit="paper"),
+                                SMOOTH),
+    "lag-ladrc-cosine": (dict(motor_tau=0.001, controller="ladrc", reference="paper-cosine",
+                              amplitude=10.0), SMOOTH),
+    "lag-smc": (dict(motor_tau=0.002, controller="smc-leso"), SMOOTH),
+    "lag-sampled": (dict(motor_tau=0.002, control="sampled"), SMOOTH),
 }
 
 
@@ -43,6 +51,8 @@ def test_kernel_equals_plain_python(name):
     angles = np.array([s[0] for _, s, _, _ in ref["trace"]])
     z = np.array([s[2] for _, s, _, _ in ref["trace"]])
     u = np.array([uu for _, _, uu, _ in ref["trace"]])
+    # the applied torque: the lag's state, or the command when the lag is off
+    tau = np.array([s[3] for _, s, _, _ in ref["trace"]]) if cfg.motor_taus() is not None else u
     assert ker.traces["angle"].shape == angles.shape == (cfg.n_steps + 1, 3)
     np.testing.assert_allclose(ker.traces["angle"], angles, rtol=0, atol=tol["angle"])
     zscale = np.abs(z).max(axis=(0, 1))  # peak of each observer state over all channels
@@ -50,6 +60,8 @@ def test_kernel_equals_plain_python(name):
                                  tol["z"])
     uscale = np.maximum(np.abs(u).max(axis=0), 1e-3)
     np.testing.assert_array_less(np.abs(ker.traces["torque"] - u).max(axis=0) / uscale, tol["u"])
+    np.testing.assert_array_less(np.abs(ker.traces["applied_torque"] - tau).max(axis=0) / uscale,
+                                 tol["u"])
     for c, ch in enumerate(CHANNELS):
         for m in ("itse", "rmse", "me", "mean_e", "mae", "max_abs_u"):
             assert ker.metrics[ch][m] == pytest.approx(ref["channels"][c][m], rel=tol["metric"],

@@ -31,6 +31,13 @@ CONFIGS = {
     "sine": dict(gust="sine"),
     "cosine": dict(reference="paper-cosine"),
     "rank": dict(failure="rank"),
+    # the actuator lag (docs/model.md #28): runs that keep and that lose control, per-channel
+    # taus with limits and the sampled law, Euler, another controller
+    "lag": dict(motor_tau=0.004),
+    "lag-limited-sampled": dict(motor_tau=(0.002, 0.01, 0.005), torque_limit="paper",
+                                control="sampled"),
+    "lag-ladrc-euler": dict(motor_tau=0.02, controller="ladrc", integrator="euler"),
+    "lag-smc-eso": dict(motor_tau=0.002, controller="smc-leso", observer="eso"),
 }
 
 
@@ -110,6 +117,15 @@ def test_lanes_split_by_step_and_torque_mode():
     b = _run(sim, gains, seeds, K.advance_sequential, (250, 250), sim.icfg_torque, torque)
     _assert_same(a, b)
     assert np.sum(a.k == 500) >= 20 and np.all(a.k[a.status == K.RUNNING] == 500)
+    # and with the actuator lag on, the applied torque lagging the held one
+    lag = Simulator(sim.config.with_(motor_tau=0.05))
+    a = _run(lag, gains, seeds, K.advance_serial, (250, 250), lag.icfg_torque, torque)
+    b = _run(lag, gains, seeds, K.advance_sequential, (250, 250), lag.icfg_torque, torque)
+    _assert_same(a, b)
+    run = a.status == K.RUNNING
+    assert run.sum() >= 20
+    # 0.5 s = 10 time constants: the applied torque has reached the held one to 1 - e^-10
+    np.testing.assert_allclose(a.x[run, K.X_TAU:K.X_TAU + 3], torque[run], rtol=1e-4)
 
 
 def test_parallel_chunks_equal_serial():

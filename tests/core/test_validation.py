@@ -23,6 +23,14 @@ from quad_att_env import make_task, paper_gains
     (dict(gamma=2.5), "gamma"),
     (dict(reference=(1.0, 2.0)), "3 finite angles"),
     (dict(reference=(50.0, 0.0, 0.0)), "within"),
+    (dict(motor_tau=-0.02), r"motor_tau = -0.02 s is out of range; allowed: None or 0"),
+    (dict(motor_tau=float("inf")), r"motor_tau = inf s is out of range"),
+    (dict(motor_tau=float("nan")), r"motor_tau = nan s is out of range"),
+    (dict(motor_tau=(0.02, 0.0, 0.02)), r"out of range; allowed: .* >= dt = 0.001 s"),
+    (dict(motor_tau=5e-4), r"motor_tau = 0.0005 s is out of range"),
+    (dict(motor_tau=(0.02, 0.03)), "motor_tau must be a number or 3 numbers"),
+    (dict(motor_tau="fast"), "motor_tau must be a number"),
+    (dict(motor_tau=True), "motor_tau must be a number"),
 ])
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):

@@ -42,6 +42,27 @@ def test_constant_gains_return_is_minus_task_cost(name):
     assert not last["diverged"] and last["t_end"] == pytest.approx(10.0)
 
 
+@pytest.mark.parametrize("kw", [dict(motor_tau=0.004),
+                                dict(motor_tau=(0.002, 0.005, 0.003), torque_limit="paper")])
+def test_constant_gains_return_is_minus_task_cost_with_the_actuator_lag(kw):
+    """The identity holds with the actuator lag on (docs/model.md #28): the env's task runs it,
+    and the env's return is minus what the tuning objective says."""
+    env = QuadAttitudeEnv("paper-step", **kw)
+    task = env.task
+    assert task.simulator.icfg[K.I_LAG] == 1
+    a = task.space.to_symmetric(task.paper_gains()).astype(np.float32)
+    ret, n, term, trunc, infos = episode(env, lambda o: a, seed=4)
+    assert (n, term, trunc) == (1000, False, True)
+    gains = task.space.from_symmetric(a.astype(np.float64))
+    cost = task.evaluate(gains, seeds=(infos[0]["gust_seed"],))[0]
+    assert ret == pytest.approx(-cost, rel=1e-9)
+    assert ret == -infos[-1]["episode_cost"]
+    # and the lag moved it: the same episode without it returns something else
+    nominal = QuadAttitudeEnv("paper-step", **{k: v for k, v in kw.items() if k != "motor_tau"})
+    ret0, *_ = episode(nominal, lambda o: a, seed=4)
+    assert ret < ret0 < 0.0
+
+
 def test_return_against_trapezoid_itse_of_the_traces():
     """from_traces integrates t e^2 by the 2nd-order trapezoid on the 1 ms grid: rtol 1e-3."""
     env = QuadAttitudeEnv("paper-step")
