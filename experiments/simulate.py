@@ -38,6 +38,20 @@ def torque_limit_arg(text: str):
                                          f"{text!r}") from None
 
 
+def motor_tau_arg(text: str):
+    """A number of seconds for every channel, or a JSON list of 3; 0 is off. The range is the
+    core's to check (SimConfig)."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        return cliargs.float_list(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds (0: off) or a JSON list "
+                                         f"of 3, got {text!r}") from None
+
+
 def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate one episode and print its metrics")
     p.add_argument("--controller", choices=CONTROLLERS, default="nftsmc-leso")
@@ -59,6 +73,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="N m (one number for all channels) or 'paper' (assumed)")
     p.add_argument("--inertia-scale", type=float, default=1.0,
                    help="plant inertia = scale x Table 1 (controllers keep the nominal b)")
+    p.add_argument("--motor-tau", default=None, type=motor_tau_arg,
+                   help="actuator lag time constant [s], one number or a JSON list of 3 "
+                        "(docs/model.md #28; default and 0: off, the model as printed)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write the Fig. 4-7 style figure")
     p.set_defaults(func=run)
@@ -70,7 +87,7 @@ def run(args) -> int:
     overrides = dict(controller=args.controller, gust=args.gust, seed=args.seed, dt=args.dt,
                      horizon=args.horizon, integrator=args.integrator, observer=args.observer,
                      control=args.control, torque_limit=args.torque_limit,
-                     inertia_scale=args.inertia_scale)
+                     inertia_scale=args.inertia_scale, motor_tau=args.motor_tau)
     if args.amplitude is not None:
         overrides["amplitude"] = args.amplitude
     try:  # the physical values are checked once, by the core (the same messages as its API)

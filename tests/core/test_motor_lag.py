@@ -99,3 +99,21 @@ def test_env_passes_motor_tau_to_its_task():
     assert cfg.motor_tau == 0.02 and env.unwrapped.task.simulator.icfg[K.I_LAG] == 1
     with pytest.raises(ValueError, match="motor_tau = -1.0 s is out of range"):
         gym.make("QuadAttitude-v0", motor_tau=-1.0)
+
+
+def test_simulate_command_takes_motor_tau(capsys):
+    """``quadatt simulate --motor-tau`` runs the task of make_task(..., motor_tau=...), and
+    passes a bad value's ValueError through as a usage error."""
+    import json
+
+    from experiments.cli import main
+
+    args = ["simulate", "--horizon", "1", "--seed", "2", "--json"]
+    assert main(args + ["--motor-tau", "[0.002, 0.004, 0.003]"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    t = make_task("paper-step", horizon=1.0, seed=2, motor_tau=(0.002, 0.004, 0.003))
+    assert out["cost"] == t.simulate(t.paper_gains()).cost
+    nominal = make_task("paper-step", horizon=1.0, seed=2)
+    assert out["cost"] != nominal.simulate(nominal.paper_gains()).cost
+    assert main(args + ["--motor-tau", "-0.01"]) != 0
+    assert "motor_tau = -0.01 s is out of range" in capsys.readouterr().err
