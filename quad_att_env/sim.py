@@ -173,7 +173,7 @@ class SimConfig:
                            and tau == 0):
             return None
         allowed = (f"allowed: None or 0 (off), or 1 or 3 finite numbers >= dt = {self.dt!r} s "
-                   f"(typical: 0.01-0.05 s)")
+                   f"(typical: 0.005-0.05 s, docs/model.md #28)")
         try:
             v = np.asarray(tau, dtype=float)
         except (TypeError, ValueError):
