@@ -60,7 +60,8 @@ class CLoop:
         return (config.controller == "nftsmc-leso" and config.observer == "leso"
                 and config.integrator == "rk4" and config.control == "continuous"
                 and config.sig == "tanh" and config.gamma == 1.5 and config.p == 0.5
-                and bool(np.all(np.isinf(config.torque_limits()))))
+                and bool(np.all(np.isinf(config.torque_limits())))
+                and config.motor_taus() is None)
 
     def episodes(self, sim: Simulator, gains, seeds):
         """A zero-argument function running the episodes of gain rows ``gains`` (B, d) and gust

@@ -368,7 +368,8 @@ def _cell_of(r: RunRow) -> Cell:
                else tuple(tuple(float(x) for x in v) for v in r.train_inertia))
     return Cell(task, r.optimizer, r.params, int(r.run), int(r.budget),
                 int(r.plan_seed), int(r.optimizer_seed),
-                Scenarios(tuple(int(g) for g in r.train_seeds), inertia),
+                (train_scenarios(task, int(r.plan_seed), int(r.run)) if task.protocol == "noisy"
+                 else Scenarios(tuple(int(g) for g in r.train_seeds), inertia)),
                 heldout_scenarios(task, int(r.plan_seed)), r.version)
 
 

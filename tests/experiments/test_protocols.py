@@ -217,3 +217,18 @@ def test_under_the_bank_cmaes_is_still_scored_on_its_best_seen():
         k = int(np.argmin(told[:mark]))
         assert cost == heldout(run.train.from_unit(U[k][None]))[0]
     assert cell.task.protocol == "bank" and cell.train.stream is None
+
+
+def test_a_stored_noisy_run_passes_the_stores_own_check(tmp_path, capsys):
+    """``--check-store`` rebuilds each run's cell from its row: a noisy run's training
+    scenarios are its stream (plan seed, task, run), not stored seeds."""
+    from experiments.cli import main
+
+    db = str(tmp_path / "n.db")
+    args = ["leaderboard", "--plan", "quick", "--tasks", "paper-step-limited-noisy",
+            "--optimizers", "random", "--runs", "2", "--budget", "12", "--workers", "1",
+            "--quiet", "--store", db, "--out", str(tmp_path / "o")]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(["leaderboard", "--check-store", "--store", db]) == 0
+    assert "2 runs, integrity ok, every run consistent" in capsys.readouterr().out
