@@ -15,15 +15,17 @@ Protocol (strict):
   whatever the subclass); ``stop()`` returns ``""`` while running and a reason (``"budget"``)
   afterwards.
 * ``recommend()`` returns the point the method itself would return, ``(u, cost)`` with ``u`` in
-  the unit cube and ``cost`` the cost told for ``u`` (the mean when told several times) or
+  the unit cube and ``cost`` the cost told for ``u`` (:meth:`told_cost`: the mean when told
+  several times; the best seen's own cost where a method recommends its best seen) or
   ``None`` when ``u`` was never evaluated. It costs no evaluation (a method that wants to
   re-evaluate a point asks it, and that counts against the budget like any evaluation). Per
   optimizer:
 
   ==========================  ===============================================================
   ``cmaes``, ``cmaes-ipop``   the mean of the current distribution (pycma's
-                              ``result.xfavorite``, clipped to the cube; after a restart, the
-                              mean the last distribution ended with, until the next ask)
+                              ``result.xfavorite``, clipped to the cube) after the last batch
+                              told to pycma: after a restart, the last distribution's, until
+                              the new one is told; the best seen before any batch is told
   ``ng:<Name>``               Nevergrad's ``provide_recommendation()`` (clipped to the cube)
   ``optuna:<sampler>``        its best trial: the best seen (every evaluation is a trial; the
                               cut last batch, which is not told to the study, is counted too)

@@ -19,9 +19,10 @@
 * the budget is exact: the last batch is cut to the remaining evaluations and not told to
   pycma (which needs a full population);
 * ``recommend()`` is the distribution's mean, pycma's ``result.xfavorite`` (the phenotype of
-  ``es.mean``, in the bounds), clipped to the cube; after a restart, the mean the last
-  distribution ended with until the new one is made at the next ask. Its cost is the told
-  cost if that exact point was evaluated, else None (the usual case).
+  ``es.mean``, in the bounds), clipped to the cube, after the last update told to pycma (after
+  a restart: the mean the last distribution ended with, until the new one has been told once;
+  the best seen if no batch was ever told, the budget cutting the only one short). Its cost is
+  the told cost if that exact point was evaluated, else None (the usual case).
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ class CMAES(Optimizer):
         self.restarts = 0
         self.es = None
         self._sol = None
-        self._mean = None       # the mean of the last distribution (kept across a restart)
+        self._mean = None       # the mean after the last tell (kept across a restart)
 
     @property
     def batch_size(self):
@@ -122,10 +123,10 @@ class CMAES(Optimizer):
         # ---- update the distribution (pycma keeps the genotypes of its own asks) -----------
         self.es.tell(self._sol, costs.tolist())
         self._sol = None
+        self._mean = self._favorite()     # the mean after the last update: what it recommends
         # ---- restart on pycma's own termination -----------------------------------------
         if self.es.stop():
             self.restarts += 1
-            self._mean = self._favorite()
             self.es = None
             if self.params.incpopsize > 1.0:                  # IPOP, as pycma's fmin2
                 self.popsize = min(int(self.popsize * self.params.incpopsize + 0.5),
@@ -135,8 +136,12 @@ class CMAES(Optimizer):
         """The distribution's mean (``result.xfavorite``, clipped) and its told cost or None."""
         if self._best_u is None:
             raise RuntimeError("recommend() before any tell(): nothing evaluated yet")
-        # after a tell there is a distribution, or the mean the last one ended with
-        u = self._favorite() if self.es is not None else self._mean.copy()
+        # the mean after the last update told to pycma (a restart's new distribution, centred
+        # on a random x0, is no answer until it has been told); before any (the run's only
+        # batch cut short by the budget): the best seen
+        if self._mean is None:
+            return self.best_seen()
+        u = self._mean.copy()
         return u, self.told_cost(u)
 
     def _favorite(self) -> np.ndarray:

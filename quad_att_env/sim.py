@@ -179,7 +179,8 @@ class SimConfig:
         except (TypeError, ValueError):
             raise ValueError(f"motor_tau must be a number of seconds, got {tau!r}; "
                              f"{allowed}") from None
-        if isinstance(tau, (bool, np.bool_, str)) or v.shape not in ((), (3,)):
+        if isinstance(tau, (bool, np.bool_, str)) or v.shape not in ((), (3,)) \
+                or np.asarray(tau).dtype.kind not in "iuf":      # no text, no booleans
             raise ValueError(f"motor_tau must be a number or 3 numbers (roll, pitch, yaw) of "
                              f"seconds, got {tau!r}; {allowed}")
         v = np.broadcast_to(v, (3,)).copy()

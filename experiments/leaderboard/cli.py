@@ -89,7 +89,7 @@ def _add_agent_parser(sub, plans, tasks, modes) -> None:
 def run_leaderboard_cli(args, out=None) -> int:
     """Validate everything, run the pending cells (each stored as it ends), write the report."""
     out = sys.stdout if out is None else out  # resolved per call (pytest swaps stdout)
-    from experiments.runtime.executor import import_modules
+    from experiments.runtime.executor import JobFailed, import_modules
     from experiments.runtime.progress import Progress
     from experiments.runtime.store import StoreError
     from experiments.runtime.warmup import KernelLoad
@@ -125,6 +125,9 @@ def run_leaderboard_cli(args, out=None) -> int:
         if kernel is not None:
             kernel.abandon()
         return cliargs.fail(PROG, str(exc))
+    except JobFailed as exc:     # a reference job whose workers kept dying (cells fail alone)
+        print(f"{PROG}: {exc}; the cells stored so far are kept", file=sys.stderr)
+        return 1
     finally:
         voice.close()
     _summary(res, args.out, files, say)
@@ -174,7 +177,7 @@ def _run(plan, args, voice):
         if args.report_only:
             res = collect(plan, store)
         else:
-            with store.claim(say):               # refused at once if another one writes
+            with store.claim(say):               # refused before any cell runs
                 kw = {"memory_mb": args.cell_memory, "preload": args.preload}
                 executor = (Executor.dask(args.dask, args.dask_local, modules=JOB_MODULES,
                                           security=args.dask_security,
@@ -183,7 +186,7 @@ def _run(plan, args, voice):
                             Executor(args.workers or 2, **kw))
                 model = _say_plan(plan, say)
                 say(f"running on {executor.describe()}")
-                voice.stage = "running the cells"
+                voice.running("running the cells")
                 res = run(plan, store, executor, progress=voice,
                           retry_failed=args.retry_failed, log=say,
                           cell_timeout=args.cell_timeout, model=model)

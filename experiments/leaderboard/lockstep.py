@@ -231,16 +231,14 @@ def job_key(job) -> str:
     return job.key if isinstance(job, Group) else cell.cell_key(job)
 
 
-def cell_stage(pending, time_limit=None, lockstep: bool = True, seconds=None,
-               commit=None) -> Stage:
+def cell_stage(pending, time_limit=None, lockstep: bool = True, seconds=None) -> Stage:
     """The coordinator's stage for leaderboard cells: ``pending(store) -> cells`` (the cells
     to run), shaped into jobs (:func:`jobs` when ``lockstep``, else one cell a job), longest
     first by ``seconds(job)`` (a cell or a group, e.g.
     :meth:`.timemodel.TimeModel.job_s`) when given; ``time_limit``: seconds, ``cell ->
     seconds`` or None (a group's limit is the sum of its cells'); a cell the executor gives
-    up on is a :func:`.cell.failed_cell` result, a group given up on is rerun cell by cell.
-    ``commit(store, cell, result)``: default ``store.put_result`` with this process's
-    provenance."""
+    up on is a :func:`.cell.failed_cell` result, a group given up on is rerun cell by cell;
+    each result is committed by ``store.put_result`` with this process's provenance."""
     limit = as_limit(time_limit)
 
     def shaped(store):
@@ -249,7 +247,7 @@ def cell_stage(pending, time_limit=None, lockstep: bool = True, seconds=None,
             todo.sort(key=lambda j: -seconds(j))
         return todo
 
-    return Stage("cells", run_job, shaped, commit or _put_result(), unpack=_unpack,
+    return Stage("cells", run_job, shaped, _put_result(), unpack=_unpack,
                  key=job_key, limit=lambda job: _job_limit(limit, job),
                  on_fault=_on_fault, size=lambda j: len(j.cells) if isinstance(j, Group) else 1)
 

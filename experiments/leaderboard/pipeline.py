@@ -190,11 +190,12 @@ def cell_time_limit(model, cell_timeout="auto"):
     return float(cell_timeout)
 
 
-def cells_stage(cells, model, cell_timeout="auto", retry_failed: bool = False,
-                lockstep_on: bool = True, ran=None, log=None):
+def cells_stage(cells, model, cell_timeout="auto", retry_failed: bool = False, ran=None,
+                log=None):
     """The coordinator's stage for ``cells``: those the store does not hold (failed ones
     too with ``retry_failed``), longest first, in lockstep groups, each under its time limit
-    (:func:`cell_time_limit`). ``ran``: a list that receives the cells run (the estimate's);
+    (:func:`cell_time_limit`), grouped as ``model.lockstep`` says (the time model prices the
+    jobs as they run). ``ran``: a list that receives the cells run (the estimate's);
     ``log(line)`` is told how many are stored and to run."""
     def todo(st):
         skip = st.done_ids() | (set() if retry_failed else st.failed_ids())
@@ -205,7 +206,7 @@ def cells_stage(cells, model, cell_timeout="auto", retry_failed: bool = False,
             log(f"{len(cells) - len(out)} cells already stored, {len(out)} to run")
         return out
 
-    return lockstep.cell_stage(todo, cell_time_limit(model, cell_timeout), lockstep_on,
+    return lockstep.cell_stage(todo, cell_time_limit(model, cell_timeout), model.lockstep,
                                model.job_s)
 
 
@@ -226,11 +227,12 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
     :class:`.timemodel.TimeModel` (default: measured now)."""
     t0 = time.perf_counter()
     executor = executor if executor is not None else Executor()
-    if model is None:
-        model = timemodel.plan_model(plan, log, lockstep)
+    plan = replace(plan, workers=executor.workers)    # the estimate's cores: the executor's
+    model = replace(model if model is not None else timemodel.plan_model(plan, log),
+                    lockstep=lockstep)
     ran: list[Cell] = []
     stages = [ref_stage({s.name: s for s in plan.tasks}, plan.seed),
-              cells_stage(plan.cells, model, cell_timeout, retry_failed, lockstep, ran, log)]
+              cells_stage(plan.cells, model, cell_timeout, retry_failed, ran, log)]
     estimate = timemodel.estimate(plan, model)
     with using(store) as st, st.claim(log):
         started = cell.now()
@@ -238,17 +240,17 @@ def run(plan: Plan, store, executor: Executor | None = None, progress=None,
         res = collect(plan, st, estimate)
         res.ran, res.wall_s = done.stored["cells"], time.perf_counter() - t0
         res.estimate_s = timemodel.estimate(plan, model, ran) if ran else None
-        _record(st, plan, executor.workers, estimate, res, started)
+        _record(st, plan, estimate, res, started)
     return res
 
 
-def _record(st, plan: Plan, workers: int, estimate: float, res: Results, started: str) -> None:
-    """The plan's run in the store, when it has ended: its estimate, what it ran and its wall
-    time (a killed run records nothing: its cells are stored, and its rerun records itself)."""
-    prov = provenance()
+def _record(st, plan: Plan, estimate: float, res: Results, started: str) -> None:
+    """The plan's run in the store, when it has ended: its estimate on its workers, what it
+    ran and its wall time (a killed run records nothing: its cells are stored, and its rerun
+    records itself)."""
     st.put_plan_run(PlanRunRow(plan.key, plan.name, started, cell.now(), len(plan.cells),
-                               res.ran, workers, estimate, res.estimate_s, res.wall_s,
-                               prov["version"], prov["git_commit"]))
+                               res.ran, plan.workers, estimate, res.estimate_s, res.wall_s,
+                               res.prov["version"], res.prov["git_commit"]))
 
 
 def _cells_only(progress):

@@ -300,14 +300,21 @@ class Objective:
     def price(self, acc, status) -> np.ndarray:
         """Costs (B,) of the episodes of :meth:`lanes` from their accumulators and statuses
         (``Task.costs``); counts the episodes and, noisy, consumes the B seeds."""
-        n = len(status)
+        c = self.costs_of(acc, status)
+        self.consume(len(status))
+        return c
+
+    def costs_of(self, acc, status) -> np.ndarray:
+        """:meth:`price`'s costs, consuming nothing."""
         if not self.noisy:
-            c = self.tasks[0].costs(acc, status)
-        else:
-            c = self.tasks[0].costs(acc, status, 1)
+            return self.tasks[0].costs(acc, status)
+        return self.tasks[0].costs(acc, status, 1)   # one variant: combine() of it is itself
+
+    def consume(self, n: int) -> None:
+        """Count ``n`` priced episodes and, noisy, consume their ``n`` seeds."""
+        if self.noisy:
             self.drawn += n
         self.episodes += n
-        return c          # one core configuration: combine() of one variant is c
 
     @property
     def shares_lanes(self) -> bool:
@@ -350,8 +357,10 @@ def evaluate_together(objectives: list[Objective], gains: list) -> list[np.ndarr
     st = lead.simulator.run_batch(np.concatenate([p[0] for p in parts]),
                                   [s for p in parts for s in p[1]])
     out, i = [], 0
-    for obj, (_, seeds) in zip(objectives, parts, strict=True):
+    for obj, (_, seeds) in zip(objectives, parts, strict=True):   # every cost first ...
         n = len(seeds)
-        out.append(obj.price(st.acc[i:i + n], st.status[i:i + n]))
+        out.append(obj.costs_of(st.acc[i:i + n], st.status[i:i + n]))
         i += n
+    for obj, (_, seeds) in zip(objectives, parts, strict=True):   # ... then the counts, so a
+        obj.consume(len(seeds))         # raise consumes no run's seeds (each is priced again)
     return out

@@ -240,11 +240,9 @@ def estimate_wall(seconds, workers: int) -> float:
     return max(loads)
 
 
-def plan_model(plan: Plan, log=None, lockstep_on: bool = True) -> TimeModel:
+def plan_model(plan: Plan, log=None) -> TimeModel:
     """The time model of a plan's tasks and optimizers (measured now where not yet)."""
-    m = time_model(plan.tasks, plan.optimizers, log=log)
-    return m if lockstep_on else TimeModel(m.episode_s, m.overhead_s, m.single_s, False,
-                                           m.call_s)
+    return time_model(plan.tasks, plan.optimizers, log=log)
 
 
 def estimate(plan: Plan, model: TimeModel, cells=None) -> float:

@@ -111,7 +111,7 @@ def _run(cfg, store, args, voice):
             KernelLoad(voice).start().wait()      # before any worker starts
             executor = _executor(args)
             say(f"running on {executor.describe()}")
-            voice.stage = "running the paper's cases"
+            voice.running("running the paper's cases")
             return run_paper(cfg, store, executor, args.seed, log=say,
                              progress=_cell_lines(say), cell_timeout=args.cell_timeout)
         finally:

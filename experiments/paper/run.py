@@ -13,7 +13,7 @@ claim (one coordinator per store). :func:`collect_paper` is the same without run
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from experiments.leaderboard import pipeline, timemodel
 from experiments.runtime import coordinator
@@ -93,12 +93,13 @@ def run_paper(cfg: cases.PaperConfig, store, executor: Executor | None = None, s
     t0 = time.perf_counter()
     cells_by, specs, runs = _case1(cfg, seed)
     cells = [c for cs in cells_by.values() for c in cs]
-    model = timemodel.time_model(sorted({c.task for c in cells}, key=lambda s: s.name),
-                                 sorted({c.optimizer for c in cells}), log=log)
+    model = replace(timemodel.time_model(sorted({c.task for c in cells}, key=lambda s: s.name),
+                                         sorted({c.optimizer for c in cells}), log=log),
+                    lockstep=lockstep)
     ran: list = []
     say = log if log is not None else (lambda line: None)
     stages = [pipeline.ref_stage(specs, seed, runs), block_stage(cfg, say),
-              pipeline.cells_stage(cells, model, cell_timeout, lockstep_on=lockstep, ran=ran,
+              pipeline.cells_stage(cells, model, cell_timeout, ran=ran,
                                    log=lambda line: say(f"Case 1: {len(cells)} cells; "
                                                         + line))]
     with using(store) as st:

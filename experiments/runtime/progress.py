@@ -22,7 +22,7 @@ class Progress:
     def __init__(self, print_line, prog: str, bar: bool = True):
         self.print_line, self.prog, self.draw = print_line, prog, bar
         self.stage = "setting up"
-        self.t0 = self.last = time.perf_counter()
+        self.t0 = self.last = self.t_stage = time.perf_counter()
         self.lock = threading.Lock()
         self.stopped = threading.Event()
         self.bar = None
@@ -75,14 +75,18 @@ class Progress:
     def _new_bar(self, total: int) -> None:
         """A stage's first result: its own counts, and its bar (when drawing)."""
         self.done = self.failed = self.episodes = 0
-        self.t_stage = time.perf_counter()
         if self.bar is not None:
             self.bar.close()
             self.bar = None
         if self.draw:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="job", file=sys.stderr, desc=self.prog)
+            self.bar = tqdm(total=total, unit="result", file=sys.stderr, desc=self.prog)
+
+    def running(self, stage: str) -> None:
+        """The work begins (``stage``: what the heartbeat says): the bar's episodes per
+        second are counted from now."""
+        self.stage, self.t_stage = stage, time.perf_counter()
 
     def _since(self) -> float:
         return max(1e-9, time.perf_counter() - self.t_stage)

@@ -69,7 +69,7 @@ class KernelLoad:
 
     def _progress(self) -> str:
         if self.done.is_set():
-            return "setting up the plan's optimizers"
+            return "setting up"
         left = sum(p.is_alive() for p in self.helpers)
         return (f"compiling the kernel ({self.stage}; {len(self.helpers) - left} of "
                 f"{len(self.helpers)} helper processes done)")
@@ -77,6 +77,7 @@ class KernelLoad:
     def wait(self) -> None:
         self.done.wait()
         if self.error is not None:
+            self.abandon()                       # no helper compiles on after a failure
             raise self.error
         if self.compiling:
             wall = time.perf_counter() - self.t0

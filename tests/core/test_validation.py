@@ -31,6 +31,7 @@ from quad_att_env import make_task, paper_gains
     (dict(motor_tau=(0.02, 0.03)), "motor_tau must be a number or 3 numbers"),
     (dict(motor_tau="fast"), "motor_tau must be a number"),
     (dict(motor_tau=True), "motor_tau must be a number"),
+    (dict(motor_tau=("0.02",) * 3), "motor_tau must be a number or 3 numbers"),
 ])
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):

@@ -59,6 +59,22 @@ def test_cmaes_after_a_restart_recommends_the_mean_the_last_distribution_ended_w
     u, c = opt.recommend()
     np.testing.assert_array_equal(u, np.clip(es.result.xfavorite, 0.0, 1.0))
     assert np.abs(u - 0.5).max() < 1e-4 and c is None
+    # the new distribution (centred on a random x0) is no answer until it has been told: after
+    # its first ask, and after a last batch the budget cuts short (never told), the old mean
+    opt.ask()
+    assert opt.es is not None and not np.allclose(opt.es.mean, 0.5, atol=1e-3)
+    np.testing.assert_array_equal(opt.recommend()[0], u)
+
+
+def test_cmaes_whose_only_batch_the_budget_cut_recommends_its_best_seen():
+    opt = optimizers.make("cmaes", dim=3, budget=4, seed=0)      # popsize 7 > budget
+    U = opt.ask()
+    assert len(U) == 4
+    opt.tell(U, np.sum((U - 0.3) ** 2, axis=1))                  # not told to pycma
+    u, c = opt.recommend()
+    bu, bc = opt.best_seen()
+    np.testing.assert_array_equal(u, bu)
+    assert c == bc
 
 
 @pytest.mark.parametrize("name", NG)

@@ -250,8 +250,9 @@ class Store:
         return {r[0] for r in self._db.execute("SELECT cell_id FROM runs WHERE status='failed'")}
 
     def put_result(self, cell, result: dict, prov: dict) -> None:
-        """Store a finished cell (``engine.run_cell``'s result and the coordinator's
-        :func:`experiments.runtime.provenance.provenance`) in one transaction."""
+        """Store a finished cell (a worker's result dict, e.g. the leaderboard's ``run_cell``'s,
+        and the coordinator's :func:`experiments.runtime.provenance.provenance`) in one
+        transaction."""
         self.put_run(run_row(cell, result, prov))
 
     def put_run(self, row: RunRow | dict) -> None:
