@@ -102,7 +102,6 @@ class CellRun:
         self.history: list[tuple[int, float]] = []   # (evaluation count, new best cost)
         self.curve: list[tuple[int, float]] = []     # (evaluation count, held-out incumbent)
         self.best_u, self.best, self.n = None, np.inf, 0
-        self.noisy = cell.task.protocol == "noisy"
         self.opt = optimizers.make(cell.optimizer, dim=self.train.space.dim, budget=cell.budget,
                                    seed=cell.optimizer_seed)
 
@@ -122,15 +121,15 @@ class CellRun:
             if c < self.best:
                 self.best, self.best_u = float(c), np.array(u)
                 self.history.append((self.n, self.best))
-            while not self.noisy and self.marks and self.marks[0] <= self.n:
+            while not self.train.noisy and self.marks and self.marks[0] <= self.n:
                 self.curve.append((self.marks.pop(0), self.score(self.best_u)))
-        while self.noisy and self.marks and self.marks[0] <= self.n:
+        while self.train.noisy and self.marks and self.marks[0] <= self.n:
             self.curve.append((self.marks.pop(0), self.score(self.scored_point())))
 
     def scored_point(self) -> np.ndarray:
         """The point scored on the held-out bank: the best seen (bank) or the optimizer's
         recommendation (noisy), in the unit cube."""
-        if not self.noisy:
+        if not self.train.noisy:
             return self.best_u
         u, _ = self.opt.recommend()
         return np.clip(np.asarray(u, dtype=float), 0.0, 1.0)

@@ -250,7 +250,6 @@ class Objective:
     controller: str = "nftsmc-leso"
     episodes: int = 0
     tasks: list = field(default_factory=list)
-    drawn: int = 0         # noisy: the stream's seeds consumed (the next evaluation's index)
 
     def __post_init__(self):
         import quad_att_env
@@ -279,6 +278,12 @@ class Objective:
         costs = np.stack([t.evaluate(g) for t in self.tasks])
         self.episodes += g.shape[0] * self.scenarios.n_episodes
         return combine(costs, self.penalty)
+
+    @property
+    def drawn(self) -> int:
+        """Noisy: the stream's seeds consumed, one per priced episode (the next evaluation's
+        index); 0 on a bank."""
+        return self.episodes if self.noisy else 0
 
     @property
     def noisy(self) -> bool:
@@ -311,9 +316,7 @@ class Objective:
         return self.tasks[0].costs(acc, status, 1)   # one variant: combine() of it is itself
 
     def consume(self, n: int) -> None:
-        """Count ``n`` priced episodes and, noisy, consume their ``n`` seeds."""
-        if self.noisy:
-            self.drawn += n
+        """Count ``n`` priced episodes (noisy: their ``n`` seeds are consumed)."""
         self.episodes += n
 
     @property

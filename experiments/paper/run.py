@@ -56,9 +56,10 @@ def _case1(cfg: cases.PaperConfig, seed: int):
     return cells_by, cases.case1_specs(cfg), runs
 
 
-def collect_paper(cfg: cases.PaperConfig, store, seed: int = 0) -> PaperRun:
-    """The paper run's cells, specs and references, running no cell or block."""
-    cells_by, specs, runs = _case1(cfg, seed)
+def collect_paper(cfg: cases.PaperConfig, store, seed: int = 0, case1=None) -> PaperRun:
+    """The paper run's cells, specs and references, running no cell or block (``case1``:
+    :func:`_case1`'s, when the caller has it)."""
+    cells_by, specs, runs = case1 if case1 is not None else _case1(cfg, seed)
     with using(store) as st:
         refs = pipeline.ensure_refs(st, specs, seed, train_runs=runs)
     return PaperRun(cfg, seed, cells_by, specs, refs)
@@ -68,7 +69,8 @@ def block_stage(cfg: cases.PaperConfig, say=None) -> coordinator.Stage:
     """The coordinator's stage for the Case 2/3 blocks the store does not hold yet
     (``say(line)`` is told how many)."""
     def todo(st):
-        out = [b for b in cases.blocks(cfg) if st.get_block(b.key[0]) is None]
+        held = st.block_keys()
+        out = [b for b in cases.blocks(cfg) if b.key[0] not in held]
         if say is not None:
             say(f"Cases 2-3: {len(out)} blocks to simulate")
         return out
@@ -91,7 +93,7 @@ def run_paper(cfg: cases.PaperConfig, store, executor: Executor | None = None, s
     ``progress(n, total, item, result)`` is told of each stored result."""
     executor = executor if executor is not None else Executor()
     t0 = time.perf_counter()
-    cells_by, specs, runs = _case1(cfg, seed)
+    case1 = cells_by, specs, runs = _case1(cfg, seed)
     cells = [c for cs in cells_by.values() for c in cs]
     model = replace(timemodel.time_model(sorted({c.task for c in cells}, key=lambda s: s.name),
                                          sorted({c.optimizer for c in cells}), log=log),
@@ -104,7 +106,7 @@ def run_paper(cfg: cases.PaperConfig, store, executor: Executor | None = None, s
                                                         + line))]
     with using(store) as st:
         done = coordinator.run(st, stages, executor, progress=progress, log=log)
-        res = collect_paper(cfg, st, seed)
+        res = collect_paper(cfg, st, seed, case1)
     res.blocks_run, res.cells_run = done.stored["Cases 2-3 blocks"], done.stored["cells"]
     res.estimate_s = (timemodel.estimate_wall(model.jobs_s(ran), executor.workers) if ran
                       else None)

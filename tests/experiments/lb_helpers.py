@@ -7,6 +7,8 @@ evaluate-agent`` (importable wherever the repository root is on ``sys.path``: py
 """
 from __future__ import annotations
 
+import hashlib
+import os
 import sqlite3
 
 import numpy as np
@@ -80,6 +82,18 @@ def v1_store(path: str, *sql: str, version: int = 1) -> None:
         con.execute(q)
     con.commit()
     con.close()
+
+
+def digest(path) -> str:
+    """sha256 of a file's bytes."""
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+def beside(path) -> list[str]:
+    """Files next to ``path`` that share its name (``-wal``, ``-shm``, ``.lock``)."""
+    d, name = os.path.split(str(path))
+    return sorted(f for f in os.listdir(d) if f.startswith(name) and f != name)
 
 
 def table(db: str, sql: str) -> list[tuple]:

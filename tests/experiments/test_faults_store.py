@@ -4,7 +4,6 @@ exit 2 with a message naming the file, its bytes unchanged; two coordinators on 
 second refused, a dead one's lock taken over); --check-store, --merge, --backup."""
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import signal
@@ -18,7 +17,7 @@ from experiments.cli import main
 from experiments.runtime import store
 from experiments.runtime.store import storage
 from tests.experiments import fault_helpers as F
-from tests.experiments.lb_helpers import table
+from tests.experiments.lb_helpers import beside, digest, table
 
 ROOT = F.ROOT
 # one cell of the quick plan; MORE adds a second run of the same task (its refs are stored)
@@ -31,15 +30,6 @@ def lb(*args) -> int:
     return main(["leaderboard", *args])
 
 
-def digest(path) -> str:
-    with open(path, "rb") as fh:
-        return hashlib.sha256(fh.read()).hexdigest()
-
-
-def beside(path) -> list[str]:
-    """Files next to ``path`` that share its name (``-wal``, ``-shm``, ``.lock``)."""
-    d, name = os.path.split(str(path))
-    return sorted(f for f in os.listdir(d) if f.startswith(name) and f != name)
 
 
 @pytest.fixture(scope="module")

@@ -43,9 +43,6 @@ def test_the_coordinator_commits_each_result_under_the_claim_and_reruns_what_is_
     def on_fault(job, fault):            # never called: nothing faults here
         raise AssertionError(fault)
 
-    def unpack(job, result):             # a "group" job: its items' results
-        return list(zip(job, result, strict=True)) if isinstance(job, tuple) else [(job, result)]
-
     stage = coordinator.Stage("squares", square, lambda st: [2, 3], commit, on_fault=on_fault)
     told = []
     with Store(db) as st:

@@ -6,14 +6,12 @@ naming both versions; the typed rows match the tables and round-trip."""
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import os
 
 import pytest
 
 from experiments.runtime import store as S
 from experiments.runtime.store import schema
-from tests.experiments.lb_helpers import table, v1_store
+from tests.experiments.lb_helpers import beside, digest, table, v1_store
 
 #: one run and one policy row of a version-1 store (JSON columns as the first stores wrote
 #: them: a missing list as the text null)
@@ -26,14 +24,6 @@ OLD_REF = ("INSERT INTO refs VALUES ('t', 'h', 'paper', '[1.0, 2.0]', 0.125)")
 V2 = [c for c, _ in schema.POLICY_V2]
 
 
-def digest(path) -> str:
-    with open(path, "rb") as fh:
-        return hashlib.sha256(fh.read()).hexdigest()
-
-
-def beside(path) -> list[str]:
-    d, name = os.path.split(str(path))
-    return sorted(f for f in os.listdir(d) if f.startswith(name) and f != name)
 
 
 @pytest.fixture

@@ -394,6 +394,10 @@ class Store:
             self._put("paper_evals", BlockRow(key, case, setting, spec, payload,
                                               quad_att_env.__version__, created, wall_s))
 
+    def block_keys(self) -> set[str]:
+        """The keys of the stored blocks (their payloads not read)."""
+        return {r[0] for r in self._db.execute("SELECT key FROM paper_evals")}
+
     def get_block(self, key: str):
         """The payload stored under ``key``, or None."""
         import json
