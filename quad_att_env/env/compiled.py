@@ -151,13 +151,18 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
     horizon = par[PAR_HORIZON]
     bounded = par[PAR_BOUNDED] > 0.0
     tail_w = par[PAR_TAIL_W]
+    noise = bt.icfg[kernel.I_NOISE] == 1
+    n_last = bt.icfg[kernel.I_N] - 1
     for i in range(rows.shape[0]):
         b = rows[i]
         kb = k[b]
         for c in range(3):
             r = r0[kb, c, R0_R]
             z = kernel.X_Z + 3 * c
-            v0 = r - x[b, kernel.X_ANGLE + c]  # e
+            y = x[b, kernel.X_ANGLE + c]
+            if noise:  # the angle the law measures at t_k (docs/model.md #30), not the true one
+                y += bt.noise[bt.gidx[b], min(kb, n_last), c]
+            v0 = r - y  # e
             v1 = r0[kb, c, R0_RD] - x[b, z + 1]  # r_dot - x2_hat
             v2 = x[b, z + 2]  # x3_hat
             for j in range(OBS_PER_CH):

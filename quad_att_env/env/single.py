@@ -62,7 +62,7 @@ class QuadAttitudeEnv(gym.Env):
 
     | Num    | Observation                         | Bound +-    | Bound +-, rank | Unit    |
     |--------|-------------------------------------|-------------|----------------|---------|
-    | 4c + 0 | tracking error e = r - angle        | E + Edot dt | 100 + r_b      | rad     |
+    | 4c + 0 | tracking error e = r - y (measured)  | E + Edot dt | 100 + r_b      | rad     |
     | 4c + 1 | estimated error rate r_dot - x2_hat | 2 Edot      | 1e4 + rd_b     | rad/s   |
     | 4c + 2 | LESO disturbance estimate x3_hat    | 1e6         | 1e6            | rad/s^2 |
     | 4c + 3 | reference r                         | r_b         | r_b            | rad     |
@@ -71,7 +71,9 @@ class QuadAttitudeEnv(gym.Env):
 
     E, Edot: ``error_bound`` (pi/2 rad) and ``error_rate_bound`` (500 rad/s); r_b = max(1,
     max abs r of the channel), rd_b = max abs r_dot; scale = ``residual_scale``. Values are
-    clipped to the bounds, NaN is reported as 0.
+    clipped to the bounds, NaN is reported as 0. y is the angle the law measures: the true
+    angle, plus the episode's angle noise at t_k with ``sensor_noise`` on (docs/model.md #30;
+    the reward and the metrics use the true angle).
 
     ## Rewards
 

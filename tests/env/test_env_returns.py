@@ -109,6 +109,25 @@ def test_constant_gains_return_is_minus_task_cost_with_the_sensor_noise(kw):
     assert ret != ret0
 
 
+def test_observed_error_is_the_measured_one_with_the_sensor_noise():
+    """With the sensor noise on, the observation's error is r - y for the angle y the law
+    measures at t_k (docs/model.md #30: the simulator's ``measured_angle`` trace), not the true
+    angle; with it off the two are the same."""
+    env = QuadAttitudeEnv("paper-step", sensor_noise=0.01, control_period=0.001)
+    a = paper_action(env.task)
+    obs, info = env.reset(seed=3)
+    tr = env.task.simulator.simulate(env.task.space.from_symmetric(a.astype(np.float64)),
+                                     info["gust_seed"]).traces
+    rows = [obs]
+    for _ in range(50):
+        rows.append(env.step(a)[0])
+    e = np.array(rows)[:, [0, 4, 8]]
+    meas = tr["reference"][:51] - tr["measured_angle"][:51]
+    true = tr["reference"][:51] - tr["angle"][:51]
+    np.testing.assert_allclose(e, meas.astype(np.float32), rtol=1e-6, atol=1e-7)
+    assert np.min(np.abs(e[1:] - true[1:].astype(np.float32)).max(axis=0)) > 1e-3
+
+
 @pytest.mark.parametrize("kw", [dict(gust="dryden"),
                                 dict(randomize=(0.2, 0.1)),
                                 dict(randomize=(0.3, 0.2), gust="none", sensor_noise=0.001)])
