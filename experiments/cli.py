@@ -1,4 +1,4 @@
-"""The `quadatt` command: simulate, tune, bench, leaderboard, evaluate-agent, paper.
+"""The `quadatt` command: simulate, tune, bench, leaderboard, evaluate-agent, paper, headroom.
 
 This module only assembles the subcommands (each command module's ``add_parser``) and
 dispatches; the commands share nothing but :mod:`experiments.cliargs`.
@@ -11,6 +11,7 @@ import sys
 
 def build_parser() -> argparse.ArgumentParser:
     from .bench import add_parser as add_bench
+    from .headroom import add_parser as add_headroom
     from .leaderboard.cli import add_parser as add_leaderboard
     from .paper.cli import add_parser as add_paper
     from .simulate import add_parser as add_simulate
@@ -18,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="quadatt", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
-    for add in (add_simulate, add_tune, add_bench, add_leaderboard, add_paper):
+    for add in (add_simulate, add_tune, add_bench, add_leaderboard, add_paper, add_headroom):
         add(sub)
     return p
 

@@ -42,3 +42,31 @@ def residual_base_gains(controller: str = "nftsmc-leso") -> np.ndarray:
         raise ValueError(f"no tuned base gains for controller {controller!r} (tuned: "
                          f"{sorted(RESIDUAL_BASE)}); pass base_gains=")
     return np.array(RESIDUAL_BASE[controller], dtype=float)
+
+
+#: One tuned set per task of the headroom table (``quadatt headroom``, experiments/headroom.py:
+#: CMA-ES, ``optimizers.make("cmaes", dim=12, budget=2000, seed=0)``, mean cost over gust seeds
+#: 0..15 of ``make_task(base, **overrides)`` with the table's overrides), run on 2026-12-23 at
+#: commit 78094a8 + the headroom command (docs/headroom/tuned.json holds the same values and
+#: their training costs). ``paper-step-limited``'s run reproduced RESIDUAL_BASE bit for bit.
+#: The RL report's base controller (experiments/rl_report.py); tests/test_headroom.py checks
+#: the training costs are still what they were (golden values of this code).
+TASK_TUNED: dict[str, tuple[float, ...]] = {
+    "paper-step-limited": RESIDUAL_BASE["nftsmc-leso"],
+    "robust": (13.626928028450898, 0.14467983082081515, 1942.1415238955603, 445.4341497921798,
+               439.8493424583593, 0.016634069989033863, 19.286423386207073, 277.6375787802521,
+               1306.4832949746183, 0.9997776451077649, 727.8452202100209, 11.601861286482363),
+    "realistic": (48.57436616553361, 0.028438128626277752, 173.2868737073834,
+                  4.8142199391407186, 21.625654257727156, 0.006008373196679086,
+                  2.4560975895378916, 717.1014822546475, 36.502068927835225,
+                  0.22921215049022256, 52.26516530945297, 674.6864968139589),
+}
+TASK_TUNED_COST = {"paper-step-limited": 0.054248529676028445, "robust": 0.06724624096696087,
+                   "realistic": 0.05174240392522715}
+
+
+def task_tuned_gains(task: str) -> np.ndarray:
+    """The tuned NFTSMC-LESO set of a headroom task (a fresh array)."""
+    if task not in TASK_TUNED:
+        raise ValueError(f"no tuned set for task {task!r}; tuned: {sorted(TASK_TUNED)}")
+    return np.array(TASK_TUNED[task], dtype=float)
