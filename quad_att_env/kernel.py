@@ -1305,8 +1305,10 @@ def advance_range(arrays, nsteps, b0, b1, rec):
     Consecutive RUNNING episodes at the same step go in groups of LANES_MIN .. LANES lanes
     (:func:`_advance_lanes`); fewer, and whatever a group hands back (its last LANES_MIN - 1
     lanes, and every finished run's final grid point t_N), go one at a time through
-    :func:`_advance_one`. The results do not depend on the grouping. ``rec``: a (N + 1, NREC)
-    buffer to record episode b0's trace into (b1 = b0 + 1), or (0, NREC) for none.
+    :func:`_advance_one` (a lane handed back at the target step before t_N has nothing left:
+    no call, which the env's short advances of many lanes would pay per lane). The results
+    do not depend on the grouping. ``rec``: a (N + 1, NREC) buffer to record episode b0's
+    trace into (b1 = b0 + 1), or (0, NREC) for none.
     """
     bt = Batch(*arrays)
     status, k, icfg = bt.status, bt.k, bt.icfg
@@ -1326,7 +1328,9 @@ def advance_range(arrays, nsteps, b0, b1, rec):
         if nl >= LANES_MIN:
             nl = _advance_lanes(bt, target - k[b], rows, nl, W, GI, S)
         for ln in range(nl):  # to the target step, and the final grid point if it is t_N
-            _advance_one(bt, rows[ln], target - k[rows[ln]], rec, recording, work)
+            r = rows[ln]
+            if k[r] < target or k[r] == icfg[I_N]:  # else nothing left to do (a lane at it)
+                _advance_one(bt, r, target - k[r], rec, recording, work)
         b = e
 
 
@@ -1359,7 +1363,8 @@ def _pool(nworkers: int) -> ThreadPoolExecutor:
     return pool
 
 
-def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
+def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int, before=None,
+            after=None) -> None:
     """Advance the episodes of the batch ``bt`` by nsteps steps each, in ``nchunks`` chunks
     over ``nthreads`` threads.
 
@@ -1367,7 +1372,10 @@ def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
     ``nthreads - 1`` pool threads take the chunks one at a time from a shared counter, so a
     thread whose core is busy with another process takes fewer of them; results never depend
     on the schedule. (Python threads rather than ``numba.prange``: a parallel numba entry
-    point would compile the whole kernel once more.)
+    point would compile the whole kernel once more.) ``before`` / ``after``: None, or called
+    as ``f(b0, b1)`` on the chunk's thread just before / after its episodes b0 .. b1 - 1
+    advance (the vector env writes its actions and observes there, in parallel too); they
+    must touch those episodes' rows only.
     """
     arrays = tuple(bt)
     nb = bt.x.shape[0]
@@ -1376,7 +1384,12 @@ def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
 
     def work():
         for ch in chunks:
-            advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], _NO_REC)
+            b0, b1 = cuts[ch], cuts[ch + 1]
+            if before is not None:
+                before(b0, b1)
+            advance_range(arrays, nsteps, b0, b1, _NO_REC)
+            if after is not None:
+                after(b0, b1)
 
     helpers = min(nthreads, nchunks) - 1
     futures = [_pool(helpers).submit(work) for _ in range(helpers)] if helpers > 0 else []
@@ -1385,9 +1398,14 @@ def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
         f.result()
 
 
-def advance_serial(bt: Batch, nsteps: int) -> None:
-    """Same as :func:`advance` on the calling thread."""
-    advance_range(tuple(bt), nsteps, 0, bt.x.shape[0], _NO_REC)
+def advance_serial(bt: Batch, nsteps: int, before=None, after=None) -> None:
+    """Same as :func:`advance` on the calling thread (one chunk: all episodes)."""
+    nb = bt.x.shape[0]
+    if before is not None:
+        before(0, nb)
+    advance_range(tuple(bt), nsteps, 0, nb, _NO_REC)
+    if after is not None:
+        after(0, nb)
 
 
 def advance_sequential(bt: Batch, nsteps: int) -> None:

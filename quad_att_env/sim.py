@@ -507,6 +507,14 @@ class Simulator:
             self._plant_key = key
         return self._plant_bank
 
+    def forget_scenarios(self) -> None:
+        """Drop the cached realizations (gust nodes, noise tables, plant rows and their banks):
+        the next use of a seed generates them again, as a fresh seed would (``quadatt bench``
+        times that generation on both sides of a row)."""
+        self._gust_cache.clear()
+        self._noise_cache.clear()
+        self._bank_key = self._noise_key = self._plant_key = None
+
     # --- resumable batch ---------------------------------------------------------------------
     def reset_batch(self, gains, seeds, *, check_bounds: bool = True) -> BatchState:
         """Initial state of len(seeds) episodes (zero attitude, rates and observer state)."""
@@ -547,11 +555,13 @@ class Simulator:
         self.run(st, int(nsteps), icfg, parallel)
         return st
 
-    def run(self, st: BatchState, nsteps: int, icfg=None, parallel: bool | None = None) -> None:
+    def run(self, st: BatchState, nsteps: int, icfg=None, parallel: bool | None = None,
+            before=None, after=None) -> None:
         """Advance every running episode of ``st`` by ``nsteps`` steps with the kernel flags
         ``icfg`` (default: this configuration's control law; ``icfg_torque`` holds ``st.uh``).
 
         ``parallel`` None: over the numba threads when there are several episodes and threads.
+        ``before`` / ``after``: per chunk of episodes, on its thread (:func:`kernel.advance`).
         No validation here (the caller built ``st`` with :meth:`reset_batch`).
         """
         if icfg is None:
@@ -562,9 +572,9 @@ class Simulator:
             parallel = b > 1 and nthreads > 1
         bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
-            kernel.advance(bt, nsteps, n_chunks(b, nthreads), nthreads)
+            kernel.advance(bt, nsteps, n_chunks(b, nthreads), nthreads, before, after)
         else:
-            kernel.advance_serial(bt, nsteps)
+            kernel.advance_serial(bt, nsteps, before, after)
 
     # --- whole episodes ----------------------------------------------------------------------
     def run_batch(self, gains, seeds, parallel: bool | None = None) -> BatchState:

@@ -46,6 +46,26 @@ from .layout import (
 STEP_RUNNING, STEP_HORIZON, STEP_DIVERGED, STEP_NOT_RUNNING = -1, -2, -3, -4
 
 
+@njit(inline="always", cache=CACHE, nogil=True)
+def _check_actions(a):
+    """-1, or the flat index of the first value of the actions (B', d) outside [-1, 1] (NaN
+    and inf included)."""
+    nb, d = a.shape
+    for i in range(nb):
+        for j in range(d):
+            v = a[i, j]
+            if not (v >= -1.0 and v <= 1.0):
+                return i * d + j
+    return -1
+
+
+@njit(cache=CACHE, nogil=True)
+def check_actions(a):
+    """:func:`_check_actions` (the check :func:`write_actions` makes first), on its own: the
+    vector env checks all actions before its threads write theirs."""
+    return _check_actions(a)
+
+
 @njit(cache=CACHE, nogil=True)
 def write_actions(a, rows, torque_mode, amap, gains, uh):
     """Check actions (B', d) against [-1, 1] and write them into the kernel state of ``rows``.
@@ -55,12 +75,10 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
     or residual_scale x the limit). Returns -1, or the flat index of the first value outside
     [-1, 1] (NaN and inf included), in which case nothing is written.
     """
+    bad = _check_actions(a)
+    if bad >= 0:
+        return bad
     nb, d = a.shape
-    for i in range(nb):
-        for j in range(d):
-            v = a[i, j]
-            if not (v >= -1.0 and v <= 1.0):
-                return i * d + j
     pc = d // 3
     for i in range(nb):
         b = rows[i]

@@ -12,7 +12,7 @@ from .. import kernel, metrics
 from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
-from .compiled import observe
+from .compiled import check_actions, observe, write_actions
 from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, SEED_HIGH
 from .setup import EnvSetup
 
@@ -168,8 +168,11 @@ class QuadAttitudeVectorEnv(VectorEnv):
     def _advance(self, a: np.ndarray, run: np.ndarray | None) -> None:
         """Apply the actions of the envs that run (all when ``run`` is None), step the kernel
         once for all of them and observe them."""
+        if run is None:
+            self._advance_all(a)
+            return
         s, st = self._s, self._st
-        rows = self._all if run is None else np.flatnonzero(run)
+        rows = np.flatnonzero(run)
         if rows.size:
             s.apply_actions(st, a if run is None else a[rows], rows)
             if run is not None:  # ended envs must not move (they are reset after this)
@@ -178,6 +181,27 @@ class QuadAttitudeVectorEnv(VectorEnv):
             observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0,
                     s.lohi, s.par, self._obs, self._out)
         self._steps[rows] += 1
+
+    def _advance_all(self, a: np.ndarray) -> None:
+        """:meth:`_advance` of every env: the actions checked at once, then each chunk of envs
+        the kernel advances writes its actions and is observed on the chunk's own thread
+        (:func:`kernel.advance`'s ``before`` / ``after``), so that these share the threads the
+        kernel runs on and cost no extra pass over the envs."""
+        s, st, sim, rows = self._s, self._st, self._sim, self._all
+        bad = check_actions(a)
+        if bad >= 0:
+            s.raise_bad_action(a, rows, bad)
+        arrays = tuple(st.batch(sim.ref, sim.cfg, s.icfg))
+        obs, out = self._obs, self._out
+
+        def write(b0, b1):
+            write_actions(a[b0:b1], rows[b0:b1], s.torque_mode, s.amap, st.gains, st.uh)
+
+        def look(b0, b1):
+            observe(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out)
+
+        sim.run(st, s.hold, s.icfg, self.parallel, write, look)
+        self._steps += 1
 
     def _step_infos(self, resetting: np.ndarray) -> dict[str, Any]:
         n, st = self.num_envs, self._st
