@@ -810,27 +810,72 @@ def _xi(c, i):
 @njit(inline="always", **_JIT)
 def _lane_load(bt, rows, nl, W, GI):
     """Episodes ``rows[:nl]`` into lanes 0 .. nl - 1 (gust rows into GI); the delay's queue
-    only with it on, a randomized plant's rows only with it on."""
+    only with it on, a randomized plant's rows only with it on. Row by row of W (each of its
+    rows filled across the lanes at once: W's rows this touches exceed L1 when filled lane by
+    lane), the gain tuples lane by lane."""
     delay, rand = bt.icfg[I_DELAY], bt.icfg[I_RAND] == 1
     for ln in range(nl):
         b = rows[ln]
         G = _gains(bt.gains[b], bt.cfg[C_GAMMA])
         GI[ln] = bt.gidx[b]
         for c in range(3):
-            for i in range(NXC):
-                W[_row(c, L_X + i) + ln] = bt.x[b, _xi(c, i)]
-            for j in range(NA):
-                W[_row(c, L_ACC + j) + ln] = bt.acc[b, NA * c + j]
-            W[_row(c, L_UPREV) + ln] = bt.acc[b, A_UPREV + c]
-            W[_row(c, L_UH) + ln] = bt.uh[b, c]
             for j in range(NG):
                 W[_row(c, L_G + j) + ln] = G[NG * c + j]
-            for j in range(delay):
-                W[_row(c, L_Q + j) + ln] = bt.x[b, X_Q + 3 * j + c]
-            if rand:
-                W[_row(c, L_PI) + ln] = bt.plant[GI[ln], PL_I + c]
-                W[_row(c, L_PIV) + ln] = bt.plant[GI[ln], PL_INV_I + c]
-                W[_row(c, L_KG) + ln] = bt.plant[GI[ln], PL_KG + c]
+    for c in range(3):
+        _lane_rows_load(bt, rows, nl, W, c, delay)
+        if rand:
+            pi, piv, kg = _row(c, L_PI), _row(c, L_PIV), _row(c, L_KG)
+            for ln in range(nl):
+                W[pi + ln] = bt.plant[GI[ln], PL_I + c]
+                W[piv + ln] = bt.plant[GI[ln], PL_INV_I + c]
+                W[kg + ln] = bt.plant[GI[ln], PL_KG + c]
+
+
+@njit(inline="always", **_JIT)
+def _lane_rows_load(bt, rows, nl, W, c, delay):
+    """Channel c's state, accumulators, u_prev, held torque and the delay's d queue slots of
+    episodes ``rows[:nl]`` into their lanes' rows of W (:func:`_lane_load`)."""
+    x, acc, uh = bt.x, bt.acc, bt.uh
+    for i in range(NXC):
+        o, xi = _row(c, L_X + i), _xi(c, i)
+        for ln in range(nl):
+            W[o + ln] = x[rows[ln], xi]
+    for j in range(NA):
+        o = _row(c, L_ACC + j)
+        for ln in range(nl):
+            W[o + ln] = acc[rows[ln], NA * c + j]
+    up, u = _row(c, L_UPREV), _row(c, L_UH)
+    for ln in range(nl):
+        W[up + ln] = acc[rows[ln], A_UPREV + c]
+        W[u + ln] = uh[rows[ln], c]
+    for j in range(delay):
+        o = _row(c, L_Q + j)
+        for ln in range(nl):
+            W[o + ln] = x[rows[ln], X_Q + 3 * j + c]
+
+
+@njit(inline="always", **_JIT)
+def _lane_store_all(bt, W, rows, nl):
+    """Lanes 0 .. nl - 1 back into episodes ``rows[:nl]`` (:func:`_lane_store` of each), row
+    by row of W as :func:`_lane_load` fills them."""
+    x, acc, uh, delay = bt.x, bt.acc, bt.uh, bt.icfg[I_DELAY]
+    for c in range(3):
+        for i in range(NXC):
+            o, xi = _row(c, L_X + i), _xi(c, i)
+            for ln in range(nl):
+                x[rows[ln], xi] = W[o + ln]
+        for j in range(NA):
+            o = _row(c, L_ACC + j)
+            for ln in range(nl):
+                acc[rows[ln], NA * c + j] = W[o + ln]
+        up, u = _row(c, L_UPREV), _row(c, L_UH)
+        for ln in range(nl):
+            acc[rows[ln], A_UPREV + c] = W[up + ln]
+            uh[rows[ln], c] = W[u + ln]
+        for j in range(delay):
+            o = _row(c, L_Q + j)
+            for ln in range(nl):
+                x[rows[ln], X_Q + 3 * j + c] = W[o + ln]
 
 
 @njit(inline="always", **_JIT)
@@ -1270,8 +1315,8 @@ def _advance_lanes(bt, nsteps, rows, nl, W, GI, S):
         if _lane_status(W, S, nl, bt.ref, kk - 1, bt.cfg) > 0:
             nl = _lane_retire(bt, W, GI, S, rows, nl, kk)
             npad = _lane_pad(W, GI, nl)
+    _lane_store_all(bt, W, rows, nl)
     for ln in range(nl):
-        _lane_store(bt, W, ln, rows[ln])
         bt.k[rows[ln]] = kk
     return nl
 
