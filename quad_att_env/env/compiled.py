@@ -87,10 +87,36 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
                 uh[b, c] = a[i, c] * amap[AM_TORQUE, c]
         else:
             for j in range(d):
-                gains[b, j // pc, j % pc] = unit_to_value(
-                    (a[i, j] + 1.0) / 2.0, amap[AM_LOWER, j], amap[AM_UPPER, j],
-                    amap[AM_LOG, j] > 0.0)
+                gains[b, j // pc, j % pc] = _gain_of(a[i, j], amap, j)
     return -1
+
+
+@njit(inline="always", cache=CACHE, nogil=True)
+def _gain_of(v, amap, j):
+    """Gain j of an action value v in [-1, 1]: ``unit_to_value((v + 1) / 2, ...)``."""
+    return unit_to_value((v + 1.0) / 2.0, amap[AM_LOWER, j], amap[AM_UPPER, j],
+                         amap[AM_LOG, j] > 0.0)
+
+
+@njit(cache=CACHE, nogil=True)
+def write_gains_held(a, rows, amap, gains, held):
+    """Gains mode's :func:`write_actions` of actions (B', d) already checked, into ``rows``,
+    mapping only the values that differ from ``held`` (N, d): the action value each env's gain
+    was last written from (NaN: none, e.g. after a reset), updated here.
+
+    An equal value maps to the same gain to the last bit (-0.0 and 0.0 too: (v + 1) / 2 is 0.5
+    for both), so the gains stand as :func:`write_actions` would write them; a gain the agent
+    holds costs no map (a power per value on a log axis, the cost that matters here).
+    """
+    nb, d = a.shape
+    pc = d // 3
+    for i in range(nb):
+        b = rows[i]
+        for j in range(d):
+            v = a[i, j]
+            if v != held[b, j]:
+                gains[b, j // pc, j % pc] = _gain_of(v, amap, j)
+                held[b, j] = v
 
 
 @njit(inline="always", cache=CACHE, nogil=True)

@@ -12,7 +12,7 @@ from .. import kernel, metrics
 from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
-from .compiled import check_actions, observe, write_actions
+from .compiled import check_actions, observe, write_actions, write_gains_held
 from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, SEED_HIGH
 from .setup import EnvSetup
 
@@ -92,6 +92,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._gust_seeds = np.zeros(n, dtype=np.int64)
+        # gains mode: the action value each env's gain was last written from (NaN: none)
+        self._held = np.full((n, s.adim), np.nan)
         self._rngs: list[np.random.Generator] | None = None
         self._all = np.arange(n, dtype=np.int64)
         self._sim = s.sim
@@ -174,9 +176,9 @@ class QuadAttitudeVectorEnv(VectorEnv):
         s, st = self._s, self._st
         rows = np.flatnonzero(run)
         if rows.size:
-            s.apply_actions(st, a if run is None else a[rows], rows)
-            if run is not None:  # ended envs must not move (they are reset after this)
-                st.status[~run] = kernel.DONE
+            s.apply_actions(st, a[rows], rows)
+            self._held[rows] = np.nan  # written without write_gains_held: forget them
+            st.status[~run] = kernel.DONE  # ended envs must not move (they are reset after this)
             self._sim.run(st, s.hold, s.icfg, self.parallel)
             observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0,
                     s.lohi, s.par, self._obs, self._out)
@@ -192,10 +194,13 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if bad >= 0:
             s.raise_bad_action(a, rows, bad)
         arrays = tuple(st.batch(sim.ref, sim.cfg, s.icfg))
-        obs, out = self._obs, self._out
+        obs, out, held = self._obs, self._out, self._held
 
         def write(b0, b1):
-            write_actions(a[b0:b1], rows[b0:b1], s.torque_mode, s.amap, st.gains, st.uh)
+            if s.torque_mode:
+                write_actions(a[b0:b1], rows[b0:b1], True, s.amap, st.gains, st.uh)
+            else:
+                write_gains_held(a[b0:b1], rows[b0:b1], s.amap, st.gains, held)
 
         def look(b0, b1):
             observe(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out)
@@ -289,6 +294,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         st.k[rows] = 0
         st.status[rows] = kernel.RUNNING
         st.gains[rows] = s.g0_kernel
+        self._held[rows] = np.nan
         self._out[rows] = 0.0
         self._steps[rows] = 0
         observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0, s.lohi,

@@ -82,6 +82,41 @@ def test_vector_equals_single_envs_across_autoreset(mode, extra):
     assert n_term >= (10 if mode == "gains" else 2)
 
 
+@pytest.mark.parametrize("parallel", [False, True])
+def test_held_gains_are_the_gains_of_the_held_actions(parallel):
+    """The vector env maps only the action values that changed since an env's gains were last
+    written (write_gains_held): held for a few steps, changed, -0.0 for 0.0, across resets
+    (autoresets and reset() calls), it equals N single envs step for step, and its gains
+    are those write_actions would write."""
+    n, seed, steps = 5, 3, 70
+    kw = dict(horizon=0.2)  # 20 steps per episode: autoresets
+    rng = np.random.default_rng(4)
+    actions = np.repeat(rng.uniform(-1, 1, (steps // 7, n, 12)), 7, axis=0).astype(np.float32)
+    actions[:, :, 5] = rng.uniform(-1, 1, (steps, n))  # one component changes every step
+    actions[1::2, 2, 3] = 0.0
+    actions[0::2, 2, 3] = -0.0
+    actions[:, 0, 0] = 1.0  # env 0 diverges at once, every episode
+    obs0, ref = single_envs_like_vector(n, seed, actions, **kw)
+    venv = QuadAttitudeVectorEnv(num_envs=n, parallel=parallel, **kw)
+    obs, _ = venv.reset(seed=seed)
+    np.testing.assert_array_equal(obs, obs0)
+    s = venv._s
+    for t, a in enumerate(actions):
+        obs, rew, term, trunc, _ = venv.step(a)
+        o, r, te, tr = (np.array(x) for x in zip(*ref[t]))
+        np.testing.assert_array_equal(obs, o, err_msg=f"step {t}")
+        np.testing.assert_array_equal(rew, r, err_msg=f"step {t}")
+        np.testing.assert_array_equal(term, te, err_msg=f"step {t}")
+        np.testing.assert_array_equal(trunc, tr, err_msg=f"step {t}")
+        fresh = venv._st.gains.copy()
+        run = np.flatnonzero(~np.isnan(venv._held[:, 0]))
+        s.apply_actions(venv._st, a[run].astype(np.float64), run)
+        np.testing.assert_array_equal(venv._st.gains, fresh, err_msg=f"step {t}")
+    venv.reset(seed=seed)  # gains back to their initial values: nothing held
+    assert np.isnan(venv._held).all()
+    np.testing.assert_array_equal(venv._st.gains, np.repeat(s.g0_kernel[None], n, axis=0))
+
+
 def test_vector_constant_gains_return_equals_task_cost():
     n = 3
     venv = QuadAttitudeVectorEnv(num_envs=n, task="paper-cosine", horizon=2.0)
