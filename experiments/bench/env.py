@@ -10,6 +10,13 @@ baseline interleaved):
   full episode each, constant per-env gains near Table 2); baseline: ``task.simulator.run_batch``
   of the same episodes (same gains, same gust seeds), divided by ``num_envs * steps_per_episode``.
   Target: ratio (env / kernel) <= 1.3. Both sides include their gust-table generation.
+* the same with the model options on (:data:`OPTIONS`: ``motor_tau=0.005``,
+  ``sensor_noise=0.0087``, ``gust="dryden"``, ``randomize=(0.2, 0.1)``,
+  ``torque_limit="paper"``; continuous law, gains mode; docs/model.md #7, #28, #30-32). Each
+  call starts from cold realization caches (:meth:`Simulator.forget_scenarios`, untimed), so
+  both sides generate every seed's Dryden nodes, noise table and plant row, as fresh seeds
+  of a training run would (the env's noise cache holds fewer tables than 1024 envs need; the
+  batch would otherwise reuse its last bank). Target: ratio <= 1.3. Not in ``--quick``.
 * resident memory a fresh process gains by making and resetting
   ``gym.make_vec("QuadAttitude-v0", num_envs=N)`` (N = 1024 and 16384; target: 16384 envs under
   1 GB); baseline, in the same process: the gust tables of the earlier layout (one (steps, 3, 3)
@@ -58,12 +65,23 @@ def single_env_case(steps: int = 20000, seed: int = 0) -> Case:
                 "steps/s", setup, target=SINGLE_TARGET)
 
 
-def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None = None) -> Case:
+#: The model options of the ``vector_env_options`` row (docs/model.md #7 torque limit, #28
+#: actuator lag, #30 sensor noise, #31 Dryden turbulence, #32 randomized plant), continuous law.
+OPTIONS = dict(motor_tau=0.005, sensor_noise=0.0087, gust="dryden", randomize=(0.2, 0.1),
+               torque_limit="paper")
+
+
+def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None = None,
+                    options: dict | None = None) -> Case:
+    """The ``vector_env`` row (``options`` None) or the ``vector_env_options`` row (the task's
+    overrides ``options``, e.g. :data:`OPTIONS`; every seed's realizations are generated
+    afresh on both sides of each call, as fresh seeds would be, see the module docstring)."""
+    overrides = {**(options or {}), **({} if horizon is None else {"horizon": horizon})}
+
     def setup():
         from quad_att_env.env import QuadAttitudeVectorEnv
 
-        venv = QuadAttitudeVectorEnv(num_envs=num_envs,
-                                     **({} if horizon is None else {"horizon": horizon}))
+        venv = QuadAttitudeVectorEnv(num_envs=num_envs, **overrides)
         task = venv.task
         sim = task.simulator
         rng = np.random.default_rng(seed)
@@ -74,6 +92,7 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
         steps = venv.max_episode_steps
         _, infos = venv.reset(seed=seed)
         seeds = [int(s) for s in infos["gust_seed"]]
+        fresh = sim.forget_scenarios if options else None  # untimed, before each call
 
         def episode():
             venv.reset(seed=seed)
@@ -82,12 +101,17 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
 
         def batch():
             st = sim.run_batch(gains, seeds)
-            assert st.k.max() == sim.config.n_steps or np.any(st.status == kernel.DIVERGED)
+            assert st.k.max() == sim.config.n_steps or np.any(
+                (st.status == kernel.DIVERGED) | (st.status == kernel.LOST))
         per = num_envs * steps
-        return Timed(episode, per=per), Timed(batch, per=per)
-    return Case("vector_env", f"vector env, {num_envs} envs: cost per env step vs batch kernel "
+        return Timed(episode, per=per, before=fresh), Timed(batch, per=per, before=fresh)
+    what = (f"vector env, {num_envs} envs" if not options else
+            f"vector env, {num_envs} envs, options "
+            + ", ".join(f"{k}={v!r}" for k, v in options.items()))
+    return Case("vector_env_options" if options else "vector_env",
+                f"{what}: cost per env step vs batch kernel "
                 f"(ratio = env / kernel, target <= {VECTOR_TARGET:g})", "s/env step", setup,
-                kind="cost", target=VECTOR_TARGET)
+                kind="cost", target=VECTOR_TARGET, quick=not options)
 
 
 _MEMORY_PROBE = r"""
@@ -171,6 +195,7 @@ def env_cases(*, steps: int = 20000, num_envs: int = 1024, horizon: float | None
     """Every env row (see the module docstring); ``horizon`` shortens the vector run,
     ``memory_sizes`` are the vector env sizes whose memory is probed."""
     return [single_env_case(steps), vector_env_case(num_envs, horizon=horizon),
+            vector_env_case(num_envs, horizon=horizon, options=OPTIONS),
             *memory_cases(memory_sizes, probes)]
 
 

@@ -65,14 +65,15 @@ def test_bench_rows_shape():
     from experiments.bench.env import env_rows
 
     rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2, memory_sizes=(64,))
-    assert [r["unit"] for r in rows] == ["steps/s", "s/env step", "MB"]
+    assert [r["unit"] for r in rows] == ["steps/s", "s/env step", "s/env step", "MB"]
     assert "CartPole-v1" in rows[0]["name"] and "4 envs" in rows[1]["name"]
-    mem = rows[2]
+    assert "4 envs, options" in rows[2]["name"] and "gust='dryden'" in rows[2]["name"]
+    mem = rows[3]
     assert "64 envs" in mem["name"] and mem["target"] is None
     # the earlier layout: 64 tables of 10000 x 3 x 3 float64 (44 MiB); the nodes: 64 x 2.4 kB
     assert mem["baseline"] == pytest.approx(64 * 10000 * 72 / 2**20, rel=0.1)
     assert mem["value"] < mem["baseline"] / 5
-    for r in rows[:2]:
+    for r in rows[:3]:
         assert set(r) == {"name", "value", "unit", "baseline", "ratio", "target", "ok"}
         assert r["ok"] == (r["ratio"] >= r["target"] if r["unit"] == "steps/s"
                            else r["ratio"] <= r["target"])
