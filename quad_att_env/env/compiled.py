@@ -230,6 +230,32 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
 
 
 @njit(cache=CACHE, nogil=True)
+def step_outputs(out, k, dt, status, steps, max_steps, resetting):
+    """The vector env's per-step arrays in one pass, each new: (rewards, terminated,
+    truncated, t, itse, me, cost) of every env from ``out`` (layout ``O_*``), the kernel's
+    step index and status, the env steps taken and the autoreset mask ``resetting`` (those
+    envs: reward 0, neither flag). terminated: DIVERGED or LOST; truncated: else DONE (the
+    horizon) or ``max_steps`` env steps; t = k dt, as numpy computes it."""
+    n = out.shape[0]
+    rewards, t, cost = np.empty(n), np.empty(n), np.empty(n)
+    term, trunc = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    itse, me = np.empty((n, 3)), np.empty((n, 3))
+    for b in range(n):
+        run = not resetting[b]
+        st = status[b]
+        te = run and (st == kernel.DIVERGED or st == kernel.LOST)
+        term[b] = te
+        trunc[b] = run and not te and (st == kernel.DONE or steps[b] >= max_steps)
+        rewards[b] = out[b, O_REWARD] if run else 0.0
+        t[b] = k[b] * dt
+        for c in range(3):
+            itse[b, c] = out[b, O_ITSE + c]
+            me[b, c] = out[b, O_ME + c]
+        cost[b] = out[b, O_COST]
+    return rewards, term, trunc, t, itse, me, cost
+
+
+@njit(cache=CACHE, nogil=True)
 def step_single(a, rows, torque_mode, amap, arrays, nsteps, r0, lohi, par, obs, out):
     """One env step of row 0 of the batch ``arrays`` (a ``kernel.Batch`` as a plain tuple) in
     one call: actions, the task's kernel, observation.

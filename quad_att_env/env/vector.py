@@ -12,8 +12,8 @@ from .. import kernel, metrics
 from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
-from .compiled import check_actions, observe, write_actions, write_gains_held
-from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, SEED_HIGH
+from .compiled import check_actions, observe, step_outputs, write_actions, write_gains_held
+from .layout import NOUT, SEED_HIGH
 from .setup import EnvSetup
 
 
@@ -138,16 +138,14 @@ class QuadAttitudeVectorEnv(VectorEnv):
         run = ~resetting
         any_reset = bool(resetting.any())
         self._advance(a, run if any_reset else None)
-        status = st.status
-        terminated = run & ((status == kernel.DIVERGED) | (status == kernel.LOST))
-        truncated = run & ~terminated & ((status == kernel.DONE) |
-                                         (self._steps >= self.max_episode_steps))
-        ended = terminated | truncated
         if any_reset:  # envs that ended at the previous step start their next episode now
             self._reset_rows(np.flatnonzero(resetting), [None] * n)
-        rewards = self._out[:, O_REWARD].copy()
-        rewards[resetting] = 0.0
-        infos = self._step_infos(resetting)
+        # the flags of the envs that ran (the reset ones have neither), their rewards, infos
+        rewards, terminated, truncated, t, itse, me, cost = step_outputs(
+            self._out, st.k, self._s.task.config.dt, st.status, self._steps,
+            self.max_episode_steps, resetting)
+        ended = terminated | truncated
+        infos = self._step_infos(resetting, t, itse, me, cost)
         if ended.any():  # rows that ended now were not reset above: their accumulators stand
             final = self._final_infos(ended, run)
             if self._same_step:
@@ -208,14 +206,11 @@ class QuadAttitudeVectorEnv(VectorEnv):
         sim.run(st, s.hold, s.icfg, self.parallel, write, look)
         self._steps += 1
 
-    def _step_infos(self, resetting: np.ndarray) -> dict[str, Any]:
-        n, st = self.num_envs, self._st
-        every = np.ones(n, dtype=bool)
+    def _step_infos(self, resetting: np.ndarray, t, itse, me, cost) -> dict[str, Any]:
+        every = np.ones(self.num_envs, dtype=bool)
         infos: dict[str, Any] = {
-            "t": st.k * self._s.task.config.dt, "_t": every,
-            "itse": self._out[:, O_ITSE:O_ITSE + 3].copy(), "_itse": every.copy(),
-            "me": self._out[:, O_ME:O_ME + 3].copy(), "_me": every.copy(),
-            "cost": self._out[:, O_COST].copy(), "_cost": every.copy()}
+            "t": t, "_t": every, "itse": itse, "_itse": every.copy(), "me": me,
+            "_me": every.copy(), "cost": cost, "_cost": every.copy()}
         if resetting.any():
             infos["gust_seed"] = np.where(resetting, self._gust_seeds, 0)
             infos["_gust_seed"] = resetting.copy()
