@@ -810,27 +810,72 @@ def _xi(c, i):
 @njit(inline="always", **_JIT)
 def _lane_load(bt, rows, nl, W, GI):
     """Episodes ``rows[:nl]`` into lanes 0 .. nl - 1 (gust rows into GI); the delay's queue
-    only with it on, a randomized plant's rows only with it on."""
+    only with it on, a randomized plant's rows only with it on. Row by row of W (each of its
+    rows filled across the lanes at once: W's rows this touches exceed L1 when filled lane by
+    lane), the gain tuples lane by lane."""
     delay, rand = bt.icfg[I_DELAY], bt.icfg[I_RAND] == 1
     for ln in range(nl):
         b = rows[ln]
         G = _gains(bt.gains[b], bt.cfg[C_GAMMA])
         GI[ln] = bt.gidx[b]
         for c in range(3):
-            for i in range(NXC):
-                W[_row(c, L_X + i) + ln] = bt.x[b, _xi(c, i)]
-            for j in range(NA):
-                W[_row(c, L_ACC + j) + ln] = bt.acc[b, NA * c + j]
-            W[_row(c, L_UPREV) + ln] = bt.acc[b, A_UPREV + c]
-            W[_row(c, L_UH) + ln] = bt.uh[b, c]
             for j in range(NG):
                 W[_row(c, L_G + j) + ln] = G[NG * c + j]
-            for j in range(delay):
-                W[_row(c, L_Q + j) + ln] = bt.x[b, X_Q + 3 * j + c]
-            if rand:
-                W[_row(c, L_PI) + ln] = bt.plant[GI[ln], PL_I + c]
-                W[_row(c, L_PIV) + ln] = bt.plant[GI[ln], PL_INV_I + c]
-                W[_row(c, L_KG) + ln] = bt.plant[GI[ln], PL_KG + c]
+    for c in range(3):
+        _lane_rows_load(bt, rows, nl, W, c, delay)
+        if rand:
+            pi, piv, kg = _row(c, L_PI), _row(c, L_PIV), _row(c, L_KG)
+            for ln in range(nl):
+                W[pi + ln] = bt.plant[GI[ln], PL_I + c]
+                W[piv + ln] = bt.plant[GI[ln], PL_INV_I + c]
+                W[kg + ln] = bt.plant[GI[ln], PL_KG + c]
+
+
+@njit(inline="always", **_JIT)
+def _lane_rows_load(bt, rows, nl, W, c, delay):
+    """Channel c's state, accumulators, u_prev, held torque and the delay's d queue slots of
+    episodes ``rows[:nl]`` into their lanes' rows of W (:func:`_lane_load`)."""
+    x, acc, uh = bt.x, bt.acc, bt.uh
+    for i in range(NXC):
+        o, xi = _row(c, L_X + i), _xi(c, i)
+        for ln in range(nl):
+            W[o + ln] = x[rows[ln], xi]
+    for j in range(NA):
+        o = _row(c, L_ACC + j)
+        for ln in range(nl):
+            W[o + ln] = acc[rows[ln], NA * c + j]
+    up, u = _row(c, L_UPREV), _row(c, L_UH)
+    for ln in range(nl):
+        W[up + ln] = acc[rows[ln], A_UPREV + c]
+        W[u + ln] = uh[rows[ln], c]
+    for j in range(delay):
+        o = _row(c, L_Q + j)
+        for ln in range(nl):
+            W[o + ln] = x[rows[ln], X_Q + 3 * j + c]
+
+
+@njit(inline="always", **_JIT)
+def _lane_store_all(bt, W, rows, nl):
+    """Lanes 0 .. nl - 1 back into episodes ``rows[:nl]`` (:func:`_lane_store` of each), row
+    by row of W as :func:`_lane_load` fills them."""
+    x, acc, uh, delay = bt.x, bt.acc, bt.uh, bt.icfg[I_DELAY]
+    for c in range(3):
+        for i in range(NXC):
+            o, xi = _row(c, L_X + i), _xi(c, i)
+            for ln in range(nl):
+                x[rows[ln], xi] = W[o + ln]
+        for j in range(NA):
+            o = _row(c, L_ACC + j)
+            for ln in range(nl):
+                acc[rows[ln], NA * c + j] = W[o + ln]
+        up, u = _row(c, L_UPREV), _row(c, L_UH)
+        for ln in range(nl):
+            acc[rows[ln], A_UPREV + c] = W[up + ln]
+            uh[rows[ln], c] = W[u + ln]
+        for j in range(delay):
+            o = _row(c, L_Q + j)
+            for ln in range(nl):
+                x[rows[ln], X_Q + 3 * j + c] = W[o + ln]
 
 
 @njit(inline="always", **_JIT)
@@ -1270,8 +1315,8 @@ def _advance_lanes(bt, nsteps, rows, nl, W, GI, S):
         if _lane_status(W, S, nl, bt.ref, kk - 1, bt.cfg) > 0:
             nl = _lane_retire(bt, W, GI, S, rows, nl, kk)
             npad = _lane_pad(W, GI, nl)
+    _lane_store_all(bt, W, rows, nl)
     for ln in range(nl):
-        _lane_store(bt, W, ln, rows[ln])
         bt.k[rows[ln]] = kk
     return nl
 
@@ -1305,8 +1350,10 @@ def advance_range(arrays, nsteps, b0, b1, rec):
     Consecutive RUNNING episodes at the same step go in groups of LANES_MIN .. LANES lanes
     (:func:`_advance_lanes`); fewer, and whatever a group hands back (its last LANES_MIN - 1
     lanes, and every finished run's final grid point t_N), go one at a time through
-    :func:`_advance_one`. The results do not depend on the grouping. ``rec``: a (N + 1, NREC)
-    buffer to record episode b0's trace into (b1 = b0 + 1), or (0, NREC) for none.
+    :func:`_advance_one` (a lane handed back at the target step before t_N has nothing left:
+    no call, which the env's short advances of many lanes would pay per lane). The results
+    do not depend on the grouping. ``rec``: a (N + 1, NREC) buffer to record episode b0's
+    trace into (b1 = b0 + 1), or (0, NREC) for none.
     """
     bt = Batch(*arrays)
     status, k, icfg = bt.status, bt.k, bt.icfg
@@ -1326,7 +1373,9 @@ def advance_range(arrays, nsteps, b0, b1, rec):
         if nl >= LANES_MIN:
             nl = _advance_lanes(bt, target - k[b], rows, nl, W, GI, S)
         for ln in range(nl):  # to the target step, and the final grid point if it is t_N
-            _advance_one(bt, rows[ln], target - k[rows[ln]], rec, recording, work)
+            r = rows[ln]
+            if k[r] < target or k[r] == icfg[I_N]:  # else nothing left to do (a lane at it)
+                _advance_one(bt, r, target - k[r], rec, recording, work)
         b = e
 
 
@@ -1359,7 +1408,8 @@ def _pool(nworkers: int) -> ThreadPoolExecutor:
     return pool
 
 
-def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
+def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int, before=None,
+            after=None) -> None:
     """Advance the episodes of the batch ``bt`` by nsteps steps each, in ``nchunks`` chunks
     over ``nthreads`` threads.
 
@@ -1367,7 +1417,10 @@ def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
     ``nthreads - 1`` pool threads take the chunks one at a time from a shared counter, so a
     thread whose core is busy with another process takes fewer of them; results never depend
     on the schedule. (Python threads rather than ``numba.prange``: a parallel numba entry
-    point would compile the whole kernel once more.)
+    point would compile the whole kernel once more.) ``before`` / ``after``: None, or called
+    as ``f(b0, b1)`` on the chunk's thread just before / after its episodes b0 .. b1 - 1
+    advance (the vector env writes its actions and observes there, in parallel too); they
+    must touch those episodes' rows only.
     """
     arrays = tuple(bt)
     nb = bt.x.shape[0]
@@ -1376,7 +1429,12 @@ def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
 
     def work():
         for ch in chunks:
-            advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], _NO_REC)
+            b0, b1 = cuts[ch], cuts[ch + 1]
+            if before is not None:
+                before(b0, b1)
+            advance_range(arrays, nsteps, b0, b1, _NO_REC)
+            if after is not None:
+                after(b0, b1)
 
     helpers = min(nthreads, nchunks) - 1
     futures = [_pool(helpers).submit(work) for _ in range(helpers)] if helpers > 0 else []
@@ -1385,9 +1443,14 @@ def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
         f.result()
 
 
-def advance_serial(bt: Batch, nsteps: int) -> None:
-    """Same as :func:`advance` on the calling thread."""
-    advance_range(tuple(bt), nsteps, 0, bt.x.shape[0], _NO_REC)
+def advance_serial(bt: Batch, nsteps: int, before=None, after=None) -> None:
+    """Same as :func:`advance` on the calling thread (one chunk: all episodes)."""
+    nb = bt.x.shape[0]
+    if before is not None:
+        before(0, nb)
+    advance_range(tuple(bt), nsteps, 0, nb, _NO_REC)
+    if after is not None:
+        after(0, nb)
 
 
 def advance_sequential(bt: Batch, nsteps: int) -> None:

@@ -46,6 +46,26 @@ from .layout import (
 STEP_RUNNING, STEP_HORIZON, STEP_DIVERGED, STEP_NOT_RUNNING = -1, -2, -3, -4
 
 
+@njit(inline="always", cache=CACHE, nogil=True)
+def _check_actions(a):
+    """-1, or the flat index of the first value of the actions (B', d) outside [-1, 1] (NaN
+    and inf included)."""
+    nb, d = a.shape
+    for i in range(nb):
+        for j in range(d):
+            v = a[i, j]
+            if not (v >= -1.0 and v <= 1.0):
+                return i * d + j
+    return -1
+
+
+@njit(cache=CACHE, nogil=True)
+def check_actions(a):
+    """:func:`_check_actions` (the check :func:`write_actions` makes first), on its own: the
+    vector env checks all actions before its threads write theirs."""
+    return _check_actions(a)
+
+
 @njit(cache=CACHE, nogil=True)
 def write_actions(a, rows, torque_mode, amap, gains, uh):
     """Check actions (B', d) against [-1, 1] and write them into the kernel state of ``rows``.
@@ -55,12 +75,10 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
     or residual_scale x the limit). Returns -1, or the flat index of the first value outside
     [-1, 1] (NaN and inf included), in which case nothing is written.
     """
+    bad = _check_actions(a)
+    if bad >= 0:
+        return bad
     nb, d = a.shape
-    for i in range(nb):
-        for j in range(d):
-            v = a[i, j]
-            if not (v >= -1.0 and v <= 1.0):
-                return i * d + j
     pc = d // 3
     for i in range(nb):
         b = rows[i]
@@ -69,10 +87,36 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
                 uh[b, c] = a[i, c] * amap[AM_TORQUE, c]
         else:
             for j in range(d):
-                gains[b, j // pc, j % pc] = unit_to_value(
-                    (a[i, j] + 1.0) / 2.0, amap[AM_LOWER, j], amap[AM_UPPER, j],
-                    amap[AM_LOG, j] > 0.0)
+                gains[b, j // pc, j % pc] = _gain_of(a[i, j], amap, j)
     return -1
+
+
+@njit(inline="always", cache=CACHE, nogil=True)
+def _gain_of(v, amap, j):
+    """Gain j of an action value v in [-1, 1]: ``unit_to_value((v + 1) / 2, ...)``."""
+    return unit_to_value((v + 1.0) / 2.0, amap[AM_LOWER, j], amap[AM_UPPER, j],
+                         amap[AM_LOG, j] > 0.0)
+
+
+@njit(cache=CACHE, nogil=True)
+def write_gains_held(a, rows, amap, gains, held):
+    """Gains mode's :func:`write_actions` of actions (B', d) already checked, into ``rows``,
+    mapping only the values that differ from ``held`` (N, d): the action value each env's gain
+    was last written from (NaN: none, e.g. after a reset), updated here.
+
+    An equal value maps to the same gain to the last bit (-0.0 and 0.0 too: (v + 1) / 2 is 0.5
+    for both), so the gains stand as :func:`write_actions` would write them; a gain the agent
+    holds costs no map (a power per value on a log axis, the cost that matters here).
+    """
+    nb, d = a.shape
+    pc = d // 3
+    for i in range(nb):
+        b = rows[i]
+        for j in range(d):
+            v = a[i, j]
+            if v != held[b, j]:
+                gains[b, j // pc, j % pc] = _gain_of(v, amap, j)
+                held[b, j] = v
 
 
 @njit(inline="always", cache=CACHE, nogil=True)
@@ -188,6 +232,32 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
         out[b, O_COST] = cnow
     if bt.icfg[kernel.I_MODE] == kernel.MODE_RESIDUAL:
         observe_base_torque(bt, rows, r0, lohi, obs)
+
+
+@njit(cache=CACHE, nogil=True)
+def step_outputs(out, k, dt, status, steps, max_steps, resetting):
+    """The vector env's per-step arrays in one pass, each new: (rewards, terminated,
+    truncated, t, itse, me, cost) of every env from ``out`` (layout ``O_*``), the kernel's
+    step index and status, the env steps taken and the autoreset mask ``resetting`` (those
+    envs: reward 0, neither flag). terminated: DIVERGED or LOST; truncated: else DONE (the
+    horizon) or ``max_steps`` env steps; t = k dt, as numpy computes it."""
+    n = out.shape[0]
+    rewards, t, cost = np.empty(n), np.empty(n), np.empty(n)
+    term, trunc = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    itse, me = np.empty((n, 3)), np.empty((n, 3))
+    for b in range(n):
+        run = not resetting[b]
+        st = status[b]
+        te = run and (st == kernel.DIVERGED or st == kernel.LOST)
+        term[b] = te
+        trunc[b] = run and not te and (st == kernel.DONE or steps[b] >= max_steps)
+        rewards[b] = out[b, O_REWARD] if run else 0.0
+        t[b] = k[b] * dt
+        for c in range(3):
+            itse[b, c] = out[b, O_ITSE + c]
+            me[b, c] = out[b, O_ME + c]
+        cost[b] = out[b, O_COST]
+    return rewards, term, trunc, t, itse, me, cost
 
 
 @njit(cache=CACHE, nogil=True)

@@ -12,8 +12,8 @@ from .. import kernel, metrics
 from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
-from .compiled import observe
-from .layout import NOUT, O_COST, O_ITSE, O_ME, O_REWARD, SEED_HIGH
+from .compiled import check_actions, observe, step_outputs, write_actions, write_gains_held
+from .layout import NOUT, SEED_HIGH
 from .setup import EnvSetup
 
 
@@ -49,6 +49,12 @@ class QuadAttitudeVectorEnv(VectorEnv):
     envs, or beside a policy network in the same process on shared cores: the kernel's pool
     threads and torch's then compete for the same cores; ``quadatt bench --only rl`` measures
     both), True always over the threads. Results never depend on it.
+
+    Cost (``quadatt bench --only env``, rows ``vector_env`` and ``vector_env_options``: per env
+    step against the batch kernel's): a step checks the actions at once, then each chunk of
+    envs the kernel advances writes its actions and is observed on the chunk's own thread; in
+    gains mode only the action values that changed since an env's gains were written are
+    mapped (a held gain costs no power).
 
     Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
     2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.
@@ -92,6 +98,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._gust_seeds = np.zeros(n, dtype=np.int64)
+        # gains mode: the action value each env's gain was last written from (NaN: none)
+        self._held = np.full((n, s.adim), np.nan)
         self._rngs: list[np.random.Generator] | None = None
         self._all = np.arange(n, dtype=np.int64)
         self._sim = s.sim
@@ -136,16 +144,14 @@ class QuadAttitudeVectorEnv(VectorEnv):
         run = ~resetting
         any_reset = bool(resetting.any())
         self._advance(a, run if any_reset else None)
-        status = st.status
-        terminated = run & ((status == kernel.DIVERGED) | (status == kernel.LOST))
-        truncated = run & ~terminated & ((status == kernel.DONE) |
-                                         (self._steps >= self.max_episode_steps))
-        ended = terminated | truncated
         if any_reset:  # envs that ended at the previous step start their next episode now
             self._reset_rows(np.flatnonzero(resetting), [None] * n)
-        rewards = self._out[:, O_REWARD].copy()
-        rewards[resetting] = 0.0
-        infos = self._step_infos(resetting)
+        # the flags of the envs that ran (the reset ones have neither), their rewards, infos
+        rewards, terminated, truncated, t, itse, me, cost = step_outputs(
+            self._out, st.k, self._s.task.config.dt, st.status, self._steps,
+            self.max_episode_steps, resetting)
+        ended = terminated | truncated
+        infos = self._step_infos(resetting, t, itse, me, cost)
         if ended.any():  # rows that ended now were not reset above: their accumulators stand
             final = self._final_infos(ended, run)
             if self._same_step:
@@ -168,25 +174,49 @@ class QuadAttitudeVectorEnv(VectorEnv):
     def _advance(self, a: np.ndarray, run: np.ndarray | None) -> None:
         """Apply the actions of the envs that run (all when ``run`` is None), step the kernel
         once for all of them and observe them."""
+        if run is None:
+            self._advance_all(a)
+            return
         s, st = self._s, self._st
-        rows = self._all if run is None else np.flatnonzero(run)
+        rows = np.flatnonzero(run)
         if rows.size:
-            s.apply_actions(st, a if run is None else a[rows], rows)
-            if run is not None:  # ended envs must not move (they are reset after this)
-                st.status[~run] = kernel.DONE
+            s.apply_actions(st, a[rows], rows)
+            self._held[rows] = np.nan  # written without write_gains_held: forget them
+            st.status[~run] = kernel.DONE  # ended envs must not move (they are reset after this)
             self._sim.run(st, s.hold, s.icfg, self.parallel)
             observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0,
                     s.lohi, s.par, self._obs, self._out)
         self._steps[rows] += 1
 
-    def _step_infos(self, resetting: np.ndarray) -> dict[str, Any]:
-        n, st = self.num_envs, self._st
-        every = np.ones(n, dtype=bool)
+    def _advance_all(self, a: np.ndarray) -> None:
+        """:meth:`_advance` of every env: the actions checked at once, then each chunk of envs
+        the kernel advances writes its actions and is observed on the chunk's own thread
+        (:func:`kernel.advance`'s ``before`` / ``after``), so that these share the threads the
+        kernel runs on and cost no extra pass over the envs."""
+        s, st, sim, rows = self._s, self._st, self._sim, self._all
+        bad = check_actions(a)
+        if bad >= 0:
+            s.raise_bad_action(a, rows, bad)
+        arrays = tuple(st.batch(sim.ref, sim.cfg, s.icfg))
+        obs, out, held = self._obs, self._out, self._held
+
+        def write(b0, b1):
+            if s.torque_mode:
+                write_actions(a[b0:b1], rows[b0:b1], True, s.amap, st.gains, st.uh)
+            else:
+                write_gains_held(a[b0:b1], rows[b0:b1], s.amap, st.gains, held)
+
+        def look(b0, b1):
+            observe(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out)
+
+        sim.run(st, s.hold, s.icfg, self.parallel, write, look)
+        self._steps += 1
+
+    def _step_infos(self, resetting: np.ndarray, t, itse, me, cost) -> dict[str, Any]:
+        every = np.ones(self.num_envs, dtype=bool)
         infos: dict[str, Any] = {
-            "t": st.k * self._s.task.config.dt, "_t": every,
-            "itse": self._out[:, O_ITSE:O_ITSE + 3].copy(), "_itse": every.copy(),
-            "me": self._out[:, O_ME:O_ME + 3].copy(), "_me": every.copy(),
-            "cost": self._out[:, O_COST].copy(), "_cost": every.copy()}
+            "t": t, "_t": every, "itse": itse, "_itse": every.copy(), "me": me,
+            "_me": every.copy(), "cost": cost, "_cost": every.copy()}
         if resetting.any():
             infos["gust_seed"] = np.where(resetting, self._gust_seeds, 0)
             infos["_gust_seed"] = resetting.copy()
@@ -265,6 +295,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         st.k[rows] = 0
         st.status[rows] = kernel.RUNNING
         st.gains[rows] = s.g0_kernel
+        self._held[rows] = np.nan
         self._out[rows] = 0.0
         self._steps[rows] = 0
         observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0, s.lohi,
