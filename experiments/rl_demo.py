@@ -173,41 +173,49 @@ def summary(name: str, res, base=None) -> dict:
 
 
 # --- training -----------------------------------------------------------------------------------
-def base_cost_curves(seeds, max_steps: int, **env_kwargs) -> np.ndarray:
+def base_cost_curves(seeds, max_steps: int, base_action=None, **env_kwargs) -> np.ndarray:
     """(len(seeds), max_steps + 1): the base controller's running cost (``info["cost"]``, the
     failure price included at a loss) after each env step on each gust seed, held after the
-    episode ends: the residual env with a zero action, the same kernel as the policy's."""
+    episode ends: the env with the constant ``base_action`` (default: a zero action, the
+    residual env's base law; ``action_mode`` from ``env_kwargs``, default ``"residual"``),
+    the same kernel as the policy's."""
     from quad_att_env.env import QuadAttitudeVectorEnv
 
     n = len(seeds)
-    venv = QuadAttitudeVectorEnv(n, action_mode="residual", max_episode_steps=max_steps,
-                                 parallel=False, **env_kwargs)
+    kw = {"action_mode": "residual", **env_kwargs}
+    venv = QuadAttitudeVectorEnv(n, max_episode_steps=max_steps, parallel=False, **kw)
     venv.reset(seed=0, options={"gust_seed": [int(s) for s in seeds]})
     curves = np.zeros((n, max_steps + 1))
     done = np.zeros(n, dtype=bool)
-    zero = np.zeros((n, 3), dtype=np.float32)
+    shape = (n,) + venv.single_action_space.shape
+    a = (np.zeros(shape, dtype=np.float32) if base_action is None
+         else np.broadcast_to(np.asarray(base_action, dtype=np.float32), shape))
     for k in range(max_steps):
-        _, _, term, trunc, info = venv.step(zero)
+        _, _, term, trunc, info = venv.step(a)
         curves[:, k + 1] = np.where(done, curves[:, k], info["cost"])
         done |= term | trunc
     return curves
 
 
-def base_advantage(venv, **env_kwargs):
-    """``venv`` (a :class:`QuadAttitudeSB3VecEnv` in residual mode) with rewards relative to
-    the base controller on the same gust: step reward + the base's cost increment at that step,
+def base_advantage(venv, base_action=None, **env_kwargs):
+    """``venv`` (a :class:`QuadAttitudeSB3VecEnv`) with rewards relative to the base
+    controller on the same gust (the env with the constant ``base_action``, default a zero
+    residual: :func:`base_cost_curves`): step reward + the base's cost increment at that step,
     and, when the episode terminates early (lost), + the base's cost still to come until the
-    truncation point; so an episode returns ``base cost - policy cost`` (0 for a zero action).
-    The base's rewards do not depend on the policy, so the optimal policy is unchanged; they
-    remove most of the gust's variance from the returns (common random numbers)."""
+    truncation point; so an episode returns ``base cost - policy cost`` (0 for the base
+    action). The base's rewards do not depend on the policy, so the optimal policy is
+    unchanged; they remove most of the gust's variance from the returns (common random
+    numbers)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    def curves(seeds, n_max):
+        return base_cost_curves(seeds, n_max, base_action, **env_kwargs)
 
     class BaseAdvantage(VecEnvWrapper):
         def reset(self):
             obs = self.venv.reset()
             self.n_max = self.venv.vector_env.max_episode_steps
-            self.curves = base_cost_curves([d["gust_seed"] for d in self.venv.reset_infos],
-                                           self.n_max, **env_kwargs)
+            self.curves = curves([d["gust_seed"] for d in self.venv.reset_infos], self.n_max)
             self.k = np.zeros(self.num_envs, dtype=np.int64)
             return obs
 
@@ -220,9 +228,8 @@ def base_advantage(venv, **env_kwargs):
             self.k = k
             if done.any():
                 rows = np.flatnonzero(done)
-                self.curves[rows] = base_cost_curves(
-                    [self.venv.reset_infos[r]["gust_seed"] for r in rows], self.n_max,
-                    **env_kwargs)
+                self.curves[rows] = curves([self.venv.reset_infos[r]["gust_seed"]
+                                            for r in rows], self.n_max)
                 self.k[rows] = 0
             return obs, shaped.astype(np.float32), done, infos
 
