@@ -5,13 +5,14 @@
 
 The policy is PPO (stable-baselines3) through the native vector env
 (:class:`quad_att_env.env.sb3.QuadAttitudeSB3VecEnv`) in ``action_mode="gains"``: every env
-step (``CONTROL_PERIOD``) it sets the 12 gains the NFTSMC-LESO law runs with over the next
-period, as a correction around the task's tuned set, a = clip(a_tuned + scale pi(obs), -1, 1)
-in the env's symmetric gain coordinates, so a zero output is the tuned set itself and scores
-exactly ``task.evaluate`` of it (docs/env.md's identity). It sees what the env observes
-(measured error, the LESO's rate and disturbance estimates, the reference, the time), never
-the episode's gust or plant: a causal controller, against the headroom table's non-causal
-oracle (``quadatt headroom``).
+step (``Config.control_period``, 50 ms) it corrects the gains the NFTSMC-LESO law runs with
+over the next period, around the task's tuned set: a = clip(a_tuned + scale pi(obs), -1, 1)
+in the env's symmetric gain coordinates, on the gains of ``Config.channels`` (roll and
+pitch; the others stay the tuned set's), for t < ``Config.gate_s`` (2 s). A zero output is
+the tuned set itself and scores exactly ``task.evaluate`` of it (docs/env.md's identity).
+It sees what the env observes (measured error, the LESO's rate and disturbance estimates,
+the reference, the time), never the episode's gust or plant: a causal controller, against
+the headroom table's non-causal oracle (``quadatt headroom``).
 
 Training rewards are relative to the tuned set on the same episode
 (:func:`experiments.rl_demo.base_advantage`). Every controller is scored by
