@@ -45,7 +45,9 @@ time of the training on the 2 shared cores, other work running beside it):
   in scoring, gamma 0.995, lambda 0.98, n_steps 200, batch 3200, 1M: all 12 gains +1.29 %,
   14/20, p = 0.058 (262 s); roll and pitch only +3.09 %, 18/20, p = 0.00021 (770 s): the
   yaw-heavy seeds no longer lost (2014: +14.9 %). Every 20 ms with full episodes (500 steps,
-  2M) was stopped unfinished.
+  gamma 0.998, batch 4000), roll and pitch only: 2M stopped unfinished; 1M +1.55 %, 13/20,
+  p = 0.076 (79 s alone on the cores), scored on the held-out seeds in the same run but not
+  adopted (the rule: a larger validation improvement than the reported one's, at p < 0.01).
 
 The reported configuration is the last (the defaults of :class:`Config`); its step count, 1M
 or 2M, is the one with the larger median improvement on the validation seeds, both scored
