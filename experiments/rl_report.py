@@ -48,10 +48,14 @@ time of the training on the 2 shared cores, other work running beside it):
   gamma 0.998, batch 4000), roll and pitch only: 2M stopped unfinished; 1M +1.55 %, 13/20,
   p = 0.076 (79 s alone on the cores), scored on the held-out seeds in the same run but not
   adopted (the rule: a larger validation improvement than the reported one's, at p < 0.01).
+* the last configuration with scale 0.5: +3.59 %, 15/20, p = 0.0032; with log_std -1.5:
+  +3.25 %, 15/20, p = 0.0073 (668 s each, the two side by side). Both pass the rule; scale
+  0.5, the larger improvement, is the reported run.
 
-The reported configuration is the last (the defaults of :class:`Config`); its step count, 1M
-or 2M, is the one with the larger median improvement on the validation seeds, both scored
-there by the run that scored them on the held-out seeds.
+The reported configuration is the defaults of :class:`Config` (whole episodes every 50 ms,
+roll and pitch, scale 0.5, 1M steps): 1M was kept over 2M (scale 0.25: 3.09 % against
+2.62 % on validation), and each later variant was run on both seed sets at once and adopted
+only by the rule above, on its validation score.
 """
 from __future__ import annotations
 
@@ -77,7 +81,7 @@ class Config:
 
     steps: int = 1_000_000
     n_envs: int = 64
-    scale: float = 0.25        # the correction's range in symmetric gain coordinates
+    scale: float = 0.5         # the correction's range in symmetric gain coordinates
     reward_scale: float = 1000.0
     train_steps_per_episode: int | None = None  # truncated training episodes (None: full)
     gate_s: float | None = 2.0  # the policy acts for t < gate_s only (the tuned set after)
