@@ -71,6 +71,11 @@ TASKS = (
 )
 
 
+def spec_of(name: str) -> HeadroomTask:
+    """The task of :data:`TASKS` named ``name``."""
+    return {t.name: t for t in TASKS}[name]
+
+
 def task_of(spec: HeadroomTask, seeds):
     import quad_att_env
 
@@ -108,9 +113,8 @@ def episode_costs(task, U: np.ndarray, seeds) -> tuple[np.ndarray, np.ndarray]:
 
     gains = task.simulator.layout.validate(task.space.from_unit(U))
     st = task.simulator.run_batch(gains, [int(s) for s in seeds])
-    cost = task.simulator.cost(st.acc, st.status, task.weights)
     lost = np.isin(st.status, (kernel.LOST, kernel.DIVERGED))
-    return np.asarray(cost, dtype=float), lost
+    return task.costs(st.acc, st.status, 1), lost  # each a bank of one seed
 
 
 def oracle(spec: HeadroomTask, tuned_unit, seeds=HELD_OUT, budget: int = ORACLE_BUDGET,

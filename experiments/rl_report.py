@@ -109,9 +109,9 @@ def env_kwargs(task_name: str = TASK_NAME, period: float = CONTROL_PERIOD) -> di
     """The env arguments of ``task_name`` (a task of the headroom table) in gains mode: the
     schedule's ``period`` over the continuous law, or a sampled task's own period (its law's
     sampling period: changing it would change the task)."""
-    from .headroom import TASKS, task_of
+    from .headroom import spec_of, task_of
 
-    spec = {t.name: t for t in TASKS}[task_name]
+    spec = spec_of(task_name)
     sampled = task_of(spec, (0,)).config.control != "continuous"
     return dict(task=spec.base, action_mode="gains",
                 control_period=None if sampled else period, **spec.overrides)
@@ -121,9 +121,9 @@ def tuned_action(task_name: str = TASK_NAME) -> np.ndarray:
     """The task's tuned set (``quad_att_env.tuned.TASK_TUNED``) as the env's float32 action."""
     from quad_att_env import tuned
 
-    from .headroom import TASKS, task_of
+    from .headroom import spec_of, task_of
 
-    task = task_of({t.name: t for t in TASKS}[task_name], (0,))
+    task = task_of(spec_of(task_name), (0,))
     return task.space.to_symmetric(tuned.task_tuned_gains(task_name)).astype(np.float32)
 
 

@@ -45,6 +45,14 @@ def single_envs_like_vector(n, seed, actions, **kw):
     return np.array(obs), out
 
 
+def assert_step_is(ref_t, t, obs, rew, term, trunc):
+    """The vector env's step t equals the single envs' ``ref_t`` (obs, reward, flags), bit
+    for bit."""
+    for got, want in zip((obs, rew, term, trunc), (np.array(x) for x in zip(*ref_t)),
+                         strict=True):
+        np.testing.assert_array_equal(got, want, err_msg=f"step {t}")
+
+
 @pytest.mark.parametrize("extra", [{}, dict(sensor_noise=1e-4, gust="sine"), dict(gust="dryden"),
                                    dict(randomize=(0.1, 0.05), gust="sine")],
                          ids=["nominal", "noise-unseeded-gust", "dryden",
@@ -71,11 +79,7 @@ def test_vector_equals_single_envs_across_autoreset(mode, extra):
     n_term = n_trunc = 0
     for t, a in enumerate(actions):
         obs, rew, term, trunc, infos = venv.step(a)
-        o, r, te, tr = (np.array(x) for x in zip(*ref[t]))
-        np.testing.assert_array_equal(obs, o, err_msg=f"step {t}")
-        np.testing.assert_array_equal(rew, r, err_msg=f"step {t}")
-        np.testing.assert_array_equal(term, te, err_msg=f"step {t}")
-        np.testing.assert_array_equal(trunc, tr, err_msg=f"step {t}")
+        assert_step_is(ref[t], t, obs, rew, term, trunc)
         n_term += term.sum()
         n_trunc += trunc.sum()
     assert n_trunc >= 2 * (n - 1)
@@ -103,11 +107,7 @@ def test_held_gains_are_the_gains_of_the_held_actions(parallel):
     s = venv._s
     for t, a in enumerate(actions):
         obs, rew, term, trunc, _ = venv.step(a)
-        o, r, te, tr = (np.array(x) for x in zip(*ref[t]))
-        np.testing.assert_array_equal(obs, o, err_msg=f"step {t}")
-        np.testing.assert_array_equal(rew, r, err_msg=f"step {t}")
-        np.testing.assert_array_equal(term, te, err_msg=f"step {t}")
-        np.testing.assert_array_equal(trunc, tr, err_msg=f"step {t}")
+        assert_step_is(ref[t], t, obs, rew, term, trunc)
         fresh = venv._st.gains.copy()
         run = np.flatnonzero(~np.isnan(venv._held[:, 0]))
         s.apply_actions(venv._st, a[run].astype(np.float64), run)
