@@ -190,7 +190,9 @@ def format_readme(out: dict, command: str) -> str:
              f"{out['tune_budget']} evaluations on gust seeds 0..15; the oracle: CMA-ES on "
              f"each held-out seed alone, {out['restarts']} x {out['oracle_budget']} "
              "evaluations (the first run started at the tuned set). Cost: ITSE summed over "
-             "the three channels, bounded failure rule.", "",
+             "the three channels, bounded failure rule. The causal references (what a "
+             "controller that sees only the env's observations takes of the oracle's gain) "
+             "are `python -m experiments.rl_report --task TASK`'s, in docs/rl-report/.", "",
              "| task | tuned set, median cost | oracle, median cost | oracle's gain per seed, "
              "median [min, max] | lost (tuned / oracle) |", "|---|---|---|---|---|"]
     for r in headroom_rows(out):

@@ -197,7 +197,7 @@ def base_cost_curves(seeds, max_steps: int, base_action=None, **env_kwargs) -> n
     return curves
 
 
-def base_advantage(venv, base_action=None, **env_kwargs):
+def base_advantage(venv, base_action=None, relative: bool = False, **env_kwargs):
     """``venv`` (a :class:`QuadAttitudeSB3VecEnv`) with rewards relative to the base
     controller on the same gust (the env with the constant ``base_action``, default a zero
     residual: :func:`base_cost_curves`): step reward + the base's cost increment at that step,
@@ -205,7 +205,10 @@ def base_advantage(venv, base_action=None, **env_kwargs):
     truncation point; so an episode returns ``base cost - policy cost`` (0 for the base
     action). The base's rewards do not depend on the policy, so the optimal policy is
     unchanged; they remove most of the gust's variance from the returns (common random
-    numbers)."""
+    numbers). ``relative``: each reward divided by the base's whole-episode cost on that
+    episode, so an episode returns (base cost - policy cost) / base cost, the per-seed
+    improvement a report takes the median of (every episode weighs the same, not by its
+    cost)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     def curves(seeds, n_max):
@@ -225,6 +228,8 @@ def base_advantage(venv, base_action=None, **env_kwargs):
             shaped = rew.astype(np.float64) + self.curves[i, k] - self.curves[i, k - 1]
             term = done & ~np.array([d["TimeLimit.truncated"] for d in infos])
             shaped[term] += self.curves[term, self.n_max] - self.curves[term, k[term]]
+            if relative:
+                shaped /= self.curves[:, self.n_max]
             self.k = k
             if done.any():
                 rows = np.flatnonzero(done)

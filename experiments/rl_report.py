@@ -10,24 +10,27 @@ over the next period, around the task's tuned set: a = clip(a_tuned + scale pi(o
 in the env's symmetric gain coordinates, on the gains of ``Config.channels`` (roll and
 pitch; the others stay the tuned set's), for t < ``Config.gate_s`` (2 s). A zero output is
 the tuned set itself and scores exactly ``task.evaluate`` of it (docs/env.md's identity).
-It sees what the env observes (measured error, the LESO's rate and disturbance estimates,
-the reference, the time), never the episode's gust or plant: a causal controller, against
-the headroom table's non-causal oracle (``quadatt headroom``).
+It sees the last ``Config.stack`` (4) observations of the env (measured error, the LESO's
+rate and disturbance estimates, the reference, the time; :func:`push`), never the episode's
+gust or plant: a causal controller, against the headroom table's non-causal oracle
+(``quadatt headroom``).
 
 Training rewards are relative to the tuned set on the same episode
-(:func:`experiments.rl_demo.base_advantage`). Every controller is scored by
-:func:`quad_att_env.env.score.score_policy` on the held-out seeds (never trained on, tuned on
-or explored with; hyperparameters were chosen on ``VALIDATION``): per-seed cost, the lost
+(:func:`experiments.rl_demo.base_advantage`), divided by its cost of the episode
+(``Config.relative``): an episode returns the per-seed improvement. Every controller is
+scored by :func:`quad_att_env.env.score.score_policy` on the held-out seeds (never trained on,
+tuned on or explored with; hyperparameters were chosen on ``VALIDATION``): per-seed cost, the lost
 flag, and the paired two-sided Wilcoxon signed-rank test (``scipy.stats.wilcoxon``) of the
 policy against the tuned set. The run writes ``heldout.csv`` (``seed, controller, cost,
 lost``), ``result.json`` and ``README.md`` into ``--out``; the report's run also scores
 the validation seeds, in ``result.json`` under ``validation``.
 
-What was tried on ``robust`` (PPO, 64 envs, VecNormalize on observations, rewards relative to
-the tuned set x 1000, scale 0.25, log_std -2, training seed 0; scored on the VALIDATION seeds
-2000..2019, never on the held-out ones; "+x %" is the median over the seeds of the policy's
-improvement on the tuned set, "k/20" the seeds it wins, p the paired Wilcoxon test; wall
-time of the training on the 2 shared cores, other work running beside it):
+What was tried on ``robust``, first round (PPO, 64 envs, VecNormalize on observations,
+rewards relative to the tuned set x 1000, scale 0.25, log_std -2, training seed 0; scored on
+the validation seeds 2000..2019, never on the held-out ones; "+x %" is the median over the
+seeds of the policy's improvement on the tuned set, "k/20" the seeds it wins, p the paired
+Wilcoxon test; wall time of the training on the 2 shared cores, other work running beside
+it):
 
 * the schedule every 20 ms on all 12 gains, 2 s training episodes (100 steps), the policy
   gated to t < 2 s, gamma 0.99, lambda 0.95, n_steps 100, batch 1600: 200k steps +2.02 %,
@@ -52,10 +55,32 @@ time of the training on the 2 shared cores, other work running beside it):
   +3.25 %, 15/20, p = 0.0073 (668 s each, the two side by side). Both pass the rule; scale
   0.5, the larger improvement, is the reported run.
 
-The reported configuration is the defaults of :class:`Config` (whole episodes every 50 ms,
-roll and pitch, scale 0.5, 1M steps): 1M was kept over 2M (scale 0.25: 3.09 % against
-2.62 % on validation), and each later variant was run on both seed sets at once and adopted
-only by the rule above, on its validation score.
+That configuration (whole episodes every 50 ms, roll and pitch, scale 0.5, 1M steps; 1M was
+kept over 2M: scale 0.25 gave 3.09 % against 2.62 % on validation) was the first round's
+report: held-out +4.66 %, 14/20, p = 0.076.
+
+Second round. Its rule, fixed before its first run: VALIDATION grows to 40 seeds (2000..2039;
+the first round's 20 gave a noisy ranking), and a variant is adopted only if its validation
+median improvement is larger than the adopted one's, at validation p < 0.01. Each run scored
+the held-out seeds too (reported here, never used to choose). Wall times: alone on the cores,
+except where a benchmark paused the run (longer). The first round's report, retrained
+(bit-identical held-out scores): validation +4.69 %, 31/40, p = 6.9e-06 (145 s).
+
+* ``relative``: each reward divided by the tuned set's cost of the episode (an episode returns
+  the per-seed improvement the report takes the median of; before, the episodes with the
+  largest costs dominated the gradient), ``reward_scale`` 100: validation +10.25 %, 35/40,
+  p = 2.8e-05 (held-out +10.00 %, 14/20, p = 0.011). Adopted.
+* with ``stack`` 4 (the policy sees its last four observations, 200 ms: enough to tell the
+  plant's inertia from its response, which one observation cannot): +11.18 %, 35/40,
+  p = 3.1e-05 (held-out +10.77 %, 16/20, p = 0.0020; 142 s). Adopted: the reported run.
+* relative, scale 1.0: +10.06 %, 34/40 (held-out +10.07 %, p = 0.048); relative, no gate
+  (the policy acts for the whole episode): +10.27 %, 35/40 (held-out +10.00 %, p = 0.011);
+  relative, stack 8: +11.15 %, 33/40, p = 0.0018 (held-out +11.34 %, 15/20, p = 0.019). None
+  larger than the adopted one's.
+* the reported configuration with training seed 1 (not a candidate, the seed's spread):
+  validation +11.19 %, 35/40, p = 2.5e-04; held-out +11.37 %, 16/20, p = 0.0027 (84 s).
+
+The reported configuration is the defaults of :class:`Config`.
 """
 from __future__ import annotations
 
@@ -70,7 +95,7 @@ from pathlib import Path
 import numpy as np
 
 HELD_OUT = tuple(range(1000, 1020))  # the headroom table's held-out seeds
-VALIDATION = tuple(range(2000, 2020))
+VALIDATION = tuple(range(2000, 2040))  # 40 seeds since the search's second round
 TASK_NAME = "robust"  # docs/headroom: the most headroom of the three tasks
 CONTROL_PERIOD = 0.05  # s: the schedule's period (the law itself runs every kernel step)
 
@@ -82,7 +107,9 @@ class Config:
     steps: int = 1_000_000
     n_envs: int = 64
     scale: float = 0.5         # the correction's range in symmetric gain coordinates
-    reward_scale: float = 1000.0
+    reward_scale: float = 100.0
+    stack: int = 4              # the policy sees its last `stack` observations (1: the current)
+    relative: bool = True       # rewards relative to the tuned set's episode cost (base_advantage)
     train_steps_per_episode: int | None = None  # truncated training episodes (None: full)
     gate_s: float | None = 2.0  # the policy acts for t < gate_s only (the tuned set after)
     learning_rate: float = 3e-4
@@ -142,6 +169,35 @@ def scheduled(policy, a0, scale: float, gate_s: float | None, rows=None,
     return act
 
 
+def push(hist, obs, stack: int):
+    """The history ``hist`` (n, stack x obs_dim, or None) with the observations ``obs`` (n,
+    obs_dim) appended, the oldest dropped; an episode's first observation (t = obs[12] = 0)
+    fills its whole row (training and scoring share this rule)."""
+    d = obs.shape[1]
+    if hist is None:
+        hist = np.tile(obs, (1, stack))
+    else:
+        hist = np.concatenate([hist[:, d:], obs], axis=1)
+    first = obs[:, 12] == 0
+    if first.any():
+        hist[first] = np.tile(obs[first], (1, stack))
+    return hist
+
+
+def stacked(policy, stack: int):
+    """``policy`` (of ``stack`` stacked observations) as a policy of the current observation
+    that keeps the history itself (for :func:`scheduled`; one call per env step)."""
+    if stack == 1:
+        return policy
+    state = {"hist": None}
+
+    def act(obs):
+        h = state["hist"]
+        state["hist"] = push(h if h is not None and len(h) == len(obs) else None, obs, stack)
+        return policy(state["hist"])
+    return act
+
+
 def _venv(cfg: Config, task_name: str, a0):
     from gymnasium import spaces
     from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor, VecNormalize
@@ -153,7 +209,7 @@ def _venv(cfg: Config, task_name: str, a0):
     kw = env_kwargs(task_name, cfg.control_period)
     sb = QuadAttitudeSB3VecEnv(cfg.n_envs, max_episode_steps=cfg.train_steps_per_episode, **kw)
     sb.seed(cfg.seed)
-    venv = base_advantage(sb, a0, **kw)
+    venv = base_advantage(sb, a0, cfg.relative, **kw)
     rows, horizon = cfg.gain_rows(), sb.vector_env.task.horizon
 
     class Correction(VecEnvWrapper):
@@ -169,8 +225,27 @@ def _venv(cfg: Config, task_name: str, a0):
             self.obs, rew, done, infos = self.venv.step_wait()
             return self.obs, rew, done, infos
 
+    class Stack(VecEnvWrapper):
+        def reset(self):
+            self.hist = push(None, self.venv.reset(), cfg.stack)
+            return self.hist
+
+        def step_wait(self):
+            obs, rew, done, infos = self.venv.step_wait()
+            d = obs.shape[1]
+            for i in np.flatnonzero(done):  # the ended episode's last stacked observation
+                infos[i]["terminal_observation"] = np.concatenate(
+                    [self.hist[i, d:], infos[i]["terminal_observation"]])
+            self.hist = push(self.hist, obs, cfg.stack)
+            return self.hist, rew, done, infos
+
     space = spaces.Box(-1.0, 1.0, (rows.size,), dtype=np.float32)
-    return VecNormalize(_scaled(VecMonitor(Correction(venv, action_space=space)),
+    inner = Correction(venv, action_space=space)
+    if cfg.stack > 1:
+        box = inner.observation_space
+        inner = Stack(inner, observation_space=spaces.Box(
+            np.tile(box.low, cfg.stack), np.tile(box.high, cfg.stack), dtype=box.dtype))
+    return VecNormalize(_scaled(VecMonitor(inner),
                                 cfg.reward_scale),
                         norm_obs=True, norm_reward=False, gamma=cfg.gamma)
 
@@ -196,14 +271,18 @@ def run(cfg: Config = CONFIG, task_name: str = TASK_NAME, seeds=HELD_OUT,
         validation=None, verbose: int = 0) -> dict:
     """Train once, then score the tuned set and the policy on ``seeds`` (and, if given, on
     the ``validation`` seeds: the choice between configurations); the result as a dict."""
+    from .headroom import spec_of, task_of
     from .rl_demo import sb3_policy
 
     model, vecnorm, wall = train(cfg, task_name, verbose)
     policy = sb3_policy(model, vecnorm)
+    kw = env_kwargs(task_name, cfg.control_period)
+    task = task_of(spec_of(task_name), (0,))
+    period = kw["control_period"] or task.config.control_period
     out = {"task": task_name, "env": {k: (list(v) if isinstance(v, tuple) else v)
-                                      for k, v in env_kwargs(task_name,
-                                                             cfg.control_period).items()},
-           "config": asdict(cfg), "train_wall_s": wall,
+                                      for k, v in kw.items()},
+           "period_s": period, "horizon_s": task.horizon, "config": asdict(cfg),
+           "train_wall_s": wall,
            **scores(policy, cfg, task_name, seeds)}
     if validation is not None:
         out["validation"] = scores(policy, cfg, task_name, validation)
@@ -220,8 +299,8 @@ def scores(policy, cfg: Config, task_name: str, seeds) -> dict:
     kw = env_kwargs(task_name, cfg.control_period)
     a0 = tuned_action(task_name)
     base = score_policy(lambda o: np.broadcast_to(a0, (len(o), a0.size)), seeds, **kw)
-    pol = score_policy(scheduled(policy, a0, cfg.scale, cfg.gate_s, cfg.gain_rows()), seeds,
-                       **kw)
+    pol = score_policy(scheduled(stacked(policy, cfg.stack), a0, cfg.scale, cfg.gate_s,
+                                 cfg.gain_rows()), seeds, **kw)
     rel = (base.cost - pol.cost) / base.cost
     return {"seeds": list(seeds),
             "tuned": {"cost": base.cost.tolist(), "lost": base.lost.tolist()},
@@ -284,11 +363,17 @@ def write(out: dict, dest: Path, command: str) -> None:
 def format_readme(out: dict, command: str) -> str:
     """The report: the command, the setting, the table, the test and the headroom share."""
     n, w = len(out["seeds"]), out["wilcoxon"]
+    period, steps, horizon = out["period_s"], out["config"]["steps"], out["horizon_s"]
+    own = "" if out["env"]["control_period"] else (
+        " (the period of the task's sampled law: changing it would change the task)")
+    when = (f"The schedule acts every {1000 * period:g} ms{own}; its {steps} training steps "
+            f"are {steps * period / horizon:.0f} episodes of {horizon:g} s.")
     lines = ["# A learned gain schedule against the tuned gains", "",
              f"Rebuilt by `{command}` (the module's docstring: the method, and every "
              "configuration tried on the validation seeds). Task "
              f"`{out['task']}` ({out['env']}), held-out gust seeds {out['seeds'][0]}.."
-             f"{out['seeds'][-1]} (never trained on, tuned on or explored with). The per-seed "
+             f"{out['seeds'][-1]} (never trained on, tuned on or explored with). {when} "
+             "The per-seed "
              "scores are in `heldout.csv` (seed, controller, cost, lost); `result.json` has "
              "the configuration and every figure below.", "", format_table(out), "",
              f"Median improvement per seed, (tuned - policy) / tuned: "
@@ -298,8 +383,11 @@ def format_readme(out: dict, command: str) -> str:
              f"attainable p at n = {n}: {2.0 ** (1 - n):.2g}).", ""]
     v = out.get("validation")
     if v:
+        where = ("where the configuration was chosen" if out["task"] == TASK_NAME else
+                 f"of this task; the configuration was chosen on `{TASK_NAME}`'s, and this "
+                 "report is its causal reference for the headroom table")
         lines += [f"The same policy on the validation seeds {v['seeds'][0]}..{v['seeds'][-1]} "
-                  f"(where the configuration was chosen): {100 * v['median_improvement']:.2f} "
+                  f"({where}): {100 * v['median_improvement']:.2f} "
                   f"%, {v['better']}/{len(v['seeds'])} seeds, p = {v['wilcoxon']['p']:.2g}, "
                   f"lost {sum(v['policy']['lost'])}.", ""]
     h = out.get("headroom_share")

@@ -556,12 +556,13 @@ class Simulator:
         return st
 
     def run(self, st: BatchState, nsteps: int, icfg=None, parallel: bool | None = None,
-            before=None, after=None) -> None:
+            before=None, after=None, per_thread: int = 4) -> None:
         """Advance every running episode of ``st`` by ``nsteps`` steps with the kernel flags
         ``icfg`` (default: this configuration's control law; ``icfg_torque`` holds ``st.uh``).
 
         ``parallel`` None: over the numba threads when there are several episodes and threads.
         ``before`` / ``after``: per chunk of episodes, on its thread (:func:`kernel.advance`).
+        ``per_thread``: at most so many chunks per thread (:func:`n_chunks`).
         No validation here (the caller built ``st`` with :meth:`reset_batch`).
         """
         if icfg is None:
@@ -572,7 +573,8 @@ class Simulator:
             parallel = b > 1 and nthreads > 1
         bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
-            kernel.advance(bt, nsteps, n_chunks(b, nthreads), nthreads, before, after)
+            kernel.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads, before,
+                           after)
         else:
             kernel.advance_serial(bt, nsteps, before, after)
 
@@ -615,17 +617,17 @@ class Simulator:
                                                                         c.error_bound))
 
 
-def n_chunks(b: int, nthreads: int) -> int:
+def n_chunks(b: int, nthreads: int, per_thread: int = 4) -> int:
     """How many chunks :func:`kernel.advance` splits b episodes into on nthreads threads.
 
     While every thread can have a chunk of at least ``LANES_MIN`` episodes (so that the
-    kernel runs them in lanes), a multiple of nthreads: one chunk per thread, or up to 4 per
-    thread of at least ``LANES`` episodes each, handed out dynamically so that a core shared
-    with another process takes fewer of them. Fewer episodes: up to 4 chunks per thread.
-    Results never depend on the chunking.
+    kernel runs them in lanes), a multiple of nthreads: one chunk per thread, or up to
+    ``per_thread`` per thread of at least ``LANES`` episodes each, handed out dynamically so
+    that a core shared with another process takes fewer of them. Fewer episodes: up to 4
+    chunks per thread. Results never depend on the chunking.
     """
     if b >= kernel.LANES_MIN * nthreads:
-        return nthreads * max(1, min(4, b // (kernel.LANES * nthreads)))
+        return nthreads * max(1, min(per_thread, b // (kernel.LANES * nthreads)))
     return max(1, min(b, 4 * nthreads))
 
 

@@ -17,6 +17,10 @@ baseline interleaved):
   both sides generate every seed's Dryden nodes, noise table and plant row, as fresh seeds
   of a training run would (the env's noise cache holds fewer tables than 1024 envs need; the
   batch would otherwise reuse its last bank). Target: ratio <= 1.3. Not in ``--quick``.
+* the plain row with every action value changing at every step (a policy's actions: each
+  value moves by 1e-3 every other step), so every gain is mapped again at every step (a power
+  per value on a log axis); the batch keeps the first actions' gains. No target: it prices
+  the map. Not in ``--quick``.
 * resident memory a fresh process gains by making and resetting
   ``gym.make_vec("QuadAttitude-v0", num_envs=N)`` (N = 1024 and 16384; target: 16384 envs under
   1 GB); baseline, in the same process: the gust tables of the earlier layout (one (steps, 3, 3)
@@ -72,10 +76,11 @@ OPTIONS = dict(motor_tau=0.005, sensor_noise=0.0087, gust="dryden", randomize=(0
 
 
 def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None = None,
-                    options: dict | None = None) -> Case:
+                    options: dict | None = None, changing: bool = False) -> Case:
     """The ``vector_env`` row (``options`` None) or the ``vector_env_options`` row (the task's
     overrides ``options``, e.g. :data:`OPTIONS`; every seed's realizations are generated
-    afresh on both sides of each call, as fresh seeds would be, see the module docstring)."""
+    afresh on both sides of each call, as fresh seeds would be, see the module docstring);
+    ``changing``: the ``vector_env_changing`` row (every action value changes every step)."""
     overrides = {**(options or {}), **({} if horizon is None else {"horizon": horizon})}
 
     def setup():
@@ -89,6 +94,10 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
         a = np.clip(centre + rng.uniform(-0.1, 0.1, (num_envs, centre.size)), -1.0, 1.0)
         a = a.astype(np.float32)
         gains = task.space.from_symmetric(a.astype(np.float64))
+        # changing: every other step each value moves by 1e-3 (a policy's actions), so every
+        # gain is mapped again at every step; the batch keeps the gains of ``a``
+        other = np.clip(a - np.float32(1e-3) * np.sign(a + 0.5), -1.0, 1.0).astype(np.float32)
+        acts = (a, other) if changing else (a, a)
         steps = venv.max_episode_steps
         _, infos = venv.reset(seed=seed)
         seeds = [int(s) for s in infos["gust_seed"]]
@@ -96,8 +105,8 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
 
         def episode():
             venv.reset(seed=seed)
-            for _ in range(steps):
-                venv.step(a)
+            for i in range(steps):
+                venv.step(acts[i & 1])
 
         def batch():
             st = sim.run_batch(gains, seeds)
@@ -108,6 +117,10 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
     what = (f"vector env, {num_envs} envs" if not options else
             f"vector env, {num_envs} envs, options "
             + ", ".join(f"{k}={v!r}" for k, v in options.items()))
+    if changing:
+        return Case("vector_env_changing", f"{what}, every action value changing every step "
+                    "(every gain mapped again): cost per env step vs batch kernel (ratio = "
+                    "env / kernel)", "s/env step", setup, kind="cost", quick=False)
     return Case("vector_env_options" if options else "vector_env",
                 f"{what}: cost per env step vs batch kernel "
                 f"(ratio = env / kernel, target <= {VECTOR_TARGET:g})", "s/env step", setup,
@@ -196,6 +209,7 @@ def env_cases(*, steps: int = 20000, num_envs: int = 1024, horizon: float | None
     ``memory_sizes`` are the vector env sizes whose memory is probed."""
     return [single_env_case(steps), vector_env_case(num_envs, horizon=horizon),
             vector_env_case(num_envs, horizon=horizon, options=OPTIONS),
+            vector_env_case(num_envs, horizon=horizon, changing=True),
             *memory_cases(memory_sizes, probes)]
 
 

@@ -16,6 +16,12 @@ from .compiled import check_actions, observe, step_outputs, write_actions, write
 from .layout import NOUT, SEED_HIGH
 from .setup import EnvSetup
 
+#: chunks per thread of an env step (:func:`quad_att_env.sim.n_chunks`): one. A step is short
+#: (one control period), so each chunk's handoffs and interpreter-lock turns (its hooks' and
+#: the kernel's calls) weigh more than the balance that more, smaller chunks buy a step on a
+#: core shared with another process (``quadatt bench --only env``, ``vector_env``).
+ENV_CHUNKS = 1
+
 
 class QuadAttitudeVectorEnv(VectorEnv):
     """N independent :class:`QuadAttitudeEnv` episodes advanced by one kernel call per step.
@@ -52,7 +58,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
 
     Cost (``quadatt bench --only env``, rows ``vector_env`` and ``vector_env_options``: per env
     step against the batch kernel's): a step checks the actions at once, then each chunk of
-    envs the kernel advances writes its actions and is observed on the chunk's own thread; in
+    envs the kernel advances (one per thread, :data:`ENV_CHUNKS`) writes its actions and is
+    observed on the chunk's own thread; in
     gains mode only the action values that changed since an env's gains were written are
     mapped (a held gain costs no power).
 
@@ -183,7 +190,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
             s.apply_actions(st, a[rows], rows)
             self._held[rows] = np.nan  # written without write_gains_held: forget them
             st.status[~run] = kernel.DONE  # ended envs must not move (they are reset after this)
-            self._sim.run(st, s.hold, s.icfg, self.parallel)
+            self._sim.run(st, s.hold, s.icfg, self.parallel, per_thread=ENV_CHUNKS)
             observe(tuple(st.batch(self._sim.ref, self._sim.cfg, s.icfg)), rows, s.r0,
                     s.lohi, s.par, self._obs, self._out)
         self._steps[rows] += 1
@@ -209,7 +216,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         def look(b0, b1):
             observe(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out)
 
-        sim.run(st, s.hold, s.icfg, self.parallel, write, look)
+        sim.run(st, s.hold, s.icfg, self.parallel, write, look, per_thread=ENV_CHUNKS)
         self._steps += 1
 
     def _step_infos(self, resetting: np.ndarray, t, itse, me, cost) -> dict[str, Any]:

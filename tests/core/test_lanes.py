@@ -215,6 +215,8 @@ def test_chunking_keeps_lane_groups():
     assert n_chunks(10, 2) == 2
     assert n_chunks(6, 2) == 6  # too few for lanes: small chunks, handed out dynamically
     assert n_chunks(1, 4) == 1
+    assert n_chunks(1000, 2, per_thread=1) == 2  # the vector env's step: one chunk per thread
+    assert n_chunks(1000, 4, per_thread=2) == 8 and n_chunks(10, 2, per_thread=1) == 2
     for b in range(1, 300, 7):
         for t in (1, 2, 4, 8):
             c = n_chunks(b, t)

@@ -65,10 +65,12 @@ def test_bench_rows_shape():
     from experiments.bench.env import env_rows
 
     rows = env_rows(repeats=1, steps=500, num_envs=4, horizon=0.2, memory_sizes=(64,))
-    assert [r["unit"] for r in rows] == ["steps/s", "s/env step", "s/env step", "MB"]
+    assert [r["unit"] for r in rows] == ["steps/s"] + ["s/env step"] * 3 + ["MB"]
     assert "CartPole-v1" in rows[0]["name"] and "4 envs" in rows[1]["name"]
     assert "4 envs, options" in rows[2]["name"] and "gust='dryden'" in rows[2]["name"]
-    mem = rows[3]
+    assert "every action value changing" in rows[3]["name"] and rows[3]["target"] is None
+    assert rows[3]["ratio"] == pytest.approx(rows[3]["value"] / rows[3]["baseline"])
+    mem = rows[4]
     assert "64 envs" in mem["name"] and mem["target"] is None
     # the earlier layout: 64 tables of 10000 x 3 x 3 float64 (44 MiB); the nodes: 64 x 2.4 kB
     assert mem["baseline"] == pytest.approx(64 * 10000 * 72 / 2**20, rel=0.1)
@@ -83,16 +85,19 @@ def test_bench_rows_shape():
 
 
 @pytest.mark.rl
-def test_base_advantage_returns_base_cost_minus_policy_cost():
+@pytest.mark.parametrize("relative", [False, True])
+def test_base_advantage_returns_base_cost_minus_policy_cost(relative):
     """The demo's reward relative to the base on the same gust: a zero action returns 0, any
-    policy returns base cost - its cost (lost episodes included: a weak base law, pushed)."""
+    policy returns base cost - its cost (lost episodes included: a weak base law, pushed);
+    ``relative``: that divided by the base's cost of the episode."""
     from experiments.rl_demo import base_advantage, base_cost_curves
     from quad_att_env.env.sb3 import QuadAttitudeSB3VecEnv
 
     weak = (100.0, 1.0, 1.0, 1.0) * 3
     kw = dict(torque_limit="paper", base_gains=weak)
     venv = base_advantage(QuadAttitudeSB3VecEnv(3, action_mode="residual", residual_scale=2.0,
-                                                max_episode_steps=40, **kw), **kw)
+                                                max_episode_steps=40, **kw),
+                          relative=relative, **kw)
     venv.seed(1)
     venv.reset()
     rng = np.random.default_rng(0)
@@ -104,7 +109,7 @@ def test_base_advantage_returns_base_cost_minus_policy_cost():
         ret += r
         for i in np.flatnonzero(done):
             c_base = base_cost_curves([infos[i]["gust_seed"]], 40, **kw)[0, -1]
-            want = c_base - infos[i]["episode_cost"]
+            want = (c_base - infos[i]["episode_cost"]) / (c_base if relative else 1.0)
             if t < 40:
                 assert abs(ret[i]) < 1e-6  # float32 rewards of a zero action: 0 each
             assert ret[i] == pytest.approx(want, rel=1e-5, abs=1e-6)
