@@ -57,11 +57,11 @@ class QuadAttitudeVectorEnv(VectorEnv):
     both), True always over the threads. Results never depend on it.
 
     Cost (``quadatt bench --only env``, rows ``vector_env`` and ``vector_env_options``: per env
-    step against the batch kernel's): a step checks the actions at once, then each chunk of
-    envs the kernel advances (one per thread, :data:`ENV_CHUNKS`) writes its actions and is
-    observed on the chunk's own thread; in
-    gains mode only the action values that changed since an env's gains were written are
-    mapped (a held gain costs no power).
+    step against the batch kernel's; ``vector_env_changing`` with every action value changing
+    at every step): a step checks the actions at once, then each chunk of envs the kernel
+    advances (one per thread, :data:`ENV_CHUNKS`) writes its actions and is observed on the
+    chunk's own thread; in gains mode only the action values that changed since an env's gains
+    were written are mapped (a held gain costs no power).
 
     Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
     2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.

@@ -187,6 +187,30 @@ def test_parallel_chunks_equal_serial():
         _assert_same(st, one)
 
 
+def test_parallel_calls_from_several_threads_equal_serial():
+    """Four Python threads advancing their own batches at once, their chunks sharing the
+    kernel's one thread pool: every batch gets the serial numbers."""
+    import threading
+
+    sim = Simulator(SimConfig(horizon=0.5))
+    gains = _batch(sim, 80, seed=4)
+    seeds = list(range(80))
+    one = _run(sim, gains, seeds, K.advance_sequential)
+    states = [sim.reset_batch(gains, seeds) for _ in range(4)]
+
+    def go(st):
+        for _ in range(sim.config.n_steps // 25):
+            K.advance(st.batch(sim.ref, sim.cfg, sim.icfg), 25, 2, 2)
+
+    threads = [threading.Thread(target=go, args=(st,)) for st in states]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for st in states:
+        _assert_same(st, one)
+
+
 def test_traced_run_is_the_batch_run():
     """run_traced (the same entry point, recording) gives the numbers of the batch, lost runs
     included, and records every grid point it reached."""
