@@ -142,9 +142,10 @@ def oracle(spec: HeadroomTask, tuned_unit, seeds=HELD_OUT, budget: int = ORACLE_
             if c[j] < best_c[i]:
                 best_c[i], best_u[i], best_l[i] = c[j], a[j], lost[k + j]
             k += len(a)
-        for _, opt in [r for r in runs if r[1].stop()]:
-            opt.close()
-        runs = [r for r in runs if not r[1].stop()]
+        for _, opt in runs:
+            if opt.stop():
+                opt.close()
+        runs = [(i, opt) for i, opt in runs if not opt.stop()]
     return {"seed": list(seeds), "tuned_cost": c0.tolist(), "tuned_lost": l0.tolist(),
             "oracle_cost": best_c.tolist(), "oracle_lost": best_l.tolist(),
             "oracle_unit": best_u.tolist(),
@@ -187,7 +188,8 @@ def format_readme(out: dict, command: str) -> str:
     lines = ["# Headroom: what knowing the scenario is worth to the law", "",
              f"Rebuilt by `{command}`. "
              f"Held-out gust seeds {seeds[0]}..{seeds[-1]}; one tuned set per task: CMA-ES, "
-             f"{out['tune_budget']} evaluations on gust seeds 0..15; the oracle: CMA-ES on "
+             f"{out['tune_budget']} evaluations on gust seeds {TRAIN[0]}..{TRAIN[-1]}; the "
+             "oracle: CMA-ES on "
              f"each held-out seed alone, {out['restarts']} x {out['oracle_budget']} "
              "evaluations (the first run started at the tuned set). Cost: ITSE summed over "
              "the three channels, bounded failure rule. The causal references (what a "

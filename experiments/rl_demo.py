@@ -309,11 +309,13 @@ def train_residual(cfg: ResidualConfig = RESIDUAL, verbose: int = 0):
 
 
 def gated(policy, gate_s: float | None, horizon: float = 10.0):
-    """``policy`` acting for t < gate_s only (zero residual afterwards): t = obs[12] T."""
+    """``policy`` acting for t < gate_s only (zero output afterwards): t = obs[OBS_T] T."""
+    from quad_att_env.env.layout import OBS_T
+
     if gate_s is None:
         return policy
     t_gate = gate_s / horizon
-    return lambda obs: policy(obs) * (obs[:, 12] < t_gate)[:, None]
+    return lambda obs: policy(obs) * (obs[:, OBS_T] < t_gate)[:, None]
 
 
 def _torque_env(step_scale: float, reward_scale: float):

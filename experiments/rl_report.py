@@ -70,9 +70,10 @@ except where a benchmark paused the run (longer). The first round's report, retr
   the per-seed improvement the report takes the median of; before, the episodes with the
   largest costs dominated the gradient), ``reward_scale`` 100: validation +10.25 %, 35/40,
   p = 2.8e-05 (held-out +10.00 %, 14/20, p = 0.011). Adopted.
-* with ``stack`` 4 (the policy sees its last four observations, 200 ms: enough to tell the
-  plant's inertia from its response, which one observation cannot): +11.18 %, 35/40,
-  p = 3.1e-05 (held-out +10.77 %, 16/20, p = 0.0020; 142 s). Adopted: the reported run.
+* with ``stack`` 4 (the policy sees its last four observations, 150 ms from first to last:
+  enough to tell the plant's inertia from its response, which one observation cannot):
+  +11.18 %, 35/40, p = 3.1e-05 (held-out +10.77 %, 16/20, p = 0.0020; 142 s). Adopted: the
+  reported run.
 * relative, scale 1.0: +10.06 %, 34/40 (held-out +10.07 %, p = 0.048); relative, no gate
   (the policy acts for the whole episode): +10.27 %, 35/40 (held-out +10.00 %, p = 0.011);
   relative, stack 8: +11.15 %, 33/40, p = 0.0018 (held-out +11.34 %, 15/20, p = 0.019). None
@@ -157,28 +158,33 @@ def tuned_action(task_name: str = TASK_NAME) -> np.ndarray:
 def scheduled(policy, a0, scale: float, gate_s: float | None, rows=None,
               horizon: float = 10.0):
     """The env action of a correction ``policy``: clip(a0 + scale policy(obs)) on the gains
-    ``rows`` (default: all), the tuned set ``a0`` alone from t >= gate_s (t = obs[12] T)."""
+    ``rows`` (default: all), the tuned set ``a0`` alone from t >= gate_s
+    (:func:`experiments.rl_demo.gated`)."""
+    from .rl_demo import gated
+
     rows = np.arange(a0.size) if rows is None else np.asarray(rows)
 
-    def act(obs):
+    def correction(obs):
         d = np.zeros((len(obs), a0.size), dtype=np.float32)
         d[:, rows] = scale * np.asarray(policy(obs), dtype=np.float32)
-        if gate_s is not None:
-            d = d * (obs[:, 12] < gate_s / horizon)[:, None]
-        return np.clip(a0 + d, -1.0, 1.0)
-    return act
+        return d
+
+    gate = gated(correction, gate_s, horizon)
+    return lambda obs: np.clip(a0 + gate(obs), -1.0, 1.0)
 
 
 def push(hist, obs, stack: int):
     """The history ``hist`` (n, stack x obs_dim, or None) with the observations ``obs`` (n,
-    obs_dim) appended, the oldest dropped; an episode's first observation (t = obs[12] = 0)
-    fills its whole row (training and scoring share this rule)."""
+    obs_dim) appended, the oldest dropped; an episode's first observation (t = obs[OBS_T] =
+    0) fills its whole row (training and scoring share this rule)."""
+    from quad_att_env.env.layout import OBS_T
+
     d = obs.shape[1]
     if hist is None:
         hist = np.tile(obs, (1, stack))
     else:
         hist = np.concatenate([hist[:, d:], obs], axis=1)
-    first = obs[:, 12] == 0
+    first = obs[:, OBS_T] == 0
     if first.any():
         hist[first] = np.tile(obs[first], (1, stack))
     return hist

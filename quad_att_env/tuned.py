@@ -49,8 +49,9 @@ def residual_base_gains(controller: str = "nftsmc-leso") -> np.ndarray:
 #: 0..15 of ``make_task(base, **overrides)`` with the table's overrides), run on 2026-12-23 at
 #: commit 78094a8 + the headroom command (docs/headroom/tuned.json holds the same values and
 #: their training costs). ``paper-step-limited``'s run reproduced RESIDUAL_BASE bit for bit.
-#: The RL report's base controller (experiments/rl_report.py); tests/test_headroom.py checks
-#: the training costs are still what they were (golden values of this code).
+#: The RL report's base controller (experiments/rl_report.py); tests/experiments/
+#: test_headroom.py checks the training costs are still what they were (golden values of this
+#: code).
 TASK_TUNED: dict[str, tuple[float, ...]] = {
     "paper-step-limited": RESIDUAL_BASE["nftsmc-leso"],
     "robust": (13.626928028450898, 0.14467983082081515, 1942.1415238955603, 445.4341497921798,

@@ -17,9 +17,10 @@ from .layout import NOUT, SEED_HIGH
 from .setup import EnvSetup
 
 #: chunks per thread of an env step (:func:`quad_att_env.sim.n_chunks`): one. A step is short
-#: (one control period), so each chunk's handoffs and interpreter-lock turns (its hooks' and
-#: the kernel's calls) weigh more than the balance that more, smaller chunks buy a step on a
-#: core shared with another process (``quadatt bench --only env``, ``vector_env``).
+#: (one control period) and each chunk pays its hooks' and the kernel's calls; more, smaller
+#: chunks only even out a core shared with another process. Interleaved in one process, one
+#: chunk per thread cost a step less than up to four (issue 28's notes; ``quadatt bench
+#: --only env``, rows ``vector_env`` and ``vector_env_changing``).
 ENV_CHUNKS = 1
 
 
