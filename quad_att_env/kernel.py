@@ -1,9 +1,10 @@
 """The one compiled closed-loop kernel: plant eq. (2) + observer + control law + online metrics.
 
 Every path of the project (``Task.evaluate``, ``Task.simulate``, the Gymnasium env, the paper
-reproductions) calls :func:`advance` / :func:`advance_serial` / :func:`advance_sequential` /
-:func:`run_traced` below; the only other copy of these equations is the readable plain-Python
-reference in :mod:`quad_att_env.pyref`, which the tests hold this kernel against.
+reproductions) calls :func:`advance_serial` / :func:`advance_sequential` / :func:`run_traced` below,
+or :func:`advance_range` on several threads through :func:`quad_att_env.crew.advance`; the only
+other copy of these equations is the readable plain-Python reference in :mod:`quad_att_env.pyref`,
+which the tests hold this kernel against.
 
 Layouts (all float64 unless noted)
 ----------------------------------
@@ -52,11 +53,11 @@ time (tests/core/test_lanes.py); a lone episode (the single env) takes :func:`_a
 directly. tanh is :func:`_tanh`, our own branch-free arithmetic (libm's is a call, which keeps a
 loop scalar), in both paths.
 
-Entry points, each taking a :data:`Batch` first: :func:`advance` (on a thread pool),
-:func:`advance_serial`, :func:`run_traced` and :func:`advance_sequential` (one at a time, the
-baseline of the lanes). They call two compiled functions, :func:`advance_range` (lanes and one
-at a time, traces) and :func:`sequential_range` (one at a time, also the env's step), which
-take the batch as a plain tuple in :data:`Batch`'s order: numba types a tuple of arrays in
+Entry points, each taking a :data:`Batch` first: :func:`quad_att_env.crew.advance` (on
+threads), :func:`advance_serial`, :func:`run_traced` and :func:`advance_sequential` (one at a
+time, the baseline of the lanes). They call two compiled functions, :func:`advance_range` (lanes
+and one at a time, traces) and :func:`sequential_range` (one at a time, also the env's step),
+which take the batch as a plain tuple in :data:`Batch`'s order: numba types a tuple of arrays in
 its C dispatcher, a namedtuple through Python (about 0.8 us more a call). Numba re-optimizes
 every compiled entry point with all it calls, so the lanes are reached through one entry
 point only.
@@ -65,10 +66,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
-import threading
 from collections import namedtuple
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from llvmlite import ir
@@ -1394,57 +1392,9 @@ def sequential_range(arrays, nsteps):
 
 
 _NO_REC = np.zeros((0, NREC))
-_POOLS: dict = {}
-_POOLS_LOCK = threading.Lock()
-
-
-def _pool(nworkers: int) -> ThreadPoolExecutor:
-    """This process's pool of ``nworkers`` threads (a forked child makes its own)."""
-    key = (os.getpid(), nworkers)
-    with _POOLS_LOCK:
-        pool = _POOLS.get(key)
-        if pool is None:
-            pool = _POOLS[key] = ThreadPoolExecutor(nworkers, thread_name_prefix="quad-kernel")
-    return pool
-
-
-def advance(bt: Batch, nsteps: int, nchunks: int, nthreads: int, before=None,
-            after=None) -> None:
-    """Advance the episodes of the batch ``bt`` by nsteps steps each, in ``nchunks`` chunks
-    over ``nthreads`` threads.
-
-    Each chunk is one :func:`advance_range` call (compiled ``nogil``). The calling thread and
-    ``nthreads - 1`` pool threads take the chunks one at a time from a shared counter, so a
-    thread whose core is busy with another process takes fewer of them; results never depend
-    on the schedule. (Python threads rather than ``numba.prange``: a parallel numba entry
-    point would compile the whole kernel once more.) ``before`` / ``after``: None, or called
-    as ``f(b0, b1)`` on the chunk's thread just before / after its episodes b0 .. b1 - 1
-    advance (the vector env writes its actions and observes there, in parallel too); they
-    must touch those episodes' rows only.
-    """
-    arrays = tuple(bt)
-    nb = bt.x.shape[0]
-    cuts = [(ch * nb) // nchunks for ch in range(nchunks + 1)]
-    chunks = iter(range(nchunks))  # next() on it is atomic under the GIL
-
-    def work():
-        for ch in chunks:
-            b0, b1 = cuts[ch], cuts[ch + 1]
-            if before is not None:
-                before(b0, b1)
-            advance_range(arrays, nsteps, b0, b1, _NO_REC)
-            if after is not None:
-                after(b0, b1)
-
-    helpers = min(nthreads, nchunks) - 1
-    futures = [_pool(helpers).submit(work) for _ in range(helpers)] if helpers > 0 else []
-    work()
-    for f in futures:
-        f.result()
-
-
 def advance_serial(bt: Batch, nsteps: int, before=None, after=None) -> None:
-    """Same as :func:`advance` on the calling thread (one chunk: all episodes)."""
+    """Same as :func:`quad_att_env.crew.advance` on the calling thread (one chunk: all
+    episodes)."""
     nb = bt.x.shape[0]
     if before is not None:
         before(0, nb)

@@ -16,7 +16,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from . import kernel, metrics
+from . import crew, kernel, metrics
 from .gusts import GUST_LAWS, GustSpec, gust_nodes, gust_sampling, gust_seeded
 from .params import CHANNELS, CONTROLLER_CODE, PAPER_PARAMS, QuadParams, gain_layout
 from .references import make_reference, reference_table
@@ -561,7 +561,7 @@ class Simulator:
         ``icfg`` (default: this configuration's control law; ``icfg_torque`` holds ``st.uh``).
 
         ``parallel`` None: over the numba threads when there are several episodes and threads.
-        ``before`` / ``after``: per chunk of episodes, on its thread (:func:`kernel.advance`).
+        ``before`` / ``after``: per chunk of episodes, on its thread (:func:`crew.advance`).
         ``per_thread``: at most so many chunks per thread (:func:`n_chunks`).
         No validation here (the caller built ``st`` with :meth:`reset_batch`).
         """
@@ -573,7 +573,7 @@ class Simulator:
             parallel = b > 1 and nthreads > 1
         bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
-            kernel.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads, before,
+            crew.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads, before,
                            after)
         else:
             kernel.advance_serial(bt, nsteps, before, after)
@@ -618,7 +618,7 @@ class Simulator:
 
 
 def n_chunks(b: int, nthreads: int, per_thread: int = 4) -> int:
-    """How many chunks :func:`kernel.advance` splits b episodes into on nthreads threads.
+    """How many chunks :func:`crew.advance` splits b episodes into on nthreads threads.
 
     While every thread can have a chunk of at least ``LANES_MIN`` episodes (so that the
     kernel runs them in lanes), a multiple of nthreads: one chunk per thread, or up to

@@ -234,30 +234,61 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
         observe_base_torque(bt, rows, r0, lohi, obs)
 
 
-@njit(cache=CACHE, nogil=True)
-def step_outputs(out, k, dt, status, steps, max_steps, resetting):
-    """The vector env's per-step arrays in one pass, each new: (rewards, terminated,
-    truncated, t, itse, me, cost) of every env from ``out`` (layout ``O_*``), the kernel's
-    step index and status, the env steps taken and the autoreset mask ``resetting`` (those
-    envs: reward 0, neither flag). terminated: DIVERGED or LOST; truncated: else DONE (the
-    horizon) or ``max_steps`` env steps; t = k dt, as numpy computes it."""
-    n = out.shape[0]
-    rewards, t, cost = np.empty(n), np.empty(n), np.empty(n)
-    term, trunc = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
-    itse, me = np.empty((n, 3)), np.empty((n, 3))
-    for b in range(n):
-        run = not resetting[b]
+@njit(inline="always", cache=CACHE, nogil=True)
+def _outputs_into(out, k, dt, status, steps, max_steps, resetting, rows, dest):
+    """Rows ``rows`` of the step's arrays ``dest`` (:func:`new_outputs`) from ``out`` (layout
+    ``O_*``), the kernel's step index and status, the env steps taken and the autoreset mask
+    ``resetting`` (those envs: reward 0, neither flag; an empty mask: none). terminated:
+    DIVERGED or LOST; truncated: else DONE (the horizon) or ``max_steps`` env steps; ended:
+    either; t = k dt, as numpy computes it."""
+    rewards, term, trunc, ended, t, itse, me, cost = dest
+    masked = resetting.shape[0] > 0
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        run = not (masked and resetting[b])
         st = status[b]
         te = run and (st == kernel.DIVERGED or st == kernel.LOST)
+        tr = run and not te and (st == kernel.DONE or steps[b] >= max_steps)
         term[b] = te
-        trunc[b] = run and not te and (st == kernel.DONE or steps[b] >= max_steps)
+        trunc[b] = tr
+        ended[b] = te or tr
         rewards[b] = out[b, O_REWARD] if run else 0.0
         t[b] = k[b] * dt
         for c in range(3):
             itse[b, c] = out[b, O_ITSE + c]
             me[b, c] = out[b, O_ME + c]
         cost[b] = out[b, O_COST]
-    return rewards, term, trunc, t, itse, me, cost
+
+
+def new_outputs(n: int) -> tuple:
+    """The step's arrays of n envs, new at every step (they are returned): (rewards,
+    terminated, truncated, ended, t, itse, me, cost), filled by :func:`step_outputs` or, a
+    chunk at a time, by :func:`observe_step`."""
+    e = np.empty
+    return (e(n), e(n, dtype=np.bool_), e(n, dtype=np.bool_), e(n, dtype=np.bool_), e(n),
+            e((n, 3)), e((n, 3)), e(n))
+
+
+@njit(cache=CACHE, nogil=True)
+def step_outputs(out, k, dt, status, steps, max_steps, resetting, dest):
+    """The step's arrays ``dest`` (:func:`new_outputs`) of every env in one pass, see
+    :func:`_outputs_into`."""
+    _outputs_into(out, k, dt, status, steps, max_steps, resetting, np.arange(out.shape[0]),
+                  dest)
+
+
+@njit(cache=CACHE, nogil=True)
+def observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, dest):
+    """After the kernel advanced ``rows`` by one env step (none of them resetting): count the
+    step in ``steps``, :func:`observe` them and write their rows of the step's arrays
+    ``dest`` (:func:`new_outputs`, :func:`_outputs_into`): the vector env's per-chunk hook,
+    on the chunk's thread."""
+    for i in range(rows.shape[0]):
+        steps[rows[i]] += 1
+    observe(arrays, rows, r0, lohi, par, obs, out)
+    bt = kernel.Batch(*arrays)
+    _outputs_into(out, bt.k, dt, bt.status, steps, max_steps, np.zeros(0, dtype=np.bool_),
+                  rows, dest)
 
 
 @njit(cache=CACHE, nogil=True)

@@ -12,7 +12,15 @@ from .. import kernel, metrics
 from ..params import CHANNELS
 from ..sim import BatchState
 from ..tasks import Task
-from .compiled import check_actions, observe, step_outputs, write_actions, write_gains_held
+from .compiled import (
+    check_actions,
+    new_outputs,
+    observe,
+    observe_step,
+    step_outputs,
+    write_actions,
+    write_gains_held,
+)
 from .layout import NOUT, SEED_HIGH
 from .setup import EnvSetup
 
@@ -60,9 +68,10 @@ class QuadAttitudeVectorEnv(VectorEnv):
     Cost (``quadatt bench --only env``, rows ``vector_env`` and ``vector_env_options``: per env
     step against the batch kernel's; ``vector_env_changing`` with every action value changing
     at every step): a step checks the actions at once, then each chunk of envs the kernel
-    advances (one per thread, :data:`ENV_CHUNKS`) writes its actions and is observed on the
-    chunk's own thread; in gains mode only the action values that changed since an env's gains
-    were written are mapped (a held gain costs no power).
+    advances (one per thread, :data:`ENV_CHUNKS`, on the kernel's helper threads,
+    :mod:`quad_att_env.crew`) writes its actions, is observed and fills its rows of the
+    step's arrays on the chunk's own thread; in gains mode only the action values that changed
+    since an env's gains were written are mapped (a held gain costs no power).
 
     Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
     2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.
@@ -105,6 +114,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._any_autoreset = False  # self._autoreset.any()
+        self._every = np.ones(n, dtype=bool)  # the step infos' masks are copies of it
         self._gust_seeds = np.zeros(n, dtype=np.int64)
         # gains mode: the action value each env's gain was last written from (NaN: none)
         self._held = np.full((n, s.adim), np.nan)
@@ -135,6 +146,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         per_env = self._split_options(options)
         self._reset_rows(self._all, per_env)
         self._autoreset[:] = False
+        self._any_autoreset = False
         self._started = True
         infos = {"t": np.zeros(n), "_t": np.ones(n, dtype=bool),
                  "gust_seed": self._gust_seeds.copy(), "_gust_seed": np.ones(n, dtype=bool)}
@@ -149,25 +161,28 @@ class QuadAttitudeVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({n}, {s.adim}) (action_mode="
                              f"{self.action_mode!r}), got shape {a.shape}")
         resetting = self._autoreset  # NEXT_STEP: envs that ended at the previous step
-        run = ~resetting
-        any_reset = bool(resetting.any())
-        self._advance(a, run if any_reset else None)
-        if any_reset:  # envs that ended at the previous step start their next episode now
+        any_reset = self._any_autoreset
+        if any_reset:
+            self._advance(a, ~resetting)
+            # envs that ended at the previous step start their next episode now
             self._reset_rows(np.flatnonzero(resetting), [None] * n)
-        # the flags of the envs that ran (the reset ones have neither), their rewards, infos
-        rewards, terminated, truncated, t, itse, me, cost = step_outputs(
-            self._out, st.k, self._s.task.config.dt, st.status, self._steps,
-            self.max_episode_steps, resetting)
-        ended = terminated | truncated
-        infos = self._step_infos(resetting, t, itse, me, cost)
-        if ended.any():  # rows that ended now were not reset above: their accumulators stand
-            final = self._final_infos(ended, run)
+            # the flags of the envs that ran (the reset ones have neither), their rewards
+            outputs = new_outputs(n)
+            step_outputs(self._out, st.k, s.task.config.dt, st.status, self._steps,
+                         self.max_episode_steps, resetting, outputs)
+        else:
+            outputs = self._advance_all(a)
+        rewards, terminated, truncated, ended, t, itse, me, cost = outputs
+        infos = self._step_infos(resetting if any_reset else None, t, itse, me, cost)
+        any_ended = bool(ended.any())
+        if any_ended:  # rows that ended now were not reset above: their accumulators stand
+            final = self._final_infos(ended, ~resetting)
             if self._same_step:
                 infos = self._reset_same_step(ended, infos, final)
             else:
                 infos.update(final)
         if not self._same_step:
-            self._autoreset = ended
+            self._autoreset, self._any_autoreset = ended, any_ended
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs):
@@ -179,12 +194,9 @@ class QuadAttitudeVectorEnv(VectorEnv):
         return self._gust_seeds.copy()
 
     # --- internals ----------------------------------------------------------------------------
-    def _advance(self, a: np.ndarray, run: np.ndarray | None) -> None:
-        """Apply the actions of the envs that run (all when ``run`` is None), step the kernel
-        once for all of them and observe them."""
-        if run is None:
-            self._advance_all(a)
-            return
+    def _advance(self, a: np.ndarray, run: np.ndarray) -> None:
+        """Apply the actions of the envs that run (``run``: some of them), step the kernel once
+        for all of them and observe them."""
         s, st = self._s, self._st
         rows = np.flatnonzero(run)
         if rows.size:
@@ -196,17 +208,19 @@ class QuadAttitudeVectorEnv(VectorEnv):
                     s.lohi, s.par, self._obs, self._out)
         self._steps[rows] += 1
 
-    def _advance_all(self, a: np.ndarray) -> None:
-        """:meth:`_advance` of every env: the actions checked at once, then each chunk of envs
-        the kernel advances writes its actions and is observed on the chunk's own thread
-        (:func:`kernel.advance`'s ``before`` / ``after``), so that these share the threads the
-        kernel runs on and cost no extra pass over the envs."""
+    def _advance_all(self, a: np.ndarray) -> tuple:
+        """:meth:`_advance` of every env, returning the step's arrays (:func:`new_outputs`): the
+        actions checked at once, then each chunk of envs the kernel advances writes its actions, is
+        observed and fills its rows of the step's arrays on the chunk's own thread
+        (:func:`quad_att_env.crew.advance`'s ``before`` / ``after``), so that these share the
+        threads the kernel runs on and cost no extra pass over the envs."""
         s, st, sim, rows = self._s, self._st, self._sim, self._all
         bad = check_actions(a)
         if bad >= 0:
             s.raise_bad_action(a, rows, bad)
         arrays = tuple(st.batch(sim.ref, sim.cfg, s.icfg))
-        obs, out, held = self._obs, self._out, self._held
+        obs, out, held, steps = self._obs, self._out, self._held, self._steps
+        dest, dt, max_steps = new_outputs(self.num_envs), s.task.config.dt, self.max_episode_steps
 
         def write(b0, b1):
             if s.torque_mode:
@@ -215,17 +229,19 @@ class QuadAttitudeVectorEnv(VectorEnv):
                 write_gains_held(a[b0:b1], rows[b0:b1], s.amap, st.gains, held)
 
         def look(b0, b1):
-            observe(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out)
+            observe_step(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out, steps, max_steps,
+                         dt, dest)
 
         sim.run(st, s.hold, s.icfg, self.parallel, write, look, per_thread=ENV_CHUNKS)
-        self._steps += 1
+        return dest
 
-    def _step_infos(self, resetting: np.ndarray, t, itse, me, cost) -> dict[str, Any]:
-        every = np.ones(self.num_envs, dtype=bool)
+    def _step_infos(self, resetting: np.ndarray | None, t, itse, me, cost) -> dict[str, Any]:
+        """The infos of every step; ``resetting``: the envs reset by this step (None: none)."""
+        every = self._every
         infos: dict[str, Any] = {
-            "t": t, "_t": every, "itse": itse, "_itse": every.copy(), "me": me,
+            "t": t, "_t": every.copy(), "itse": itse, "_itse": every.copy(), "me": me,
             "_me": every.copy(), "cost": cost, "_cost": every.copy()}
-        if resetting.any():
+        if resetting is not None:
             infos["gust_seed"] = np.where(resetting, self._gust_seeds, 0)
             infos["_gust_seed"] = resetting.copy()
         return infos

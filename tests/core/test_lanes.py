@@ -11,7 +11,7 @@ through ``run_traced`` (the same compiled entry point, recording).
 import numpy as np
 import pytest
 
-from quad_att_env import GustSpec, SimConfig, Simulator, paper_gains
+from quad_att_env import GustSpec, SimConfig, Simulator, crew, paper_gains
 from quad_att_env import kernel as K
 from quad_att_env.sim import n_chunks
 
@@ -183,7 +183,7 @@ def test_parallel_chunks_equal_serial():
     one = _run(sim, gains, seeds, K.advance_sequential)
     for nchunks, nthreads in ((1, 2), (3, 2), (8, 2), (8, 3), (5, 1)):
         st = sim.reset_batch(gains, seeds)
-        K.advance(st.batch(sim.ref, sim.cfg, sim.icfg), sim.config.n_steps, nchunks, nthreads)
+        crew.advance(st.batch(sim.ref, sim.cfg, sim.icfg), sim.config.n_steps, nchunks, nthreads)
         _assert_same(st, one)
 
 
@@ -200,7 +200,7 @@ def test_parallel_calls_from_several_threads_equal_serial():
 
     def go(st):
         for _ in range(sim.config.n_steps // 25):
-            K.advance(st.batch(sim.ref, sim.cfg, sim.icfg), 25, 2, 2)
+            crew.advance(st.batch(sim.ref, sim.cfg, sim.icfg), 25, 2, 2)
 
     threads = [threading.Thread(target=go, args=(st,)) for st in states]
     for t in threads:
