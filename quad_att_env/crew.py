@@ -10,7 +10,6 @@ repetitions): 52 us here against 84 us with the executor. Polling a flag off the
 sleeping on the helper's lock saved 7 us more there, within the repetitions' spread, and was left
 out.
 
-
 One call runs on a crew at a time (:meth:`Crew.claim`); a call that finds it busy (another
 Python thread's) runs all its chunks on its own thread, which gives the same numbers (the
 kernel's results never depend on the schedule).

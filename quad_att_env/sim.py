@@ -574,7 +574,7 @@ class Simulator:
         bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
             crew.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads, before,
-                           after)
+                         after)
         else:
             kernel.advance_serial(bt, nsteps, before, after)
 
