@@ -142,10 +142,13 @@ def oracle(spec: HeadroomTask, tuned_unit, seeds=HELD_OUT, budget: int = ORACLE_
             if c[j] < best_c[i]:
                 best_c[i], best_u[i], best_l[i] = c[j], a[j], lost[k + j]
             k += len(a)
-        for _, opt in runs:
+        going = []
+        for i, opt in runs:
             if opt.stop():
                 opt.close()
-        runs = [(i, opt) for i, opt in runs if not opt.stop()]
+            else:
+                going.append((i, opt))
+        runs = going
     return {"seed": list(seeds), "tuned_cost": c0.tolist(), "tuned_lost": l0.tolist(),
             "oracle_cost": best_c.tolist(), "oracle_lost": best_l.tolist(),
             "oracle_unit": best_u.tolist(),

@@ -114,7 +114,6 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
-        self._any_autoreset = False  # self._autoreset.any()
         self._every = np.ones(n, dtype=bool)  # the step infos' masks are copies of it
         self._gust_seeds = np.zeros(n, dtype=np.int64)
         # gains mode: the action value each env's gain was last written from (NaN: none)
@@ -146,7 +145,6 @@ class QuadAttitudeVectorEnv(VectorEnv):
         per_env = self._split_options(options)
         self._reset_rows(self._all, per_env)
         self._autoreset[:] = False
-        self._any_autoreset = False
         self._started = True
         infos = {"t": np.zeros(n), "_t": np.ones(n, dtype=bool),
                  "gust_seed": self._gust_seeds.copy(), "_gust_seed": np.ones(n, dtype=bool)}
@@ -161,7 +159,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({n}, {s.adim}) (action_mode="
                              f"{self.action_mode!r}), got shape {a.shape}")
         resetting = self._autoreset  # NEXT_STEP: envs that ended at the previous step
-        any_reset = self._any_autoreset
+        any_reset = bool(resetting.any())
         if any_reset:
             self._advance(a, ~resetting)
             # envs that ended at the previous step start their next episode now
@@ -174,15 +172,14 @@ class QuadAttitudeVectorEnv(VectorEnv):
             outputs = self._advance_all(a)
         rewards, terminated, truncated, ended, t, itse, me, cost = outputs
         infos = self._step_infos(resetting if any_reset else None, t, itse, me, cost)
-        any_ended = bool(ended.any())
-        if any_ended:  # rows that ended now were not reset above: their accumulators stand
+        if ended.any():  # rows that ended now were not reset above: their accumulators stand
             final = self._final_infos(ended, ~resetting)
             if self._same_step:
                 infos = self._reset_same_step(ended, infos, final)
             else:
                 infos.update(final)
         if not self._same_step:
-            self._autoreset, self._any_autoreset = ended, any_ended
+            self._autoreset = ended
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs):

@@ -188,8 +188,9 @@ def test_parallel_chunks_equal_serial():
 
 
 def test_parallel_calls_from_several_threads_equal_serial():
-    """Four Python threads advancing their own batches at once, their chunks sharing the
-    kernel's one thread pool: every batch gets the serial numbers."""
+    """Four Python threads advancing their own batches at once, one holding the kernel's
+    helper threads and the others running their chunks on their own thread: every batch gets
+    the serial numbers."""
     import threading
 
     sim = Simulator(SimConfig(horizon=0.5))
