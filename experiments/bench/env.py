@@ -7,9 +7,13 @@ baseline interleaved):
   random valid actions generated beforehand, resets included as they occur; baseline:
   Gymnasium's ``CartPole-v1`` measured the same way. Target: ratio >= 0.6.
 * seconds per env step of ``QuadAttitudeVectorEnv`` with ``num_envs`` envs (one reset plus one
-  full episode each, constant per-env gains near Table 2); baseline: ``task.simulator.run_batch``
-  of the same episodes (same gains, same gust seeds), divided by ``num_envs * steps_per_episode``.
-  Target: ratio (env / kernel) <= 1.3. Both sides include their gust-table generation.
+  full episode each, constant per-env gains near Table 2); baseline: the batch kernel on the
+  same episodes (same gains, same gust seeds: ``Simulator.reset_batch``, then ``Simulator.run``),
+  divided by ``num_envs * steps_per_episode``. Target: ratio (env / kernel) <= 1.3. Both sides
+  include their gust-table generation. The two episodes are timed in turn in pieces of
+  :data:`PIECE` env steps (:class:`~experiments.bench.timer.Interleaved`): a whole episode
+  takes about a second, as long as the shared machine's slow phases, and whole episodes in
+  turn gave a ratio that moved with them (1.25-1.45 on one tree).
 * the same with the model options on (:data:`OPTIONS`: ``motor_tau=0.005``,
   ``sensor_noise=0.0087``, ``gust="dryden"``, ``randomize=(0.2, 0.1)``,
   ``torque_limit="paper"``; continuous law, gains mode; docs/model.md #7, #28, #30-32). Each
@@ -32,17 +36,22 @@ baseline interleaved):
 """
 from __future__ import annotations
 
+import time
+
 import gymnasium as gym
 import numpy as np
 
 from quad_att_env import kernel
 
-from .timer import Case, Static, Timed, measure
+from .timer import Case, Interleaved, Static, Timed, measure
 
 SINGLE_TARGET = 0.6  # single env steps/s over CartPole's
 VECTOR_TARGET = 1.3  # vector env cost per env step over the batch kernel's
 MEMORY_LIMIT_MB = 1024.0  # 16384 envs
 MAKE_LIMIT_S = 1.0  # 1024 envs
+#: env steps per piece of the vector env rows: an episode (1000 steps, about a second) and
+#: its batch run are timed in turn in pieces of so many steps (:class:`~.timer.Interleaved`)
+PIECE = 100
 
 
 def _run_actions(env, actions) -> None:
@@ -75,6 +84,43 @@ OPTIONS = dict(motor_tau=0.005, sensor_noise=0.0087, gust="dryden", randomize=(0
                torque_limit="paper")
 
 
+def _in_pieces(venv, acts, gains, seeds, seed: int, fresh: bool):
+    """The ``fn`` of a vector env row's :class:`~.timer.Interleaved`: one env episode (reset
+    with ``seed``, then step ``i`` takes ``acts[i % 2]``) and one batch episode of the same
+    gust ``seeds`` and ``gains``, timed in turn in pieces of :data:`PIECE` env steps (the
+    batch's piece: PIECE control periods, one ``Simulator.run`` call). ``fresh``: every
+    seed's realizations are generated afresh on each side (untimed
+    ``Simulator.forget_scenarios`` before each reset)."""
+    sim = venv.task.simulator
+    steps = venv.max_episode_steps
+    hold = round(venv.control_period / sim.config.dt)  # kernel steps per env step
+    clock = time.perf_counter
+
+    def episodes() -> tuple[float, float]:
+        if fresh:
+            sim.forget_scenarios()
+        t0 = clock()
+        venv.reset(seed=seed)
+        env_s = clock() - t0
+        if fresh:
+            sim.forget_scenarios()
+        t0 = clock()
+        st = sim.reset_batch(gains, seeds)
+        batch_s = clock() - t0
+        for i0 in range(0, steps, PIECE):
+            t0 = clock()
+            for i in range(i0, min(i0 + PIECE, steps)):
+                venv.step(acts[i & 1])
+            env_s += clock() - t0
+            t0 = clock()
+            sim.run(st, PIECE * hold, sim.icfg)
+            batch_s += clock() - t0
+        assert st.k.max() == sim.config.n_steps or np.any(
+            (st.status == kernel.DIVERGED) | (st.status == kernel.LOST))
+        return env_s, batch_s
+    return episodes
+
+
 def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None = None,
                     options: dict | None = None, changing: bool = False) -> Case:
     """The ``vector_env`` row (``options`` None) or the ``vector_env_options`` row (the task's
@@ -88,7 +134,6 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
 
         venv = QuadAttitudeVectorEnv(num_envs=num_envs, **overrides)
         task = venv.task
-        sim = task.simulator
         rng = np.random.default_rng(seed)
         centre = task.space.to_symmetric(task.paper_gains())
         a = np.clip(centre + rng.uniform(-0.1, 0.1, (num_envs, centre.size)), -1.0, 1.0)
@@ -98,22 +143,10 @@ def vector_env_case(num_envs: int = 1024, seed: int = 0, horizon: float | None =
         # gain is mapped again at every step; the batch keeps the gains of ``a``
         other = np.clip(a - np.float32(1e-3) * np.sign(a + 0.5), -1.0, 1.0).astype(np.float32)
         acts = (a, other) if changing else (a, a)
-        steps = venv.max_episode_steps
         _, infos = venv.reset(seed=seed)
         seeds = [int(s) for s in infos["gust_seed"]]
-        fresh = sim.forget_scenarios if options else None  # untimed, before each call
-
-        def episode():
-            venv.reset(seed=seed)
-            for i in range(steps):
-                venv.step(acts[i & 1])
-
-        def batch():
-            st = sim.run_batch(gains, seeds)
-            assert st.k.max() == sim.config.n_steps or np.any(
-                (st.status == kernel.DIVERGED) | (st.status == kernel.LOST))
-        per = num_envs * steps
-        return Timed(episode, per=per, before=fresh), Timed(batch, per=per, before=fresh)
+        return Interleaved(_in_pieces(venv, acts, gains, seeds, seed, fresh=bool(options)),
+                           per=num_envs * venv.max_episode_steps)
     what = (f"vector env, {num_envs} envs" if not options else
             f"vector env, {num_envs} envs, options "
             + ", ".join(f"{k}={v!r}" for k, v in options.items()))

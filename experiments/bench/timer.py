@@ -13,6 +13,8 @@ Kinds of rows:
 * ``"cost"``: ratio = subject time / baseline time (<= ``target`` is ok);
 * ``"static"``: ``setup`` returns a :class:`Static` (a check, or a figure measured its own way,
   e.g. in fresh processes); ok when the value is at most ``limit``;
+* a ``"speedup"`` or ``"cost"`` row whose ``setup`` returns an :class:`Interleaved`: its two
+  sides timed inside one call, in alternating pieces;
 * :class:`Derived`: a row computed from other rows' measurements (by their keys).
 
 ``limit`` bounds the value itself (e.g. 100 us/eval), ``target`` the ratio; a row shows the one
@@ -60,6 +62,33 @@ class Timed:
 
 
 @dataclass(frozen=True)
+class Interleaved:
+    """A subject and its baseline timed inside one call, piece by piece: ``fn()`` runs both,
+    alternating short pieces of each, and returns (subject seconds, baseline seconds), each
+    for ``per`` items; ``before`` runs untimed before every call. For rows whose two sides
+    each take a second or more: a shared machine's slow phases last about that long, and
+    pieces a tenth as long fall on both sides alike, where two whole calls in turn may not.
+    :meth:`pair` makes the two :class:`Timed` that :func:`measure` times."""
+
+    fn: Callable[[], tuple[float, float]]
+    per: float = 1.0
+    before: Callable[[], object] | None = None
+
+    def pair(self) -> tuple[Timed, Timed]:
+        """(subject, baseline): the subject's call runs ``fn`` and keeps the baseline's
+        seconds, which the baseline's call (right after it, in :func:`measure`) returns."""
+        kept: list[float] = []
+
+        def subject() -> float:
+            s, b = self.fn()
+            kept[:] = [b]
+            return s
+
+        return (Timed(subject, self.per, self.before, self_timed=True),
+                Timed(lambda: kept[0], self.per, self_timed=True))
+
+
+@dataclass(frozen=True)
 class Static:
     """A figure not timed by :func:`measure` (a check, a fresh-process probe)."""
 
@@ -70,9 +99,10 @@ class Static:
 
 @dataclass(frozen=True)
 class Case:
-    """One row. ``setup()`` returns ``(subject, baseline)`` Timed (baseline may be None) or, for
-    kind ``"static"``, a :class:`Static`; it may raise :class:`Skip`. ``inner``: subject/baseline
-    pairs per repetition; ``quick``: also run by ``--quick``."""
+    """One row. ``setup()`` returns ``(subject, baseline)`` Timed (baseline may be None), an
+    :class:`Interleaved` or, for kind ``"static"``, a :class:`Static`; it may raise
+    :class:`Skip`. ``inner``: subject/baseline pairs per repetition; ``quick``: also run by
+    ``--quick``."""
 
     key: str
     name: str
@@ -192,7 +222,7 @@ def measure(cases, repeats: int = 5, quick: bool = False, say=print) -> list[dic
         if c.kind == "static":
             m.static = out
         else:
-            m.subject, m.base = out
+            m.subject, m.base = out.pair() if isinstance(out, Interleaved) else out
             m.subject.once()  # warm: compiled code, caches
             if m.base is not None:
                 m.base.once()

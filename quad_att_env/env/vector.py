@@ -30,6 +30,10 @@ from .setup import EnvSetup
 #: chunk per thread cost a step less than up to four (issue 28's notes; ``quadatt bench
 #: --only env``, rows ``vector_env`` and ``vector_env_changing``).
 ENV_CHUNKS = 1
+#: action dtypes the compiled step takes as they come (others, and non-contiguous arrays, are
+#: converted to float64 first): float32, what policies emit, is read without a float64 copy
+#: (its values convert exactly, so the envs' numbers do not depend on it)
+_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 class QuadAttitudeVectorEnv(VectorEnv):
@@ -114,6 +118,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._out = np.zeros((n, NOUT))  # layout O_* of env.layout
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._any_autoreset = False  # _autoreset.any(), kept with it (it costs a numpy call)
         self._every = np.ones(n, dtype=bool)  # the step infos' masks are copies of it
         self._gust_seeds = np.zeros(n, dtype=np.int64)
         # gains mode: the action value each env's gain was last written from (NaN: none)
@@ -145,6 +150,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         per_env = self._split_options(options)
         self._reset_rows(self._all, per_env)
         self._autoreset[:] = False
+        self._any_autoreset = False
         self._started = True
         infos = {"t": np.zeros(n), "_t": np.ones(n, dtype=bool),
                  "gust_seed": self._gust_seeds.copy(), "_gust_seed": np.ones(n, dtype=bool)}
@@ -154,12 +160,14 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         s, st, n = self._s, self._st, self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.asarray(actions)
+        if a.dtype not in _ACTION_DTYPES or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a, dtype=np.float64)
         if a.shape != (n, s.adim):
             raise ValueError(f"actions must have shape ({n}, {s.adim}) (action_mode="
                              f"{self.action_mode!r}), got shape {a.shape}")
         resetting = self._autoreset  # NEXT_STEP: envs that ended at the previous step
-        any_reset = bool(resetting.any())
+        any_reset = self._any_autoreset
         if any_reset:
             self._advance(a, ~resetting)
             # envs that ended at the previous step start their next episode now
@@ -172,14 +180,15 @@ class QuadAttitudeVectorEnv(VectorEnv):
             outputs = self._advance_all(a)
         rewards, terminated, truncated, ended, t, itse, me, cost = outputs
         infos = self._step_infos(resetting if any_reset else None, t, itse, me, cost)
-        if ended.any():  # rows that ended now were not reset above: their accumulators stand
+        any_ended = bool(ended.any())
+        if any_ended:  # rows that ended now were not reset above: their accumulators stand
             final = self._final_infos(ended, ~resetting)
             if self._same_step:
                 infos = self._reset_same_step(ended, infos, final)
             else:
                 infos.update(final)
         if not self._same_step:
-            self._autoreset = ended
+            self._autoreset, self._any_autoreset = ended, any_ended
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs):

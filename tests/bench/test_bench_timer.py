@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from experiments.bench.timer import Case, Derived, Skip, Static, Timed, measure
+from experiments.bench.timer import Case, Derived, Interleaved, Skip, Static, Timed, measure
 
 
 def _fixed(seconds, log=None, tag=None, per=1.0):
@@ -52,6 +52,25 @@ def test_interleaving_order_and_warm_up():
     rows = measure(cases, repeats=2, say=_quiet)
     assert log == ["S", "B", "T"] + ["S", "B", "S", "B", "T"] * 2
     assert rows[1]["baseline"] is None and rows[1]["ratio"] is None
+
+
+def test_interleaved_rows_time_both_sides_in_one_call():
+    """An Interleaved case's fn runs both sides (once per repetition, after the warm-up) and
+    returns both times; the row pairs them as two Timed would be paired."""
+    log, times = [], iter([(9.0, 9.0), (3.0, 2.0), (1.5, 1.0), (4.0, 2.0)])
+
+    def both():
+        log.append("both")
+        return next(times)
+
+    cases = [Case("v", "v: cost", "s/env step",
+                  lambda: Interleaved(both, per=10, before=lambda: log.append("fresh")),
+                  kind="cost", target=1.3),
+             Case("y", "y", "s", lambda: (_fixed(1.0, log, "T"), None))]
+    v, _ = measure(cases, repeats=3, say=_quiet)
+    assert log == ["fresh", "both", "T"] + ["fresh", "both", "T"] * 3
+    assert (v["value"], v["baseline"]) == pytest.approx((0.3, 0.2))  # medians of each side
+    assert v["ratio"] == pytest.approx(1.5) and v["ok"] is False  # median of 1.5, 1.5, 2.0
 
 
 def test_static_skip_derived_and_quick():

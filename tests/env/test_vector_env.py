@@ -248,3 +248,37 @@ def test_parallel_and_serial_kernels_agree():
     for (o1, r1), (o2, r2) in zip(*out, strict=True):
         np.testing.assert_array_equal(o1, o2)
         np.testing.assert_array_equal(r1, r2)
+
+
+@pytest.mark.parametrize("mode", ["gains", "torque"])
+def test_actions_of_any_dtype_and_layout_give_the_same_steps(mode):
+    """float32 actions go to the compiled step as they are, float64 too; other dtypes,
+    lists and non-contiguous arrays are converted to float64 first. The float32 values
+    convert exactly, so all of them step the envs alike, to the last bit (across autoresets),
+    and a bad float32 value is reported as the float64 path reports it."""
+    n, steps = 3, 40
+    kw = dict(action_mode=mode, horizon=0.2)  # 20 steps per episode: an autoreset
+    d = 12 if mode == "gains" else 3
+    a32 = np.random.default_rng(5).uniform(-1, 1, (steps, n, d)).astype(np.float32)
+    feeds = {"float32": list(a32), "float64": [a.astype(np.float64) for a in a32],
+             "fortran": [np.asfortranarray(a) for a in a32],
+             "strided": [np.repeat(a, 2, axis=1)[:, ::2] for a in a32],
+             "list": [a.tolist() for a in a32]}
+    runs = {}
+    for name, feed in feeds.items():
+        venv = QuadAttitudeVectorEnv(num_envs=n, **kw)
+        out = [venv.reset(seed=2)[0]]
+        for a in feed:
+            obs, rew, term, trunc, _ = venv.step(a)
+            out += [obs, rew, term, trunc]
+        runs[name] = out
+    assert not feeds["strided"][0].flags.c_contiguous
+    for name, out in runs.items():
+        for x, y in zip(out, runs["float64"]):
+            np.testing.assert_array_equal(x, y, err_msg=name)
+    venv = QuadAttitudeVectorEnv(num_envs=2, **kw)
+    venv.reset(seed=0)
+    bad = np.zeros((2, d), np.float32)
+    bad[0, 1] = 1.5
+    with pytest.raises(ValueError, match=r"action\[0, 1\] \(env 0\) = 1\.5 is outside"):
+        venv.step(bad)
