@@ -273,8 +273,10 @@ def test_actions_of_any_dtype_and_layout_give_the_same_steps(mode):
             out += [obs, rew, term, trunc]
         runs[name] = out
     assert not feeds["strided"][0].flags.c_contiguous
+    ended = np.array(runs["float64"][3::4]) | np.array(runs["float64"][4::4])  # per step
+    assert ended[:-1].any(axis=1).sum() >= 1  # an episode ended before the last step: reset
     for name, out in runs.items():
-        for x, y in zip(out, runs["float64"]):
+        for x, y in zip(out, runs["float64"], strict=True):
             np.testing.assert_array_equal(x, y, err_msg=name)
     venv = QuadAttitudeVectorEnv(num_envs=2, **kw)
     venv.reset(seed=0)
