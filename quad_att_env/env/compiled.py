@@ -238,14 +238,13 @@ def observe(arrays, rows, r0, lohi, par, obs, out):
 def _outputs_into(out, k, dt, status, steps, max_steps, resetting, rows, dest):
     """Rows ``rows`` of the step's arrays ``dest`` (:func:`new_outputs`) from ``out`` (layout
     ``O_*``), the kernel's step index and status, the env steps taken and the autoreset mask
-    ``resetting`` (those envs: reward 0, neither flag; an empty mask: none). terminated:
+    ``resetting`` (those envs: reward 0, neither flag). terminated:
     DIVERGED or LOST; truncated: else DONE (the horizon) or ``max_steps`` env steps; ended:
     either; t = k dt, as numpy computes it."""
     rewards, term, trunc, ended, t, itse, me, cost = dest
-    masked = resetting.shape[0] > 0
     for i in range(rows.shape[0]):
         b = rows[i]
-        run = not (masked and resetting[b])
+        run = not resetting[b]
         st = status[b]
         te = run and (st == kernel.DIVERGED or st == kernel.LOST)
         tr = run and not te and (st == kernel.DONE or steps[b] >= max_steps)
@@ -278,17 +277,16 @@ def step_outputs(out, k, dt, status, steps, max_steps, resetting, dest):
 
 
 @njit(cache=CACHE, nogil=True)
-def observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, dest):
-    """After the kernel advanced ``rows`` by one env step (none of them resetting): count the
-    step in ``steps``, :func:`observe` them and write their rows of the step's arrays
-    ``dest`` (:func:`new_outputs`, :func:`_outputs_into`): the vector env's per-chunk hook,
-    on the chunk's thread."""
+def observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, resetting, dest):
+    """After the kernel advanced ``rows`` by one env step (none of them in the autoreset mask
+    ``resetting``): count the step in ``steps``, :func:`observe` them and write their rows of
+    the step's arrays ``dest`` (:func:`new_outputs`, :func:`_outputs_into`): the vector env's
+    per-chunk hook, on the chunk's thread."""
     for i in range(rows.shape[0]):
         steps[rows[i]] += 1
     observe(arrays, rows, r0, lohi, par, obs, out)
     bt = kernel.Batch(*arrays)
-    _outputs_into(out, bt.k, dt, bt.status, steps, max_steps, np.zeros(0, dtype=np.bool_),
-                  rows, dest)
+    _outputs_into(out, bt.k, dt, bt.status, steps, max_steps, resetting, rows, dest)
 
 
 @njit(cache=CACHE, nogil=True)

@@ -225,7 +225,8 @@ class QuadAttitudeVectorEnv(VectorEnv):
         if bad >= 0:
             s.raise_bad_action(a, rows, bad)
         arrays = tuple(st.batch(sim.ref, sim.cfg, s.icfg))
-        obs, out, held, steps = self._obs, self._out, self._held, self._steps
+        obs, out, held, steps, resetting = (self._obs, self._out, self._held, self._steps,
+                                            self._autoreset)
         dest, dt, max_steps = new_outputs(self.num_envs), s.task.config.dt, self.max_episode_steps
 
         def write(b0, b1):
@@ -234,9 +235,9 @@ class QuadAttitudeVectorEnv(VectorEnv):
             else:
                 write_gains_held(a[b0:b1], rows[b0:b1], s.amap, st.gains, held)
 
-        def look(b0, b1):
+        def look(b0, b1):  # no env is resetting on this path: _autoreset is all False
             observe_step(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out, steps, max_steps,
-                         dt, dest)
+                         dt, resetting, dest)
 
         sim.run(st, s.hold, s.icfg, self.parallel, write, look, per_thread=ENV_CHUNKS)
         return dest

@@ -75,4 +75,3 @@ def test_one_call_at_a_time_and_a_busy_crew_leaves_the_call_to_its_thread():
         c.release()
     assert c.claim()
     c.release()
-
