@@ -1,14 +1,16 @@
 """The kernel's helper threads: per process, persistent threads that each wait on a plain lock.
 
-:func:`advance` runs the kernel's chunks (:func:`quad_att_env.kernel.advance_range`) on the calling
-thread and on a :class:`Crew` of ``nthreads - 1`` helpers. A vector env step is one such call per
+:func:`on_threads` runs a job on the calling thread and on a :class:`Crew` of ``nthreads - 1``
+helpers: :func:`advance` runs the kernel's chunks (:func:`quad_att_env.kernel.advance_range`)
+that way, and the vector env its step (one compiled job per thread, which share out chunks of
+envs with :func:`ticket`: ``env.compiled.step_chunks``). A vector env step is one such call per
 control period, so the handoff is paid at every step: waking a helper and waiting for it cost two
 releases and two acquires of ``threading.Lock`` here, where a ``ThreadPoolExecutor`` job also builds
 a future, a work item and a condition under the GIL. Measured 2026-12-24 on the 2-core VM (1024
 envs, the step's time beyond its longer chunk, median over 1000 steps, median of 5 interleaved
-repetitions): 52 us here against 84 us with the executor. Polling a flag off the GIL instead of
-sleeping on the helper's lock saved 7 us more there, within the repetitions' spread, and was left
-out.
+repetitions; the env's per-chunk work then ran as Python hooks): 52 us here against 84 us with
+the executor. Polling a flag off the GIL instead of sleeping on the helper's lock saved 7 us more
+there, within the repetitions' spread, and was left out.
 
 One call runs on a crew at a time (:meth:`Crew.claim`); a call that finds it busy (another
 Python thread's) runs all its chunks on its own thread, which gives the same numbers (the
@@ -19,6 +21,9 @@ from __future__ import annotations
 import os
 import threading
 from typing import Callable
+
+from numba import types
+from numba.extending import intrinsic
 
 from . import kernel
 
@@ -93,20 +98,44 @@ def crew(n: int) -> Crew:
     return c
 
 
-def advance(bt: kernel.Batch, nsteps: int, nchunks: int, nthreads: int, before=None,
-            after=None) -> None:
+def on_threads(job: Callable[[], object], nthreads: int) -> None:
+    """``job()`` on the calling thread and on ``nthreads - 1`` helpers of this process's
+    :class:`Crew` (on the calling thread alone while another call holds the crew)."""
+    c = crew(nthreads - 1) if nthreads > 1 else None
+    if c is None or not c.claim():
+        job()
+        return
+    try:
+        c.run(job)
+    finally:
+        c.release()
+
+
+@intrinsic
+def ticket(typingctx, counter):
+    """The value of ``counter[0]`` (int64), incremented atomically by one: in a ``nogil``
+    compiled job that runs on several threads (:func:`on_threads`), each value goes to one
+    thread, so that they share out numbered pieces of work as each is free."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
+        return None
+    sig = types.int64(counter)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        one = context.get_constant(types.int64, 1)
+        return builder.atomic_rmw("add", ary.data, one, "seq_cst")
+    return sig, codegen
+
+
+def advance(bt: kernel.Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
     """Advance the episodes of the batch ``bt`` by nsteps steps each, in ``nchunks`` chunks
     over ``nthreads`` threads.
 
     Each chunk is one :func:`kernel.advance_range` call (compiled ``nogil``). The calling
-    thread and ``nthreads - 1`` helper threads (a :class:`Crew`; all chunks on the calling
-    thread while another call holds it) take the chunks one at a time from a shared counter,
-    so a thread whose core is busy with another process takes fewer of them; results never
-    depend on the schedule. (Python threads rather than ``numba.prange``: a parallel numba
-    entry point would compile the whole kernel once more.) ``before`` / ``after``: None, or
-    called as ``f(b0, b1)`` on the chunk's thread just before / after its episodes b0 .. b1 - 1
-    advance (the vector env writes its actions and observes there, in parallel too); they
-    must touch those episodes' rows only.
+    thread and ``nthreads - 1`` helper threads (:func:`on_threads`) take the chunks one at a
+    time from a shared counter, so a thread whose core is busy with another process takes
+    fewer of them; results never depend on the schedule. (Python threads rather than
+    ``numba.prange``: a parallel numba entry point would compile the whole kernel once more.)
     """
     arrays = tuple(bt)
     nb = bt.x.shape[0]
@@ -115,19 +144,6 @@ def advance(bt: kernel.Batch, nsteps: int, nchunks: int, nthreads: int, before=N
 
     def work():
         for ch in chunks:
-            b0, b1 = cuts[ch], cuts[ch + 1]
-            if before is not None:
-                before(b0, b1)
-            kernel.advance_range(arrays, nsteps, b0, b1, kernel._NO_REC)
-            if after is not None:
-                after(b0, b1)
+            kernel.advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], kernel._NO_REC)
 
-    helpers = min(nthreads, nchunks) - 1
-    c = crew(helpers) if helpers > 0 else None
-    if c is None or not c.claim():  # one thread, or the crew is busy with another call
-        work()
-        return
-    try:
-        c.run(work)
-    finally:
-        c.release()
+    on_threads(work, min(nthreads, nchunks))

@@ -1392,15 +1392,10 @@ def sequential_range(arrays, nsteps):
 
 
 _NO_REC = np.zeros((0, NREC))
-def advance_serial(bt: Batch, nsteps: int, before=None, after=None) -> None:
+def advance_serial(bt: Batch, nsteps: int) -> None:
     """Same as :func:`quad_att_env.crew.advance` on the calling thread (one chunk: all
     episodes)."""
-    nb = bt.x.shape[0]
-    if before is not None:
-        before(0, nb)
-    advance_range(tuple(bt), nsteps, 0, nb, _NO_REC)
-    if after is not None:
-        after(0, nb)
+    advance_range(tuple(bt), nsteps, 0, bt.x.shape[0], _NO_REC)
 
 
 def advance_sequential(bt: Batch, nsteps: int) -> None:

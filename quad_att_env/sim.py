@@ -556,12 +556,11 @@ class Simulator:
         return st
 
     def run(self, st: BatchState, nsteps: int, icfg=None, parallel: bool | None = None,
-            before=None, after=None, per_thread: int = 4) -> None:
+            per_thread: int = 4) -> None:
         """Advance every running episode of ``st`` by ``nsteps`` steps with the kernel flags
         ``icfg`` (default: this configuration's control law; ``icfg_torque`` holds ``st.uh``).
 
         ``parallel`` None: over the numba threads when there are several episodes and threads.
-        ``before`` / ``after``: per chunk of episodes, on its thread (:func:`crew.advance`).
         ``per_thread``: at most so many chunks per thread (:func:`n_chunks`).
         No validation here (the caller built ``st`` with :meth:`reset_batch`).
         """
@@ -573,10 +572,9 @@ class Simulator:
             parallel = b > 1 and nthreads > 1
         bt = st.batch(self.ref, self.cfg, icfg)
         if parallel:
-            crew.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads, before,
-                         after)
+            crew.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads)
         else:
-            kernel.advance_serial(bt, nsteps, before, after)
+            kernel.advance_serial(bt, nsteps)
 
     # --- whole episodes ----------------------------------------------------------------------
     def run_batch(self, gains, seeds, parallel: bool | None = None) -> BatchState:

@@ -15,6 +15,7 @@ from numba import njit
 from .. import kernel
 from .._jitcache import CACHE
 from ..boxmap import unit_to_value
+from ..crew import ticket
 from .layout import (
     AM_LOG,
     AM_LOWER,
@@ -287,6 +288,32 @@ def observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, re
     observe(arrays, rows, r0, lohi, par, obs, out)
     bt = kernel.Batch(*arrays)
     _outputs_into(out, bt.k, dt, bt.status, steps, max_steps, resetting, rows, dest)
+
+
+@njit(cache=CACHE, nogil=True)
+def step_chunks(arrays, nsteps, counter, cuts, a, torque_mode, amap, held, r0, lohi, par, obs,
+                out, steps, max_steps, dt, resetting, dest, rec):
+    """The vector env's step of every env (none resetting) as one compiled job per thread
+    (:func:`quad_att_env.crew.on_threads`): each thread takes the next chunk of envs from
+    ``counter`` (:func:`quad_att_env.crew.ticket`; chunk ch: envs ``cuts[ch]`` ..
+    ``cuts[ch + 1] - 1``) until none is left, and for each writes its actions (checked
+    already: :func:`write_actions` in torque and residual modes, :func:`write_gains_held` in
+    gains mode), advances it by nsteps kernel steps (:func:`kernel.advance_range`, ``rec``:
+    none) and observes it (:func:`observe_step`). Without the GIL from start to end, so that
+    the threads never wait for each other but at the end of the step."""
+    bt = kernel.Batch(*arrays)
+    while True:
+        ch = ticket(counter)
+        if ch >= cuts.shape[0] - 1:
+            break
+        rows = np.arange(cuts[ch], cuts[ch + 1])
+        if torque_mode:
+            write_actions(a[cuts[ch]:cuts[ch + 1]], rows, True, amap, bt.gains, bt.uh)
+        else:
+            write_gains_held(a[cuts[ch]:cuts[ch + 1]], rows, amap, bt.gains, held)
+        kernel.advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], rec)
+        observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, resetting,
+                     dest)
 
 
 @njit(cache=CACHE, nogil=True)

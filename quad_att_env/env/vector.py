@@ -3,33 +3,34 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import kernel, metrics
+from .. import crew, kernel, metrics
 from ..params import CHANNELS
-from ..sim import BatchState
+from ..sim import BatchState, n_chunks
 from ..tasks import Task
 from .compiled import (
     check_actions,
     new_outputs,
     observe,
-    observe_step,
+    step_chunks,
     step_outputs,
-    write_actions,
-    write_gains_held,
 )
 from .layout import NOUT, SEED_HIGH
 from .setup import EnvSetup
 
-#: chunks per thread of an env step (:func:`quad_att_env.sim.n_chunks`): one. A step is short
-#: (one control period) and each chunk pays its hooks' and the kernel's calls; more, smaller
-#: chunks only even out a core shared with another process. Interleaved in one process, one
-#: chunk per thread cost a step less than up to four (issue 28's notes; ``quadatt bench
-#: --only env``, rows ``vector_env`` and ``vector_env_changing``).
-ENV_CHUNKS = 1
+#: chunks per thread of an env step (:func:`quad_att_env.sim.n_chunks`; 1024 envs on 2 threads:
+#: 8 chunks of 128). The threads take them in turn inside one compiled job each
+#: (:func:`~quad_att_env.env.compiled.step_chunks`), so that a thread slowed by the shared
+#: machine takes fewer and the step waits for it about one chunk at most. Measured 2026-12-24
+#: (2-core VM, 1024 envs, alternate pieces of 100 steps against the batch kernel, 187 pieces
+#: each; env / batch, median and interquartile range): 1 chunk per thread 1.207x
+#: (1.182-1.253), 2: 1.221x (1.196-1.296), 4: 1.202x (1.184-1.227), 8: 1.215x (1.187-1.245).
+ENV_CHUNKS = 4
 #: action dtypes the compiled step takes as they come (others, and non-contiguous arrays, are
 #: converted to float64 first): float32, what policies emit, is read without a float64 copy
 #: (its values convert exactly, so the envs' numbers do not depend on it)
@@ -71,11 +72,12 @@ class QuadAttitudeVectorEnv(VectorEnv):
 
     Cost (``quadatt bench --only env``, rows ``vector_env`` and ``vector_env_options``: per env
     step against the batch kernel's; ``vector_env_changing`` with every action value changing
-    at every step): a step checks the actions at once, then each chunk of envs the kernel
-    advances (one per thread, :data:`ENV_CHUNKS`, on the kernel's helper threads,
-    :mod:`quad_att_env.crew`) writes its actions, is observed and fills its rows of the
-    step's arrays on the chunk's own thread; in gains mode only the action values that changed
-    since an env's gains were written are mapped (a held gain costs no power).
+    at every step): a step checks the actions at once, then the calling thread and the
+    kernel's helper threads (:mod:`quad_att_env.crew`) each run one compiled job without the
+    GIL, taking chunks of envs in turn (:data:`ENV_CHUNKS` per thread), each of which they
+    write the actions of, advance, observe and fill the step's arrays of; in gains mode only
+    the action values that changed since an env's gains were written are mapped (a held gain
+    costs no power).
 
     Memory: each env holds its gust realization as the law's nodes (zoh, 10 s: 101 x 3 values,
     2.4 kB); laws that do not depend on the seed (sine, none) share one row for all envs.
@@ -125,6 +127,7 @@ class QuadAttitudeVectorEnv(VectorEnv):
         self._held = np.full((n, s.adim), np.nan)
         self._rngs: list[np.random.Generator] | None = None
         self._all = np.arange(n, dtype=np.int64)
+        self._cuts: dict[int, np.ndarray] = {}  # the chunks' bounds of a step, per thread count
         self._sim = s.sim
         self._started = False
 
@@ -216,30 +219,26 @@ class QuadAttitudeVectorEnv(VectorEnv):
 
     def _advance_all(self, a: np.ndarray) -> tuple:
         """:meth:`_advance` of every env, returning the step's arrays (:func:`new_outputs`): the
-        actions checked at once, then each chunk of envs the kernel advances writes its actions, is
-        observed and fills its rows of the step's arrays on the chunk's own thread
-        (:func:`quad_att_env.crew.advance`'s ``before`` / ``after``), so that these share the
-        threads the kernel runs on and cost no extra pass over the envs."""
-        s, st, sim, rows = self._s, self._st, self._sim, self._all
+        actions checked at once, then one compiled job per thread (:func:`step_chunks`, with
+        no GIL): each thread takes chunks of envs (:data:`ENV_CHUNKS` per thread) in turn,
+        and writes, advances and observes each."""
+        s, st, sim, n = self._s, self._st, self._sim, self.num_envs
         bad = check_actions(a)
         if bad >= 0:
-            s.raise_bad_action(a, rows, bad)
-        arrays = tuple(st.batch(sim.ref, sim.cfg, s.icfg))
-        obs, out, held, steps, resetting = (self._obs, self._out, self._held, self._steps,
-                                            self._autoreset)
-        dest, dt, max_steps = new_outputs(self.num_envs), s.task.config.dt, self.max_episode_steps
-
-        def write(b0, b1):
-            if s.torque_mode:
-                write_actions(a[b0:b1], rows[b0:b1], True, s.amap, st.gains, st.uh)
-            else:
-                write_gains_held(a[b0:b1], rows[b0:b1], s.amap, st.gains, held)
-
-        def look(b0, b1):  # no env is resetting on this path: _autoreset is all False
-            observe_step(arrays, rows[b0:b1], s.r0, s.lohi, s.par, obs, out, steps, max_steps,
-                         dt, resetting, dest)
-
-        sim.run(st, s.hold, s.icfg, self.parallel, write, look, per_thread=ENV_CHUNKS)
+            s.raise_bad_action(a, self._all, bad)
+        nthreads = numba.get_num_threads()
+        if not (self.parallel or (self.parallel is None and n > 1)):
+            nthreads = 1
+        cuts = self._cuts.get(nthreads)
+        if cuts is None:
+            nch = n_chunks(n, nthreads, ENV_CHUNKS)
+            cuts = self._cuts[nthreads] = np.array([(c * n) // nch for c in range(nch + 1)])
+        dest = new_outputs(n)
+        args = (tuple(st.batch(sim.ref, sim.cfg, s.icfg)), s.hold, np.zeros(1, dtype=np.int64),
+                cuts, a, s.torque_mode, s.amap, self._held, s.r0, s.lohi, s.par, self._obs,
+                self._out, self._steps, self.max_episode_steps, s.task.config.dt,
+                self._autoreset, dest, kernel._NO_REC)
+        crew.on_threads(lambda: step_chunks(*args), min(nthreads, cuts.size - 1))
         return dest
 
     def _step_infos(self, resetting: np.ndarray | None, t, itse, me, cost) -> dict[str, Any]:

@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 import pytest
+from numba import njit
 
 from quad_att_env import SimConfig, Simulator, paper_gains
 from quad_att_env import crew as C
@@ -75,3 +76,32 @@ def test_one_call_at_a_time_and_a_busy_crew_leaves_the_call_to_its_thread():
         c.release()
     assert c.claim()
     c.release()
+
+
+@njit(nogil=True)
+def _take_all(counter, owner, who):
+    """Take tickets of ``counter`` until they reach owner's size, marking each as ``who``'s."""
+    while True:
+        i = C.ticket(counter)
+        if i >= owner.shape[0]:
+            return
+        owner[i] = who[0] if owner[i] == -1 else -2  # -2: handed out twice
+
+
+def test_tickets_go_one_to_a_thread():
+    """Two threads (on_threads: the caller and a helper), meeting at a barrier first, take
+    10^6 tickets of one counter without the GIL: each value is taken once, both threads take
+    some, and each takes one past the end."""
+    owner = np.full(1_000_000, -1, dtype=np.int64)
+    counter = np.zeros(1, dtype=np.int64)
+    meet = threading.Barrier(2, timeout=60)
+
+    def job():
+        meet.wait()
+        helper = threading.current_thread().name.startswith("quad-kernel")
+        _take_all(counter, owner, np.array([int(helper)]))
+
+    C.on_threads(job, 2)
+    assert (owner >= 0).all()  # none left, none handed out twice (-2)
+    assert sorted(np.unique(owner)) == [0, 1]
+    assert counter[0] == owner.size + 2

@@ -2,11 +2,15 @@
 import warnings
 
 import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
 from quad_att_env.env import QuadAttitudeEnv, QuadAttitudeVectorEnv
+from quad_att_env.env.vector import ENV_CHUNKS
+from quad_att_env.kernel import LANES_MIN
+from quad_att_env.sim import n_chunks
 
 
 def test_make_vec_uses_the_native_vector_env():
@@ -53,6 +57,23 @@ def assert_step_is(ref_t, t, obs, rew, term, trunc):
         np.testing.assert_array_equal(got, want, err_msg=f"step {t}")
 
 
+def vector_against_single_envs(n, seed, actions, **kw):
+    """A vector env of n envs reset with ``seed`` and stepped with ``actions``, each step
+    held against n single envs (:func:`single_envs_like_vector`) bit for bit; returns (the
+    env, the terminations, the truncations)."""
+    obs0, ref = single_envs_like_vector(n, seed, actions, **kw)
+    venv = QuadAttitudeVectorEnv(num_envs=n, **kw)
+    obs, _ = venv.reset(seed=seed)
+    np.testing.assert_array_equal(obs, obs0)
+    n_term = n_trunc = 0
+    for t, a in enumerate(actions):
+        obs, rew, term, trunc, _ = venv.step(a)
+        assert_step_is(ref[t], t, obs, rew, term, trunc)
+        n_term += term.sum()
+        n_trunc += trunc.sum()
+    return venv, n_term, n_trunc
+
+
 @pytest.mark.parametrize("extra", [{}, dict(sensor_noise=1e-4, gust="sine"), dict(gust="dryden"),
                                    dict(randomize=(0.1, 0.05), gust="sine")],
                          ids=["nominal", "noise-unseeded-gust", "dryden",
@@ -72,18 +93,28 @@ def test_vector_equals_single_envs_across_autoreset(mode, extra):
     else:
         actions[:, 1:] *= 0.1
         actions[:, 0] = 1.0  # full torque: pitch (r = -1) loses control at ~0.24 s
-    obs0, ref = single_envs_like_vector(n, seed, actions, **kw)
-    venv = QuadAttitudeVectorEnv(num_envs=n, **kw)
-    obs, _ = venv.reset(seed=seed)
-    np.testing.assert_array_equal(obs, obs0)
-    n_term = n_trunc = 0
-    for t, a in enumerate(actions):
-        obs, rew, term, trunc, infos = venv.step(a)
-        assert_step_is(ref[t], t, obs, rew, term, trunc)
-        n_term += term.sum()
-        n_trunc += trunc.sum()
+    _, n_term, n_trunc = vector_against_single_envs(n, seed, actions, **kw)
     assert n_trunc >= 2 * (n - 1)
     assert n_term >= (10 if mode == "gains" else 2)
+
+
+def test_many_envs_in_chunks_and_lanes_equal_single_envs():
+    """300 envs: each step's job on each thread takes chunks of 75 envs in turn (4 chunks on
+    2 threads, ENV_CHUNKS), each advanced in lanes; some envs diverge at once, the rest end
+    together at the horizon and autoreset. Every step equals 300 single envs, bit for bit."""
+    n, seed, steps = 300, 7, 40
+    kw = dict(horizon=0.3)  # 30 steps per episode
+    rng = np.random.default_rng(2)
+    actions = np.repeat(rng.uniform(-0.3, 0.3, (steps // 4, n, 12)), 4, axis=0)
+    actions[:, ::7, 5] = rng.uniform(-1, 1, (steps, len(range(0, n, 7))))  # changing
+    actions[:, [0, 150, 299]] = 1.0  # these diverge at once, every episode
+    actions = actions.astype(np.float32)
+    venv, n_term, n_trunc = vector_against_single_envs(n, seed, actions, **kw)
+    nt = numba.get_num_threads()  # 2 threads: 4 chunks of 75 envs
+    cuts = venv._cuts[nt]
+    assert len(cuts) - 1 == n_chunks(n, nt, ENV_CHUNKS) >= 2
+    assert np.diff(cuts).min() >= LANES_MIN
+    assert n_trunc == n - 3 and n_term >= 3 * 10
 
 
 @pytest.mark.parametrize("parallel", [False, True])
