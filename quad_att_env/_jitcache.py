@@ -4,7 +4,7 @@ numba checks a cached function against the one file that defines it. The core's 
 spans files: the env's helpers (``env/compiled.py``) inline the kernel's law and call its
 ``_advance_one``, every compiled function folds the named offsets of ``kernel.py``,
 ``env/layout.py`` and ``gusts.py`` into its machine code, the action writer inlines
-``boxmap.unit_to_value``, the vector env's step the atomic ``crew.ticket``. Left to numba, an
+``boxmap.unit_to_value``. Left to numba, an
 edit of ``kernel._law`` would leave the env's cached copy of the old law in place. Here every
 cached function of the core is stamped with one hash of all of :data:`SOURCES` instead of its
 own file's: an edit of any of them recompiles all of the core's cached code, and nothing stale
@@ -22,8 +22,8 @@ import os
 #: Every file (relative to the package) whose source ends up in the core's compiled code: the
 #: modules that define compiled functions and those whose constants they fold in
 #: (tests/core/test_jitcache.py checks the list against the import statements).
-SOURCES = ("_jitcache.py", "boxmap.py", "crew.py", "env/compiled.py", "env/layout.py",
-           "gusts.py", "kernel.py", "params.py")
+SOURCES = ("_jitcache.py", "boxmap.py", "env/compiled.py", "env/layout.py", "gusts.py",
+           "kernel.py", "params.py")
 PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
 
 

@@ -2,15 +2,16 @@
 
 :func:`on_threads` runs a job on the calling thread and on a :class:`Crew` of ``nthreads - 1``
 helpers: :func:`advance` runs the kernel's chunks (:func:`quad_att_env.kernel.advance_range`)
-that way, and the vector env its step (one compiled job per thread, which share out chunks of
-envs with :func:`ticket`: ``env.compiled.step_chunks``). A vector env step is one such call per
-control period, so the handoff is paid at every step: waking a helper and waiting for it cost two
-releases and two acquires of ``threading.Lock`` here, where a ``ThreadPoolExecutor`` job also builds
-a future, a work item and a condition under the GIL. Measured 2026-12-24 on the 2-core VM (1024
-envs, the step's time beyond its longer chunk, median over 1000 steps, median of 5 interleaved
-repetitions; the env's per-chunk work then ran as Python hooks): 52 us here against 84 us with
-the executor. Polling a flag off the GIL instead of sleeping on the helper's lock saved 7 us more
-there, within the repetitions' spread, and was left out.
+that way, and the vector env its step (``env.compiled.step_chunks``: one compiled job per
+thread, which share out chunks of envs with ``env.compiled.ticket``). A vector env step is one
+such call per control period, so the handoff is paid at every step: waking a helper and waiting
+for it cost two releases and two acquires of ``threading.Lock`` here, where a
+``ThreadPoolExecutor`` job also builds a future, a work item and a condition under the GIL.
+Measured 2026-12-24 on the 2-core VM (1024 envs, the step's time beyond its longer chunk, median
+over 1000 steps, median of 5 interleaved repetitions; the env's per-chunk work then ran as
+Python hooks): 52 us here against 84 us with the executor. Polling a flag off the GIL instead of
+sleeping on the helper's lock saved 7 us more there, within the repetitions' spread, and was
+left out.
 
 One call runs on a crew at a time (:meth:`Crew.claim`); a call that finds it busy (another
 Python thread's) runs all its chunks on its own thread, which gives the same numbers (the
@@ -22,8 +23,7 @@ import os
 import threading
 from typing import Callable
 
-from numba import types
-from numba.extending import intrinsic
+import numpy as np
 
 from . import kernel
 
@@ -111,20 +111,10 @@ def on_threads(job: Callable[[], object], nthreads: int) -> None:
         c.release()
 
 
-@intrinsic
-def ticket(typingctx, counter):
-    """The value of ``counter[0]`` (int64), incremented atomically by one: in a ``nogil``
-    compiled job that runs on several threads (:func:`on_threads`), each value goes to one
-    thread, so that they share out numbered pieces of work as each is free."""
-    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
-        return None
-    sig = types.int64(counter)
-
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, args[0])
-        one = context.get_constant(types.int64, 1)
-        return builder.atomic_rmw("add", ary.data, one, "seq_cst")
-    return sig, codegen
+def cuts(nb: int, nchunks: int) -> np.ndarray:
+    """The bounds of nchunks chunks of nb episodes as even as they divide: chunk ch is episodes
+    ``cuts[ch]`` .. ``cuts[ch + 1] - 1``."""
+    return np.array([(ch * nb) // nchunks for ch in range(nchunks + 1)], dtype=np.int64)
 
 
 def advance(bt: kernel.Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
@@ -138,12 +128,11 @@ def advance(bt: kernel.Batch, nsteps: int, nchunks: int, nthreads: int) -> None:
     ``numba.prange``: a parallel numba entry point would compile the whole kernel once more.)
     """
     arrays = tuple(bt)
-    nb = bt.x.shape[0]
-    cuts = [(ch * nb) // nchunks for ch in range(nchunks + 1)]
+    bounds = cuts(bt.x.shape[0], nchunks).tolist()
     chunks = iter(range(nchunks))  # next() on it is atomic under the GIL
 
     def work():
         for ch in chunks:
-            kernel.advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], kernel._NO_REC)
+            kernel.advance_range(arrays, nsteps, bounds[ch], bounds[ch + 1], kernel._NO_REC)
 
     on_threads(work, min(nthreads, nchunks))

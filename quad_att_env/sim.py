@@ -567,11 +567,9 @@ class Simulator:
         if icfg is None:
             icfg = self.icfg
         b = st.x.shape[0]
-        nthreads = numba.get_num_threads()
-        if parallel is None:
-            parallel = b > 1 and nthreads > 1
+        nthreads = threads_for(b, parallel)
         bt = st.batch(self.ref, self.cfg, icfg)
-        if parallel:
+        if nthreads > 1:
             crew.advance(bt, nsteps, n_chunks(b, nthreads, per_thread), nthreads)
         else:
             kernel.advance_serial(bt, nsteps)
@@ -613,6 +611,14 @@ class Simulator:
         c = self.config
         return metrics.cost(acc, status, weights, c.horizon, c.failure, _vec3("error_bound",
                                                                         c.error_bound))
+
+
+def threads_for(b: int, parallel: bool | None) -> int:
+    """The threads a run of b episodes takes: the numba threads if ``parallel`` (None: when
+    there are several episodes), else 1."""
+    if parallel or (parallel is None and b > 1):
+        return numba.get_num_threads()
+    return 1
 
 
 def n_chunks(b: int, nthreads: int, per_thread: int = 4) -> int:

@@ -10,12 +10,12 @@ state and accumulators through the named offsets of :mod:`quad_att_env.kernel` a
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 from .. import kernel
 from .._jitcache import CACHE
 from ..boxmap import unit_to_value
-from ..crew import ticket
 from .layout import (
     AM_LOG,
     AM_LOWER,
@@ -79,17 +79,24 @@ def write_actions(a, rows, torque_mode, amap, gains, uh):
     bad = _check_actions(a)
     if bad >= 0:
         return bad
+    if torque_mode:
+        _write_torques(a, rows, amap, uh)
+        return -1
     nb, d = a.shape
     pc = d // 3
     for i in range(nb):
         b = rows[i]
-        if torque_mode:
-            for c in range(3):
-                uh[b, c] = a[i, c] * amap[AM_TORQUE, c]
-        else:
-            for j in range(d):
-                gains[b, j // pc, j % pc] = _gain_of(a[i, j], amap, j)
+        for j in range(d):
+            gains[b, j // pc, j % pc] = _gain_of(a[i, j], amap, j)
     return -1
+
+
+@njit(inline="always", cache=CACHE, nogil=True)
+def _write_torques(a, rows, amap, uh):
+    """Torque and residual modes' :func:`write_actions` of actions (B', 3) already checked."""
+    for i in range(a.shape[0]):
+        for c in range(3):
+            uh[rows[i], c] = a[i, c] * amap[AM_TORQUE, c]
 
 
 @njit(inline="always", cache=CACHE, nogil=True)
@@ -281,8 +288,8 @@ def step_outputs(out, k, dt, status, steps, max_steps, resetting, dest):
 def observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, resetting, dest):
     """After the kernel advanced ``rows`` by one env step (none of them in the autoreset mask
     ``resetting``): count the step in ``steps``, :func:`observe` them and write their rows of
-    the step's arrays ``dest`` (:func:`new_outputs`, :func:`_outputs_into`): the vector env's
-    per-chunk hook, on the chunk's thread."""
+    the step's arrays ``dest`` (:func:`new_outputs`, :func:`_outputs_into`): the last part of
+    a chunk of :func:`step_chunks`, on the chunk's thread."""
     for i in range(rows.shape[0]):
         steps[rows[i]] += 1
     observe(arrays, rows, r0, lohi, par, obs, out)
@@ -290,30 +297,47 @@ def observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, re
     _outputs_into(out, bt.k, dt, bt.status, steps, max_steps, resetting, rows, dest)
 
 
+@intrinsic
+def ticket(typingctx, counter):
+    """The value of ``counter[0]`` (int64), incremented atomically by one: in a ``nogil``
+    compiled job that runs on several threads (:func:`quad_att_env.crew.on_threads`), each
+    value goes to one thread, so that they share out numbered pieces of work as each is
+    free."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64):
+        return None
+    sig = types.int64(counter)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        one = context.get_constant(types.int64, 1)
+        return builder.atomic_rmw("add", ary.data, one, "seq_cst")
+    return sig, codegen
+
+
 @njit(cache=CACHE, nogil=True)
-def step_chunks(arrays, nsteps, counter, cuts, a, torque_mode, amap, held, r0, lohi, par, obs,
-                out, steps, max_steps, dt, resetting, dest, rec):
+def step_chunks(arrays, nsteps, counter, cuts, rows, a, torque_mode, amap, held, r0, lohi, par,
+                obs, out, steps, max_steps, dt, resetting, dest, rec):
     """The vector env's step of every env (none resetting) as one compiled job per thread
     (:func:`quad_att_env.crew.on_threads`): each thread takes the next chunk of envs from
-    ``counter`` (:func:`quad_att_env.crew.ticket`; chunk ch: envs ``cuts[ch]`` ..
-    ``cuts[ch + 1] - 1``) until none is left, and for each writes its actions (checked
-    already: :func:`write_actions` in torque and residual modes, :func:`write_gains_held` in
-    gains mode), advances it by nsteps kernel steps (:func:`kernel.advance_range`, ``rec``:
-    none) and observes it (:func:`observe_step`). Without the GIL from start to end, so that
-    the threads never wait for each other but at the end of the step."""
+    ``counter`` (:func:`ticket`; chunk ch: ``rows[cuts[ch]:cuts[ch + 1]]``) until none is
+    left, and for each writes its actions (checked already: :func:`_write_torques` in torque
+    and residual modes, :func:`write_gains_held` in gains mode), advances it by nsteps kernel
+    steps (:func:`kernel.advance_range`, ``rec``: none) and observes it
+    (:func:`observe_step`). Without the GIL from start to end, so that the threads never wait
+    for each other but at the end of the step."""
     bt = kernel.Batch(*arrays)
     while True:
         ch = ticket(counter)
         if ch >= cuts.shape[0] - 1:
             break
-        rows = np.arange(cuts[ch], cuts[ch + 1])
+        b0, b1 = cuts[ch], cuts[ch + 1]
         if torque_mode:
-            write_actions(a[cuts[ch]:cuts[ch + 1]], rows, True, amap, bt.gains, bt.uh)
+            _write_torques(a[b0:b1], rows[b0:b1], amap, bt.uh)
         else:
-            write_gains_held(a[cuts[ch]:cuts[ch + 1]], rows, amap, bt.gains, held)
-        kernel.advance_range(arrays, nsteps, cuts[ch], cuts[ch + 1], rec)
-        observe_step(arrays, rows, r0, lohi, par, obs, out, steps, max_steps, dt, resetting,
-                     dest)
+            write_gains_held(a[b0:b1], rows[b0:b1], amap, bt.gains, held)
+        kernel.advance_range(arrays, nsteps, b0, b1, rec)
+        observe_step(arrays, rows[b0:b1], r0, lohi, par, obs, out, steps, max_steps, dt,
+                     resetting, dest)
 
 
 @njit(cache=CACHE, nogil=True)

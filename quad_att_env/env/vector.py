@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numba
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -11,7 +10,7 @@ from gymnasium.vector.utils import batch_space
 
 from .. import crew, kernel, metrics
 from ..params import CHANNELS
-from ..sim import BatchState, n_chunks
+from ..sim import BatchState, n_chunks, threads_for
 from ..tasks import Task
 from .compiled import (
     check_actions,
@@ -226,17 +225,14 @@ class QuadAttitudeVectorEnv(VectorEnv):
         bad = check_actions(a)
         if bad >= 0:
             s.raise_bad_action(a, self._all, bad)
-        nthreads = numba.get_num_threads()
-        if not (self.parallel or (self.parallel is None and n > 1)):
-            nthreads = 1
+        nthreads = threads_for(n, self.parallel)
         cuts = self._cuts.get(nthreads)
         if cuts is None:
-            nch = n_chunks(n, nthreads, ENV_CHUNKS)
-            cuts = self._cuts[nthreads] = np.array([(c * n) // nch for c in range(nch + 1)])
+            cuts = self._cuts[nthreads] = crew.cuts(n, n_chunks(n, nthreads, ENV_CHUNKS))
         dest = new_outputs(n)
         args = (tuple(st.batch(sim.ref, sim.cfg, s.icfg)), s.hold, np.zeros(1, dtype=np.int64),
-                cuts, a, s.torque_mode, s.amap, self._held, s.r0, s.lohi, s.par, self._obs,
-                self._out, self._steps, self.max_episode_steps, s.task.config.dt,
+                cuts, self._all, a, s.torque_mode, s.amap, self._held, s.r0, s.lohi, s.par,
+                self._obs, self._out, self._steps, self.max_episode_steps, s.task.config.dt,
                 self._autoreset, dest, kernel._NO_REC)
         crew.on_threads(lambda: step_chunks(*args), min(nthreads, cuts.size - 1))
         return dest

@@ -10,6 +10,7 @@ from numba import njit
 from quad_att_env import SimConfig, Simulator, paper_gains
 from quad_att_env import crew as C
 from quad_att_env import kernel as K
+from quad_att_env.env.compiled import ticket
 
 
 def test_every_helper_and_the_caller_run_the_job_once():
@@ -82,7 +83,7 @@ def test_one_call_at_a_time_and_a_busy_crew_leaves_the_call_to_its_thread():
 def _take_all(counter, owner, who):
     """Take tickets of ``counter`` until they reach owner's size, marking each as ``who``'s."""
     while True:
-        i = C.ticket(counter)
+        i = ticket(counter)
         if i >= owner.shape[0]:
             return
         owner[i] = who[0] if owner[i] == -1 else -2  # -2: handed out twice
